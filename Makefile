@@ -1,0 +1,29 @@
+# The two commands of the README's quick start, and a few more. Each sets up what it needs.
+VENV := .venv
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+PYTHON := $(VENV)/bin/python
+
+.PHONY: setup demo test lint bench workspace clean
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	$(VENV)/bin/ar601m-grasp demo
+
+test: setup
+	$(PYTHON) -m pytest -q test
+
+lint: setup
+	$(PYTHON) -m ruff check ar601m_grasp test bench
+	$(PYTHON) -m mypy ar601m_grasp
+
+bench: setup
+	$(PYTHON) bench/ik.py
+
+workspace: setup
+	$(VENV)/bin/ar601m-grasp workspace
+
+clean:
+	rm -rf build install log out

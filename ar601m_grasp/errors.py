@@ -1,0 +1,53 @@
+"""The package's exception hierarchy: every failure names what was wrong and what is valid."""
+
+
+class GraspError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class InvalidInputError(GraspError, ValueError):
+    """An argument has the wrong shape, type, value or frame."""
+
+
+class UrdfError(GraspError):
+    """A URDF file is missing, malformed, or lacks a joint or frame we need."""
+
+
+class UnreachableError(GraspError):
+    """A pose lies outside what the arm can reach (IK found no solution within budget)."""
+
+
+class PlanningError(GraspError):
+    """No collision-free motion was found within the time allowed."""
+
+
+class PerceptionError(GraspError):
+    """A point cloud could not be processed (empty, all NaN, wrong fields, unknown frame)."""
+
+
+class SimulationError(GraspError):
+    """The simulator could not load, place or execute what was asked."""
+
+
+def check_finite(name: str, value, *, shape: tuple[int, ...] | None = None):
+    """Return ``value`` as a float64 numpy array, raising InvalidInputError if NaN/inf or misshaped.
+
+    Args:
+        name: the argument's name, for the message.
+        value: anything numpy can turn into a float array.
+        shape: the required shape; -1 in a position accepts any length there.
+    """
+    import numpy as np
+
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f'{name} must be numeric, got {value!r}') from exc
+    if shape is not None:
+        ok = array.ndim == len(shape) and all(
+            want in (-1, got) for want, got in zip(shape, array.shape))
+        if not ok:
+            raise InvalidInputError(f'{name} must have shape {shape}, got {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise InvalidInputError(f'{name} contains NaN or infinite values: {array}')
+    return array
