@@ -30,7 +30,7 @@ class SimulationError(GraspError):
 
 
 def check_finite(name: str, value, *, shape: tuple[int, ...] | None = None):
-    """Return ``value`` as a float64 numpy array, raising InvalidInputError if NaN/inf or misshaped.
+    """``value`` as a float64 array; InvalidInputError if it holds NaN/inf or is misshaped.
 
     Args:
         name: the argument's name, for the message.

@@ -258,7 +258,7 @@
     <origin xyz="0.03 0 -0.12" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
   </joint>
   <link name="r_index_proximal_link">
     <inertial>
@@ -283,7 +283,7 @@
     <origin xyz="0 0 -0.037" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_index_proximal" multiplier="1" offset="0"/>
   </joint>
   <link name="r_index_middle_link">
@@ -309,7 +309,7 @@
     <origin xyz="0 0 -0.027" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.05" effort="1.2" velocity="1.4"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_index_proximal" multiplier="0.7" offset="0"/>
   </joint>
   <link name="r_index_distal_link">
@@ -343,7 +343,7 @@
     <origin xyz="0.01 0 -0.12" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
   </joint>
   <link name="r_middle_proximal_link">
     <inertial>
@@ -368,7 +368,7 @@
     <origin xyz="0 0 -0.041" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_middle_proximal" multiplier="1" offset="0"/>
   </joint>
   <link name="r_middle_middle_link">
@@ -394,7 +394,7 @@
     <origin xyz="0 0 -0.03" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.05" effort="1.2" velocity="1.4"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_middle_proximal" multiplier="0.7" offset="0"/>
   </joint>
   <link name="r_middle_distal_link">
@@ -428,7 +428,7 @@
     <origin xyz="-0.01 0 -0.12" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
   </joint>
   <link name="r_ring_proximal_link">
     <inertial>
@@ -453,7 +453,7 @@
     <origin xyz="0 0 -0.038" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_ring_proximal" multiplier="1" offset="0"/>
   </joint>
   <link name="r_ring_middle_link">
@@ -479,7 +479,7 @@
     <origin xyz="0 0 -0.028" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.05" effort="1.2" velocity="1.4"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_ring_proximal" multiplier="0.7" offset="0"/>
   </joint>
   <link name="r_ring_distal_link">
@@ -513,7 +513,7 @@
     <origin xyz="-0.03 0 -0.12" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
   </joint>
   <link name="r_pinky_proximal_link">
     <inertial>
@@ -538,7 +538,7 @@
     <origin xyz="0 0 -0.04" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_pinky_proximal" multiplier="1" offset="0"/>
   </joint>
   <link name="r_pinky_distal_link">
@@ -572,7 +572,7 @@
     <origin xyz="0.037 0.03 -0.07" rpy="0.92 0 0"/>
     <axis xyz="-1 0 0"/>
     <limit lower="0" upper="1.5" effort="1.2" velocity="2"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
   </joint>
   <link name="r_thumb_proximal_link">
     <inertial>
@@ -597,7 +597,7 @@
     <origin xyz="0 0 -0.055" rpy="0 0 0"/>
     <axis xyz="-1 0 0"/>
     <limit lower="0" upper="0.75" effort="1.2" velocity="1"/>
-    <dynamics damping="0.05" friction="0"/>
+    <dynamics damping="1e-05" friction="0"/>
     <mimic joint="r_thumb_proximal" multiplier="0.5" offset="0"/>
   </joint>
   <link name="r_thumb_distal_link">

@@ -86,7 +86,10 @@ ARM_JOINTS = [
 ]
 FINGER_EFFORT = 1.2         # N m at a proximal joint: ~10 N at the fingertip, tendon-like
 FINGER_VELOCITY = 2.0       # rad/s
-JOINT_DAMPING = 0.05
+JOINT_DAMPING = 0.05         # arm joints [N m s/rad]
+# Finger links weigh grams: PyBullet's explicit joint damping goes unstable once
+# damping * dt exceeds the link's inertia, so the fingers get next to none.
+FINGER_DAMPING = 1e-5
 FINGER_FRICTION = 1.0       # rubber fingertips on plastic/cardboard
 
 
@@ -147,9 +150,9 @@ class Writer:
         self.add(f'  <link name={quoteattr(name)}>')
         if shape is None:
             # A frame. PyBullet gives a link without <inertial> 1 kg; give it next to nothing.
-            self.add(f'    <inertial><mass value="{FRAME_MASS:g}"/><inertia ixx="{FRAME_INERTIA:g}" '
-                     f'ixy="0" ixz="0" iyy="{FRAME_INERTIA:g}" iyz="0" izz="{FRAME_INERTIA:g}"/>'
-                     '</inertial>')
+            inertia = f'{FRAME_INERTIA:g}'
+            self.add(f'    <inertial><mass value="{FRAME_MASS:g}"/><inertia ixx="{inertia}" '
+                     f'ixy="0" ixz="0" iyy="{inertia}" iyz="0" izz="{inertia}"/></inertial>')
         if shape is not None and mass > 0:
             ixx, iyy, izz = inertia_of(shape, mass)
             self.add('    <inertial>')
@@ -179,7 +182,8 @@ class Writer:
         self.add('  </link>')
 
     def joint(self, name: str, kind: str, parent: str, child: str, *, xyz=(0, 0, 0),
-              rpy=(0, 0, 0), axis=None, limits=None, mimic=None) -> None:
+              rpy=(0, 0, 0), axis=None, limits=None, mimic=None,
+              damping: float = JOINT_DAMPING) -> None:
         self.add(f'  <joint name={quoteattr(name)} type="{kind}">')
         self.add(f'    <parent link="{parent}"/>')
         self.add(f'    <child link="{child}"/>')
@@ -190,7 +194,7 @@ class Writer:
             lower, upper, effort, velocity = limits
             self.add(f'    <limit lower="{lower:.6g}" upper="{upper:.6g}" effort="{effort:.6g}" '
                      f'velocity="{velocity:.6g}"/>')
-            self.add(f'    <dynamics damping="{JOINT_DAMPING}" friction="0"/>')
+            self.add(f'    <dynamics damping="{damping:g}" friction="0"/>')
         if mimic is not None:
             master, multiplier, offset = mimic
             self.add(f'    <mimic joint="{master}" multiplier="{multiplier:.6g}" '
@@ -259,7 +263,8 @@ def write_finger(w: Writer, finger: str, base_xyz, base_rpy, lengths, closing_ax
         upper = PROXIMAL_CLOSED * multiplier
         w.joint(joint, 'revolute', parent, link, xyz=xyz, rpy=rpy, axis=closing_axis,
                 limits=(0.0, upper, FINGER_EFFORT, FINGER_VELOCITY * multiplier),
-                mimic=None if index == 0 else (master, multiplier, 0.0))
+                mimic=None if index == 0 else (master, multiplier, 0.0),
+                damping=FINGER_DAMPING)
         w.link(link, Cylinder(FINGER_RADIUS, length), xyz=(0, 0, -length / 2),
                mass=PHALANX_MASS, material='skin', contact_friction=FINGER_FRICTION)
         parent = link

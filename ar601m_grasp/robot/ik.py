@@ -1,0 +1,180 @@
+"""Inverse kinematics of the arm: position and orientation of one frame, joint limits respected.
+
+Levenberg-Marquardt on the frame's pose error (the SE(3) logarithm in the frame's own axes)
+with Pinocchio's Jacobian, steps projected onto the joint limits, and random restarts until
+the time budget runs out. The damping grows with the squared error (Sugihara 2011, "Solvability-
+unconcerned inverse kinematics by the Levenberg-Marquardt method"), which keeps steps short
+far from the goal and turns into Gauss-Newton close to it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ar601m_grasp.errors import InvalidInputError, UnreachableError, check_finite
+from ar601m_grasp.robot.model import RobotModel
+
+
+@dataclass(frozen=True)
+class IkConfig:
+    """Tolerances and budget of the IK solver."""
+
+    position_tolerance: float = field(default=1e-4, metadata={
+        'description': 'accepted position error of the frame [m]', 'range': (1e-7, 0.05)})
+    orientation_tolerance: float = field(default=1e-3, metadata={
+        'description': 'accepted orientation error of the frame [rad]', 'range': (1e-6, 0.5)})
+    time_budget: float = field(default=0.005, metadata={
+        'description': 'wall time for one solve, all restarts included [s]',
+        'range': (1e-4, 10.0)})
+    max_iterations: int = field(default=40, metadata={
+        'description': 'iterations of one attempt before restarting from a random seed',
+        'range': (1, 1000)})
+    damping: float = field(default=1e-3, metadata={
+        'description': 'LM damping: weight of the squared error [1]', 'range': (0.0, 10.0)})
+    damping_floor: float = field(default=1e-6, metadata={
+        'description': 'LM damping floor, keeps singular poses solvable [1]',
+        'range': (0.0, 1.0)})
+    stall_iterations: int = field(default=5, metadata={
+        'description': 'restart when the error has not halved over this many iterations',
+        'range': (2, 1000)})
+    max_step: float = field(default=0.5, metadata={
+        'description': 'largest joint step of one iteration [rad]', 'range': (0.01, 3.0)})
+
+
+@dataclass(frozen=True)
+class IkResult:
+    """Outcome of one IK solve: joint angles (n_arm,) [rad] and how close they came."""
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    orientation_error: float
+    iterations: int
+    attempts: int
+    seconds: float
+
+
+class IkSolver:
+    """Solves the arm's IK for one frame of a RobotModel (the palm by default)."""
+
+    def __init__(self, model: RobotModel, *, frame: str | None = None,
+                 config: IkConfig | None = None) -> None:
+        self.model = model
+        self.config = config or IkConfig()
+        self.frame = frame or model.palm_frame
+        self._frame_id = model.frame_id(self.frame)
+        self._data = model.pin_model.createData()
+        self._q_full = model.configuration(np.clip(np.zeros(model.n_arm), model.arm_lower,
+                                                   model.arm_upper))
+        self._arm_q = model._arm_q_index
+        self._arm_v = model._arm_v_index
+
+    def solve(self, T_target: np.ndarray, *, seed: np.ndarray | None = None,
+              rng: np.random.Generator | None = None,
+              time_budget: float | None = None) -> IkResult:
+        """Joint angles that put the frame at ``T_target`` (4x4, root frame).
+
+        Args:
+            T_target: the frame's wanted pose in the model's root frame.
+            seed: first guess (n_arm,) [rad]; later attempts start from random configurations.
+            rng: source of the restart seeds (default: seeded from the target, so a solve
+                is repeatable).
+            time_budget: overrides the configured budget [s].
+        Returns the best result found; ``success`` says whether it is within tolerance.
+        """
+        target = check_finite('T_target', T_target, shape=(4, 4))
+        rotation = target[:3, :3]
+        if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or \
+                np.linalg.det(rotation) < 0:
+            raise InvalidInputError('T_target must be a rigid transform (orthonormal rotation, '
+                                    'det +1)')
+        goal = pin.SE3(rotation, target[:3, 3])
+        model = self.model
+        budget = self.config.time_budget if time_budget is None else time_budget
+        if rng is None:
+            rng = np.random.default_rng(abs(hash(target.tobytes())) % (2 ** 32))
+        start = time.perf_counter()
+        # Without a seed, start mid-range: the zero pose is singular (straight elbow).
+        q = (np.clip(check_finite('seed', seed, shape=(model.n_arm,)), model.arm_lower,
+                     model.arm_upper) if seed is not None
+             else 0.5 * (model.arm_lower + model.arm_upper))
+        best = None
+        iterations = 0
+        attempts = 0
+        while True:
+            attempts += 1
+            q, pos_err, rot_err, used = self._attempt(q, goal, start + budget)
+            iterations += used
+            if best is None or pos_err + rot_err < best[1] + best[2]:
+                best = (q.copy(), pos_err, rot_err)
+            done = (pos_err <= self.config.position_tolerance
+                    and rot_err <= self.config.orientation_tolerance)
+            if done or time.perf_counter() - start > budget:
+                break
+            q = model.random_arm_configuration(rng)
+        q_best, pos_err, rot_err = best
+        return IkResult(q=q_best, success=bool(done), position_error=float(pos_err),
+                        orientation_error=float(rot_err), iterations=iterations,
+                        attempts=attempts, seconds=time.perf_counter() - start)
+
+    def solve_or_raise(self, T_target: np.ndarray, **kwargs) -> np.ndarray:
+        """Like ``solve`` but returns only q, raising UnreachableError when it fails."""
+        result = self.solve(T_target, **kwargs)
+        if not result.success:
+            raise UnreachableError(
+                f'no IK solution for {self.frame} at {np.round(T_target[:3, 3], 4).tolist()} '
+                f'within {result.seconds * 1e3:.1f} ms ({result.attempts} attempts): best error '
+                f'{result.position_error * 1e3:.2f} mm / '
+                f'{np.degrees(result.orientation_error):.2f} deg, tolerance '
+                f'{self.config.position_tolerance * 1e3:.2f} mm / '
+                f'{np.degrees(self.config.orientation_tolerance):.3f} deg')
+        return result.q
+
+    def _attempt(self, q: np.ndarray, goal: pin.SE3, deadline: float
+                 ) -> tuple[np.ndarray, float, float, int]:
+        """One LM descent from q; returns (q, position error, orientation error, iterations)."""
+        model, data, config = self.model.pin_model, self._data, self.config
+        lower, upper = self.model.arm_lower, self.model.arm_upper
+        q_full = self._q_full
+        frame_id = self._frame_id
+        eye = np.eye(6)
+        pos_err = rot_err = np.inf
+        history: list[float] = []
+        for iteration in range(1, config.max_iterations + 1):
+            q_full[self._arm_q] = q
+            pin.computeJointJacobians(model, data, q_full)  # forward kinematics included
+            current = pin.updateFramePlacement(model, data, frame_id)
+            error_local = pin.log6(current.actInv(goal)).vector
+            pos_err = float(np.linalg.norm(goal.translation - current.translation))
+            rot_err = float(np.linalg.norm(error_local[3:]))
+            if pos_err <= config.position_tolerance and rot_err <= config.orientation_tolerance:
+                return q, pos_err, rot_err, iteration
+            # A descent that stops making progress sits in a local minimum or on a joint
+            # limit: a fresh random start is cheaper than more iterations (TRAC-IK's lesson).
+            history.append(pos_err + rot_err)
+            if len(history) > config.stall_iterations and \
+                    history[-1] > 0.5 * history[-1 - config.stall_iterations]:
+                return q, pos_err, rot_err, iteration
+            if time.perf_counter() > deadline:
+                return q, pos_err, rot_err, iteration
+            J = pin.getFrameJacobian(model, data, frame_id,
+                                     pin.ReferenceFrame.LOCAL)[:, self._arm_v]
+            damping = config.damping * float(error_local @ error_local) + config.damping_floor
+            step = J.T @ np.linalg.solve(J @ J.T + damping * eye, error_local)
+            # Joints the step would push through a limit are held there, and the others
+            # take over their share (an active set): clipping alone stalls at limits.
+            blocked = ((q + step < lower) & (q <= lower + 1e-9)) | \
+                ((q + step > upper) & (q >= upper - 1e-9))
+            if blocked.any():
+                J = J.copy()
+                J[:, blocked] = 0.0
+                step = J.T @ np.linalg.solve(J @ J.T + damping * eye, error_local)
+            largest = float(np.max(np.abs(step)))
+            if largest > config.max_step:
+                step *= config.max_step / largest
+            q = np.minimum(np.maximum(q + step, lower), upper)  # np.clip is slower here
+        return q, pos_err, rot_err, config.max_iterations
