@@ -15,3 +15,41 @@ def robot_model():
     from ar601m_grasp.robot.model import RobotModel
 
     return RobotModel()
+
+
+@pytest.fixture
+def ros_context():
+    """An rclpy Context of the test's own, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    yield context
+    if context.ok():
+        rclpy.shutdown(context=context)
+
+
+@pytest.fixture
+def ros_executor(ros_context):
+    """A multi-threaded executor on the test's context; nodes added to it are destroyed after."""
+    from rclpy.executors import MultiThreadedExecutor
+
+    executor = MultiThreadedExecutor(num_threads=4, context=ros_context)
+    yield executor
+    for node in list(executor.get_nodes()):
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown(timeout_sec=2.0)
+
+
+def spin_until(executor, predicate, timeout: float = 10.0) -> bool:
+    """Spin ``executor`` until ``predicate()`` is true or ``timeout`` [s] passes."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+    return bool(predicate())

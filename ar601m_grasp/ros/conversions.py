@@ -1,0 +1,482 @@
+"""Message <-> numpy conversions at the ROS boundary: clouds, joints, trajectories, poses, time.
+
+Every function here is pure (a message in, arrays out, or the reverse): nothing publishes,
+subscribes or spins. Quaternions are in geometry_msgs order (x, y, z, w), which is also
+scipy's ``Rotation.from_quat`` / ``as_quat`` default order.
+
+Errors: a malformed point cloud raises PerceptionError; any other bad message or argument
+raises InvalidInputError. Each message says what was wrong and what would be accepted.
+"""
+
+from __future__ import annotations
+
+import array
+from collections.abc import Sequence
+from dataclasses import dataclass
+from itertools import pairwise
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, Vector3
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ar601m_grasp.errors import InvalidInputError, PerceptionError, check_finite
+
+NANOSECONDS_PER_SECOND = 1_000_000_000
+# builtin_interfaces/Time and Duration keep whole seconds in an int32.
+INT32_MIN = -(2**31)
+INT32_MAX = 2**31 - 1
+
+XYZ_FIELDS = ('x', 'y', 'z')
+# PointField datatype constants (sensor_msgs/PointField.msg) and their sizes [bytes].
+POINT_FIELD_NAMES = {
+    PointField.INT8: 'INT8', PointField.UINT8: 'UINT8', PointField.INT16: 'INT16',
+    PointField.UINT16: 'UINT16', PointField.INT32: 'INT32', PointField.UINT32: 'UINT32',
+    PointField.FLOAT32: 'FLOAT32', PointField.FLOAT64: 'FLOAT64',
+}
+XYZ_DATATYPES = {PointField.FLOAT32: 'f4', PointField.FLOAT64: 'f8'}
+XYZ_SIZES = {PointField.FLOAT32: 4, PointField.FLOAT64: 8}
+# What cloud_to_msg writes: x, y, z as little-endian float32, packed, no padding [bytes].
+CLOUD_POINT_STEP = 12
+ACCEPTED_CLOUD_LAYOUT = (
+    'accepted: fields x, y, z each once, datatype FLOAT32 or FLOAT64, count 1, at any '
+    'non-overlapping offsets inside point_step (other fields are ignored), either endianness, '
+    'len(data) == height * row_step with row_step >= width * point_step')
+
+# A quaternion shorter than this has no usable direction: rounding dominates it. Any quaternion
+# a publisher meant as a rotation has a norm near 1.
+QUATERNION_MIN_NORM = 1e-6
+# Admits rotation matrices rounded through float32 (eps 1.2e-7, a few eps after products);
+# rejects matrices that are not rotations at all.
+ROTATION_TOLERANCE = 1e-6
+
+
+# --- time ------------------------------------------------------------------------------------
+
+def _split_seconds(name: str, seconds: float) -> tuple[int, int]:
+    """Whole seconds and nanoseconds [0, 1e9) of ``seconds``, rounded to the nanosecond."""
+    value = float(check_finite(name, seconds, shape=()))
+    whole = int(np.floor(value))
+    # value - floor(value) is exact in binary floating point, so large stamps keep their
+    # sub-second digits (multiplying the whole stamp by 1e9 would lose them).
+    nanosec = round((value - whole) * NANOSECONDS_PER_SECOND)
+    if nanosec == NANOSECONDS_PER_SECOND:
+        whole, nanosec = whole + 1, 0
+    if not INT32_MIN <= whole <= INT32_MAX:
+        raise InvalidInputError(
+            f'{name} = {value} s does not fit builtin_interfaces (int32 seconds, '
+            f'[{INT32_MIN}, {INT32_MAX}] s)')
+    return whole, nanosec
+
+
+def seconds_to_time(seconds: float) -> Time:
+    """A builtin_interfaces/Time from ``seconds`` [s] >= 0, rounded to the nanosecond."""
+    sec, nanosec = _split_seconds('stamp', seconds)
+    if sec < 0:
+        raise InvalidInputError(f'stamp must be >= 0 s (ROS time is not negative), got {seconds}')
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def time_to_seconds(stamp: Time) -> float:
+    """Seconds [s] of a builtin_interfaces/Time (float64: about 0.2 us resolution at 2e9 s)."""
+    return stamp.sec + stamp.nanosec / NANOSECONDS_PER_SECOND
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    """A builtin_interfaces/Duration from ``seconds`` [s] (may be negative), to the nanosecond."""
+    sec, nanosec = _split_seconds('duration', seconds)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def duration_to_seconds(duration: Duration) -> float:
+    """Seconds [s] of a builtin_interfaces/Duration."""
+    return duration.sec + duration.nanosec / NANOSECONDS_PER_SECOND
+
+
+def _header(frame_id: str, stamp: Time | float) -> Header:
+    if not isinstance(frame_id, str):
+        raise InvalidInputError(f'frame_id must be a str, got {frame_id!r}')
+    if not isinstance(stamp, Time):
+        stamp = seconds_to_time(stamp)
+    return Header(frame_id=frame_id, stamp=stamp)
+
+
+# --- point clouds ----------------------------------------------------------------------------
+
+def cloud_to_msg(points_xyz: np.ndarray, *, frame_id: str, stamp: Time | float) -> PointCloud2:
+    """A PointCloud2 of x, y, z float32 (little-endian, point_step 12) from an array.
+
+    Args:
+        points_xyz: (H, W, 3) organised (the message gets height H, width W) or (N, 3)
+            unorganised (height 1, width N) [m]; NaN marks a missing point and is kept.
+        frame_id: the frame the points are expressed in.
+        stamp: a builtin_interfaces/Time or seconds [s].
+    Returns:
+        the message; ``is_dense`` is False when any coordinate is NaN or infinite.
+    """
+    points = np.asarray(points_xyz)
+    if points.dtype.kind not in 'fiu':
+        raise InvalidInputError(
+            f'points_xyz must be a real numeric array, got dtype {points.dtype}')
+    if points.ndim not in (2, 3) or points.shape[-1] != len(XYZ_FIELDS):
+        raise InvalidInputError(
+            f'points_xyz must have shape (N, 3) or (H, W, 3), got {points.shape}')
+    height, width = points.shape[:2] if points.ndim == 3 else (1, points.shape[0])
+    # '<f4' always: is_bigendian=False below must be true on any host.
+    packed = np.ascontiguousarray(points, dtype='<f4')
+    msg = PointCloud2(
+        header=_header(frame_id, stamp),
+        height=height,
+        width=width,
+        fields=[PointField(name=name, offset=4 * index, datatype=PointField.FLOAT32, count=1)
+                for index, name in enumerate(XYZ_FIELDS)],
+        is_bigendian=False,
+        point_step=CLOUD_POINT_STEP,
+        row_step=CLOUD_POINT_STEP * width,
+        is_dense=bool(np.isfinite(packed).all()),
+    )
+    # frombytes is one memcpy. The setter keeps an array.array('B') as it is when fields are
+    # checked (ROS_PYTHON_CHECK_FIELDS=1) and copies it once more otherwise; the constructor
+    # would always copy, and a list or bytes argument would cost more.
+    data = array.array('B')
+    data.frombytes(packed.reshape(-1).view(np.uint8).data)
+    msg.data = data
+    return msg
+
+
+def _xyz_fields(msg: PointCloud2) -> list[PointField]:
+    """The x, y, z PointFields of ``msg`` after checking them, in x, y, z order."""
+    names = [field.name for field in msg.fields]
+    missing = [name for name in XYZ_FIELDS if name not in names]
+    if missing:
+        raise PerceptionError(
+            f'PointCloud2 lacks field(s) {missing}; it has {names}; {ACCEPTED_CLOUD_LAYOUT}')
+    repeated = [name for name in XYZ_FIELDS if names.count(name) > 1]
+    if repeated:
+        raise PerceptionError(f'PointCloud2 has field(s) {repeated} more than once; '
+                              f'{ACCEPTED_CLOUD_LAYOUT}')
+    fields = [msg.fields[names.index(name)] for name in XYZ_FIELDS]
+    for field in fields:
+        if field.datatype not in XYZ_DATATYPES:
+            kind = POINT_FIELD_NAMES.get(field.datatype, f'unknown ({field.datatype})')
+            raise PerceptionError(
+                f"PointCloud2 field '{field.name}' has datatype {kind}; {ACCEPTED_CLOUD_LAYOUT}")
+        if field.count != 1:
+            raise PerceptionError(
+                f"PointCloud2 field '{field.name}' has count {field.count}; "
+                f'{ACCEPTED_CLOUD_LAYOUT}')
+        if field.offset + XYZ_SIZES[field.datatype] > msg.point_step:
+            raise PerceptionError(
+                f"PointCloud2 field '{field.name}' (offset {field.offset}, "
+                f'{XYZ_SIZES[field.datatype]} bytes) ends past point_step {msg.point_step}; '
+                f'{ACCEPTED_CLOUD_LAYOUT}')
+    spans = sorted((f.offset, f.offset + XYZ_SIZES[f.datatype], f.name) for f in fields)
+    for (_, end, first), (start, _, second) in pairwise(spans):
+        if start < end:
+            raise PerceptionError(f"PointCloud2 fields '{first}' and '{second}' overlap; "
+                                  f'{ACCEPTED_CLOUD_LAYOUT}')
+    return fields
+
+
+def msg_to_cloud(msg: PointCloud2) -> np.ndarray:
+    """The points of a PointCloud2 as an array, NaNs kept; one copy, no per-point loop.
+
+    FLOAT64 x, y, z are accepted as well as FLOAT32 (a few drivers and tools publish them).
+
+    Returns:
+        (H, W, 3) when organised (height > 1), else (N, 3) with N = width [m]; float32 when
+        x, y, z are all FLOAT32, else float64.
+    Raises:
+        PerceptionError: fields, sizes or data length do not describe a valid xyz cloud.
+    """
+    fields = _xyz_fields(msg)
+    height, width = msg.height, msg.width
+    point_step, row_step = msg.point_step, msg.row_step
+    if row_step < width * point_step:
+        raise PerceptionError(
+            f'PointCloud2 row_step {row_step} is less than width * point_step = '
+            f'{width} * {point_step}; {ACCEPTED_CLOUD_LAYOUT}')
+    if len(msg.data) != height * row_step:
+        raise PerceptionError(
+            f'PointCloud2 data has {len(msg.data)} bytes but height * row_step = '
+            f'{height} * {row_step} = {height * row_step} (width {width}, point_step '
+            f'{point_step}); {ACCEPTED_CLOUD_LAYOUT}')
+    byte_order = '>' if msg.is_bigendian else '<'
+    layout = np.dtype({
+        'names': list(XYZ_FIELDS),
+        'formats': [byte_order + XYZ_DATATYPES[f.datatype] for f in fields],
+        'offsets': [f.offset for f in fields],
+        'itemsize': point_step,
+    })
+    raw = np.frombuffer(msg.data, dtype=np.uint8)
+    # Strides carry any padding at the end of a row (row_step > width * point_step).
+    records = np.ndarray(shape=(height, width), dtype=layout, buffer=raw,
+                         strides=(row_step, point_step))
+    all_float32 = all(f.datatype == PointField.FLOAT32 for f in fields)
+    xyz = np.empty((height, width, 3), dtype=np.float32 if all_float32 else np.float64)
+    for index, name in enumerate(XYZ_FIELDS):
+        xyz[..., index] = records[name]
+    return xyz if height > 1 else xyz.reshape(-1, 3)
+
+
+# --- joint states ----------------------------------------------------------------------------
+
+def _check_names(what: str, names: Sequence[str]) -> tuple[str, ...]:
+    names = tuple(names)
+    if not all(isinstance(name, str) and name for name in names):
+        raise InvalidInputError(f'{what} must be non-empty strings, got {list(names)}')
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise InvalidInputError(f'{what} must be unique; repeated: {repeated}')
+    return names
+
+
+def joint_state_to_arrays(msg: JointState) -> tuple[list[str], np.ndarray]:
+    """Joint names and positions (n,) [rad or m] of a JointState, in the message's order."""
+    names = list(_check_names('JointState names', msg.name))
+    positions = np.array(msg.position, dtype=np.float64)
+    if positions.shape != (len(names),):
+        raise InvalidInputError(
+            f'JointState has {len(names)} names but {positions.size} positions; '
+            'they must be equal in number')
+    return names, positions
+
+
+def arrays_to_joint_state(names: Sequence[str], positions: np.ndarray, *,
+                          stamp: Time | float, velocities: np.ndarray | None = None,
+                          efforts: np.ndarray | None = None, frame_id: str = '') -> JointState:
+    """A JointState of n names, positions (n,) [rad or m], optional velocities and efforts (n,)."""
+    checked = _check_names('joint names', names)
+    n = len(checked)
+    msg = JointState(header=_header(frame_id, stamp), name=list(checked))
+    msg.position = array.array('d', check_finite('positions', positions, shape=(n,)).tobytes())
+    if velocities is not None:
+        msg.velocity = array.array('d', check_finite('velocities', velocities,
+                                                     shape=(n,)).tobytes())
+    if efforts is not None:
+        msg.effort = array.array('d', check_finite('efforts', efforts, shape=(n,)).tobytes())
+    return msg
+
+
+def pick_joint_positions(msg: JointState, joint_names: Sequence[str]) -> np.ndarray:
+    """Positions (len(joint_names),) [rad or m] of the named joints, in ``joint_names`` order.
+
+    Raises:
+        InvalidInputError: a named joint is missing (all missing ones are listed, with the
+            names the message has), or a picked position is NaN/infinite.
+    """
+    wanted = _check_names('joint_names', joint_names)
+    names, positions = joint_state_to_arrays(msg)
+    index = {name: i for i, name in enumerate(names)}
+    missing = [name for name in wanted if name not in index]
+    if missing:
+        raise InvalidInputError(f'JointState lacks joint(s) {missing}; it has {names}')
+    picked = positions[[index[name] for name in wanted]]
+    return check_finite(f'JointState positions of {list(wanted)}', picked)
+
+
+# --- joint trajectories ----------------------------------------------------------------------
+
+def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    result = check_finite(name, value, shape=shape).copy()
+    result.flags.writeable = False
+    return result
+
+
+@dataclass(frozen=True, eq=False)
+class JointTrajectoryArrays:
+    """A joint trajectory as arrays; validated on construction, arrays read-only.
+
+    Attributes:
+        joint_names: n unique joint names.
+        times: (K,) time from the trajectory's start [s], K >= 1, >= 0, strictly increasing.
+        positions: (K, n) [rad or m].
+        velocities: (K, n) [rad/s or m/s], or None.
+        accelerations: (K, n) [rad/s^2 or m/s^2], or None.
+    """
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        names = _check_names('joint_names', self.joint_names)
+        if not names:
+            raise InvalidInputError('joint_names must name at least one joint')
+        times = _frozen('times', self.times, (-1,))
+        if times.size == 0:
+            raise InvalidInputError('times must hold at least one point, got none')
+        if times[0] < 0.0 or np.any(np.diff(times) <= 0.0):
+            raise InvalidInputError(
+                f'times must be >= 0 s and strictly increasing, got {times.tolist()}')
+        shape = (times.size, len(names))
+        object.__setattr__(self, 'joint_names', names)
+        object.__setattr__(self, 'times', times)
+        object.__setattr__(self, 'positions', _frozen('positions', self.positions, shape))
+        for name in ('velocities', 'accelerations'):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _frozen(name, value, shape))
+
+
+def _durations(times: np.ndarray) -> list[Duration]:
+    """Durations of strictly increasing ``times`` [s], checked to stay so at 1 ns."""
+    durations = [seconds_to_duration(t) for t in times]
+    ns = [d.sec * NANOSECONDS_PER_SECOND + d.nanosec for d in durations]
+    if any(later <= earlier for earlier, later in pairwise(ns)):
+        raise InvalidInputError(
+            f'times {times.tolist()} are not strictly increasing at 1 ns resolution')
+    return durations
+
+
+def trajectory_to_msg(trajectory: JointTrajectoryArrays, *, stamp: Time | float = 0.0,
+                      frame_id: str = '') -> JointTrajectory:
+    """A JointTrajectory from arrays; stamp 0 means 'start on receipt' to ROS controllers."""
+    points = []
+    for k, duration in enumerate(_durations(trajectory.times)):
+        point = JointTrajectoryPoint(time_from_start=duration)
+        point.positions = array.array('d', trajectory.positions[k].tobytes())
+        if trajectory.velocities is not None:
+            point.velocities = array.array('d', trajectory.velocities[k].tobytes())
+        if trajectory.accelerations is not None:
+            point.accelerations = array.array('d', trajectory.accelerations[k].tobytes())
+        points.append(point)
+    return JointTrajectory(header=_header(frame_id, stamp),
+                           joint_names=list(trajectory.joint_names), points=points)
+
+
+def _point_rows(msg: JointTrajectory, attribute: str, n: int, *,
+                optional: bool) -> np.ndarray | None:
+    """(K, n) of one per-point attribute; None if ``optional`` and every point leaves it empty."""
+    rows = [getattr(point, attribute) for point in msg.points]
+    lengths = {len(row) for row in rows}
+    if optional and lengths == {0}:
+        return None
+    if lengths != {n}:
+        raise InvalidInputError(
+            f'JointTrajectory {attribute} have lengths {sorted(lengths)} across points; each '
+            f'point must have {n} (one per joint)' + (', or every point none' if optional else ''))
+    return np.array(rows, dtype=np.float64).reshape(len(rows), n)
+
+
+def msg_to_trajectory(msg: JointTrajectory) -> JointTrajectoryArrays:
+    """Arrays of a JointTrajectory (efforts are ignored); validated as JointTrajectoryArrays."""
+    n = len(msg.joint_names)
+    if not msg.points:
+        raise InvalidInputError('JointTrajectory has no points; at least one is needed')
+    positions = _point_rows(msg, 'positions', n, optional=False)
+    assert positions is not None  # optional=False never gives None
+    return JointTrajectoryArrays(
+        joint_names=tuple(msg.joint_names),
+        times=np.array([duration_to_seconds(p.time_from_start) for p in msg.points]),
+        positions=positions,
+        velocities=_point_rows(msg, 'velocities', n, optional=True),
+        accelerations=_point_rows(msg, 'accelerations', n, optional=True),
+    )
+
+
+# --- poses, points, vectors ------------------------------------------------------------------
+
+def quaternion_to_matrix(quaternion: Quaternion) -> np.ndarray:
+    """Rotation matrix (3, 3) of a geometry_msgs Quaternion (x, y, z, w), normalised first."""
+    xyzw = np.array([quaternion.x, quaternion.y, quaternion.z, quaternion.w])
+    if not np.all(np.isfinite(xyzw)):
+        raise InvalidInputError(f'quaternion (x, y, z, w) must be finite, got {xyzw.tolist()}')
+    norm = float(np.linalg.norm(xyzw))
+    if norm < QUATERNION_MIN_NORM:
+        raise InvalidInputError(
+            f'quaternion (x, y, z, w) = {xyzw.tolist()} has norm {norm:.3g}; a rotation needs '
+            f'a norm >= {QUATERNION_MIN_NORM} (it is normalised to 1)')
+    return Rotation.from_quat(xyzw / norm).as_matrix()
+
+
+def matrix_to_quaternion(R: np.ndarray) -> Quaternion:
+    """A geometry_msgs Quaternion (x, y, z, w), w >= 0, of a rotation matrix (3, 3)."""
+    R = check_finite('R', R, shape=(3, 3))
+    error = max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0))
+    if error > ROTATION_TOLERANCE:
+        raise InvalidInputError(
+            f'R is not a rotation (|R^T R - I| or |det R - 1| = {error:.3g} > '
+            f'{ROTATION_TOLERANCE}): {R.tolist()}')
+    x, y, z, w = Rotation.from_matrix(R).as_quat(canonical=True)
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+
+def _homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def _split_homogeneous(name: str, T: np.ndarray) -> tuple[Quaternion, np.ndarray]:
+    T = check_finite(name, T, shape=(4, 4))
+    if np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > ROTATION_TOLERANCE:
+        raise InvalidInputError(f'{name} last row must be [0, 0, 0, 1], got {T[3].tolist()}')
+    return matrix_to_quaternion(T[:3, :3]), T[:3, 3]
+
+
+def array_to_point(p: np.ndarray) -> Point:
+    """A geometry_msgs Point from (3,) [m]."""
+    x, y, z = check_finite('point', p, shape=(3,))
+    return Point(x=float(x), y=float(y), z=float(z))
+
+
+def point_to_array(point: Point) -> np.ndarray:
+    """(3,) [m] of a geometry_msgs Point; NaN/inf rejected."""
+    return check_finite('Point', [point.x, point.y, point.z])
+
+
+def array_to_vector3(v: np.ndarray) -> Vector3:
+    """A geometry_msgs Vector3 from (3,)."""
+    x, y, z = check_finite('vector', v, shape=(3,))
+    return Vector3(x=float(x), y=float(y), z=float(z))
+
+
+def vector3_to_array(vector: Vector3) -> np.ndarray:
+    """(3,) of a geometry_msgs Vector3; NaN/inf rejected."""
+    return check_finite('Vector3', [vector.x, vector.y, vector.z])
+
+
+def pose_to_matrix(pose: Pose) -> np.ndarray:
+    """Homogeneous transform (4, 4) [m] of a Pose (its quaternion normalised)."""
+    return _homogeneous(quaternion_to_matrix(pose.orientation), point_to_array(pose.position))
+
+
+def matrix_to_pose(T: np.ndarray) -> Pose:
+    """A Pose of a homogeneous transform (4, 4) [m] whose rotation block is orthonormal."""
+    quaternion, p = _split_homogeneous('T', T)
+    return Pose(position=array_to_point(p), orientation=quaternion)
+
+
+def pose_stamped_to_matrix(msg: PoseStamped, *, expected_frame: str | None = None) -> np.ndarray:
+    """Transform (4, 4) [m] of a PoseStamped, checking its frame when ``expected_frame`` is given.
+
+    The result maps coordinates in the pose's frame to ``msg.header.frame_id``'s frame
+    (T_frame_pose).
+    """
+    if expected_frame is not None and msg.header.frame_id != expected_frame:
+        raise InvalidInputError(
+            f"PoseStamped is in frame '{msg.header.frame_id}'; expected '{expected_frame}'")
+    return pose_to_matrix(msg.pose)
+
+
+def matrix_to_pose_stamped(T: np.ndarray, *, frame_id: str, stamp: Time | float) -> PoseStamped:
+    """A PoseStamped in ``frame_id`` of a homogeneous transform (4, 4) [m]."""
+    return PoseStamped(header=_header(frame_id, stamp), pose=matrix_to_pose(T))
+
+
+def transform_to_matrix(msg: Transform) -> np.ndarray:
+    """Homogeneous transform (4, 4) [m] of a geometry_msgs Transform (rotation normalised)."""
+    return _homogeneous(quaternion_to_matrix(msg.rotation), vector3_to_array(msg.translation))
+
+
+def matrix_to_transform(T: np.ndarray) -> Transform:
+    """A geometry_msgs Transform of a homogeneous transform (4, 4) [m]."""
+    quaternion, p = _split_homogeneous('T', T)
+    return Transform(translation=array_to_vector3(p), rotation=quaternion)
