@@ -10,13 +10,17 @@ far from the goal and turns into Gauss-Newton close to it.
 from __future__ import annotations
 
 import time
+import zlib
 from dataclasses import dataclass, field
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
 from ar601m_grasp.errors import InvalidInputError, UnreachableError, check_finite
 from ar601m_grasp.robot.model import RobotModel
+
+LIMIT_EPSILON = 1e-9  # [rad] a joint this close to a limit counts as on it
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,7 @@ class IkSolver:
         model = self.model
         budget = self.config.time_budget if time_budget is None else time_budget
         if rng is None:
-            rng = np.random.default_rng(abs(hash(target.tobytes())) % (2 ** 32))
+            rng = np.random.default_rng(zlib.crc32(target.tobytes()))  # hash() is salted
         start = time.perf_counter()
         # Without a seed, start mid-range: the zero pose is singular (straight elbow).
         q = (np.clip(check_finite('seed', seed, shape=(model.n_arm,)), model.arm_lower,
@@ -148,8 +152,10 @@ class IkSolver:
             q_full[self._arm_q] = q
             pin.computeJointJacobians(model, data, q_full)  # forward kinematics included
             current = pin.updateFramePlacement(model, data, frame_id)
-            error_local = pin.log6(current.actInv(goal)).vector
-            pos_err = float(np.linalg.norm(goal.translation - current.translation))
+            offset = current.actInv(goal)  # the goal seen from the current frame
+            error_local = pin.log6(offset).vector
+            # |R^T (p_goal - p)| = |p_goal - p|, and log6's angular part is the rotation angle.
+            pos_err = float(np.linalg.norm(offset.translation))
             rot_err = float(np.linalg.norm(error_local[3:]))
             if pos_err <= config.position_tolerance and rot_err <= config.orientation_tolerance:
                 return q, pos_err, rot_err, iteration
@@ -164,15 +170,18 @@ class IkSolver:
             J = pin.getFrameJacobian(model, data, frame_id,
                                      pin.ReferenceFrame.LOCAL)[:, self._arm_v]
             damping = config.damping * float(error_local @ error_local) + config.damping_floor
-            step = J.T @ np.linalg.solve(J @ J.T + damping * eye, error_local)
+            # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
+            step = J.T @ eigenpy.LLT(J @ J.T + damping * eye).solve(error_local)
             # Joints the step would push through a limit are held there, and the others
             # take over their share (an active set): clipping alone stalls at limits.
-            blocked = ((q + step < lower) & (q <= lower + 1e-9)) | \
-                ((q + step > upper) & (q >= upper - 1e-9))
-            if blocked.any():
-                J = J.copy()
-                J[:, blocked] = 0.0
-                step = J.T @ np.linalg.solve(J @ J.T + damping * eye, error_local)
+            at_limit = (q <= lower + LIMIT_EPSILON) | (q >= upper - LIMIT_EPSILON)
+            if at_limit.any():
+                blocked = at_limit & (((q + step < lower) & (q <= lower + LIMIT_EPSILON))
+                                      | ((q + step > upper) & (q >= upper - LIMIT_EPSILON)))
+                if blocked.any():
+                    J = J.copy()
+                    J[:, blocked] = 0.0
+                    step = J.T @ eigenpy.LLT(J @ J.T + damping * eye).solve(error_local)
             largest = float(np.max(np.abs(step)))
             if largest > config.max_step:
                 step *= config.max_step / largest
