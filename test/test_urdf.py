@@ -109,3 +109,14 @@ def test_forward_kinematics_matches_pybullet_link_poses(robot_model, bullet):
             assert np.allclose(poses[name][:3, :3], rotation, atol=1e-6), name
             checked += 1
     assert checked > 20 * 25
+
+
+def test_palm_frame_follows_its_convention(robot_model):
+    """r_palm: x along the fingers, y towards the pinky, z out of the palm (README, ROBOT.md)."""
+    q = np.zeros(7)
+    poses = robot_model.frame_poses(q, ['r_palm', 'r_index_tip', 'r_pinky_tip', 'r_thumb_tip'])
+    T_base_palm = poses['r_palm']
+    in_palm = {name: (np.linalg.inv(T_base_palm) @ T)[:3, 3] for name, T in poses.items()}
+    assert in_palm['r_index_tip'][0] > 0.1 and in_palm['r_pinky_tip'][0] > 0.1  # fingers: +x
+    assert in_palm['r_pinky_tip'][1] - in_palm['r_index_tip'][1] > 0.05  # pinky side: +y
+    assert in_palm['r_thumb_tip'][2] > 0.05  # the thumb stands out in front of the palm: +z

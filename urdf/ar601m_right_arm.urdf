@@ -247,7 +247,7 @@
   <joint name="r_palm_joint" type="fixed">
     <parent link="r_hand_link"/>
     <child link="r_palm"/>
-    <origin xyz="0 0.015 -0.06" rpy="-1.5708 0 -1.5708"/>
+    <origin xyz="0 0.015 -0.06" rpy="-1.5708 1.5708 0"/>
   </joint>
   <link name="r_palm">
     <inertial><mass value="1e-05"/><inertia ixx="1e-09" ixy="0" ixz="0" iyy="1e-09" iyz="0" izz="1e-09"/></inertial>

@@ -245,7 +245,7 @@ def write_arm(w: Writer) -> None:
     # axis along y and approaches along -z.
     w.joint('r_palm_joint', 'fixed', 'r_hand_link', 'r_palm',
             xyz=(palm_centre[0], PALM_THICKNESS / 2, palm_centre[2]),
-            rpy=(-math.pi / 2, 0.0, -math.pi / 2))
+            rpy=(-math.pi / 2, math.pi / 2, 0.0))
     w.link('r_palm')
 
 
