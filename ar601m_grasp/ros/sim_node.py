@@ -1,0 +1,288 @@
+"""The ``sim`` node: the PyBullet world as a ROS 2 robot with a Kinect.
+
+Publishes the Kinect's organised PointCloud2 and its CameraInfo (``cloud_rate``), and
+/joint_states (``joint_state_rate``); executes arm and hand trajectories through our
+ExecuteTrajectory action; resets the scene (ResetScene) and reports ground truth
+(GetGroundTruth). All numbers are parameters (SimNodeConfig, config/sim.yaml).
+
+Threads: a stepping thread advances the simulation at ``real_time_factor`` times wall time;
+timers publish; the action's execute callback only starts a follower and waits for it
+(Reentrant group, so an arm and a hand trajectory can run together). One lock guards every
+PyBullet call. Stamps are the node clock's time; simulated time is in the messages' text.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import rclpy
+from ar601m_grasp_interfaces.action import ExecuteTrajectory
+from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
+
+from ar601m_grasp.errors import GraspError
+from ar601m_grasp.ros.conversions import (
+    arrays_to_joint_state,
+    cloud_to_msg,
+    matrix_to_pose_stamped,
+    msg_to_trajectory,
+)
+from ar601m_grasp.ros.parameters import declare_from_dataclass
+from ar601m_grasp.sim.config import SimNodeConfig
+from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, start_following
+from ar601m_grasp.sim.kinect import SimulatedKinect
+from ar601m_grasp.sim.lift import ground_truth
+from ar601m_grasp.sim.placement import TablePose
+from ar601m_grasp.sim.scene import SceneRequest, choose_pose, place
+from ar601m_grasp.sim.world import SimWorld
+
+NODE_NAME = 'sim'
+# CameraInfo's rectified projection has no distortion: the render is an ideal pinhole.
+PLUMB_BOB_COEFFICIENTS = 5
+# Executor threads of main(): two trajectories (arm, hand) may each hold one while they run,
+# and the timers and services need theirs.
+EXECUTOR_THREADS = 6
+
+
+class SimNode(Node):
+    """Thin adapter around SimWorld; see the module docstring."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.config: SimNodeConfig = declare_from_dataclass(self, SimNodeConfig)
+        config = self.config
+        self._lock = threading.RLock()  # around every PyBullet call
+        # Held while publishing, so that destroy_node never pulls a publisher from under a
+        # timer callback that is still rendering.
+        self._publish_lock = threading.Lock()
+        self._running = True  # False once destroy_node has begun
+        self._world = SimWorld(scene=config.scene, physics=config.physics,
+                               home_arm=np.array(config.home_arm_positions))
+        self._kinect = SimulatedKinect(config.kinect)
+        self._noise = np.random.default_rng(config.noise_seed)
+        if config.object:
+            request = SceneRequest(config.object, seed=config.seed
+                                   if config.random_initial_pose else None)
+            try:
+                self._reset(request)
+            except GraspError as exc:
+                self.get_logger().error(f'start-up object not placed, the table is empty: {exc}')
+
+        self._cloud_pub = self.create_publisher(PointCloud2, config.cloud_topic,
+                                                qos_profile_sensor_data)
+        self._info_pub = self.create_publisher(CameraInfo, config.camera_info_topic,
+                                               qos_profile_sensor_data)
+        self._joint_pub = self.create_publisher(JointState, config.joint_states_topic, 10)
+        self._cloud_timer = self.create_timer(1.0 / config.cloud_rate, self._publish_cloud,
+                                              MutuallyExclusiveCallbackGroup())
+        self._joint_timer = self.create_timer(1.0 / config.joint_state_rate,
+                                              self._publish_joint_states,
+                                              MutuallyExclusiveCallbackGroup())
+        services = MutuallyExclusiveCallbackGroup()
+        self.create_service(ResetScene, config.reset_service, self._on_reset,
+                            callback_group=services)
+        self.create_service(GetGroundTruth, config.ground_truth_service, self._on_ground_truth,
+                            callback_group=services)
+        self._action = ActionServer(
+            self, ExecuteTrajectory, config.execute_action, execute_callback=self._on_execute,
+            goal_callback=lambda _goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=ReentrantCallbackGroup())
+        self._stepper = threading.Thread(target=self._step_loop, name='sim-stepping',
+                                         daemon=True)
+        self._stepper.start()
+
+    # --- lifetime -------------------------------------------------------------------------
+    def destroy_node(self) -> None:
+        with self._publish_lock:
+            self._running = False
+        self.destroy_timer(self._cloud_timer)
+        self.destroy_timer(self._joint_timer)
+        if self._stepper.is_alive():
+            self._stepper.join(timeout=2.0)
+        self._action.destroy()
+        with self._lock:
+            self._world.close()
+        super().destroy_node()
+
+    # --- stepping -------------------------------------------------------------------------
+    def _step_loop(self) -> None:
+        """Step the world so that simulated time runs at real_time_factor x wall time."""
+        config, world = self.config, self._world
+        dt = world.time_step
+        wall_start, sim_start = time.monotonic(), world.time
+        while self._running:
+            target = sim_start + (time.monotonic() - wall_start) * config.real_time_factor
+            steps = int((target - world.time) / dt)
+            if steps > config.max_steps_per_cycle:
+                # Behind (a render held the lock): drop the backlog instead of racing.
+                steps = config.max_steps_per_cycle
+                wall_start, sim_start = time.monotonic(), world.time + steps * dt
+            if steps > 0:
+                with self._lock:
+                    if not self._running:
+                        break
+                    world.step(steps)
+            time.sleep(config.step_period)
+
+    # --- publishing -----------------------------------------------------------------------
+    def _publish_cloud(self) -> None:
+        config = self.config
+        with self._lock:
+            if not self._running:
+                return
+            T_world_optical = self._world.camera_pose_world()
+            _, cloud = self._kinect.capture(self._world.client, T_world_optical, self._noise)
+        stamp = self.get_clock().now().to_msg()
+        message = cloud_to_msg(cloud, frame_id=config.camera_frame, stamp=stamp)
+        with self._publish_lock:
+            if self._running:
+                self._cloud_pub.publish(message)
+                self._info_pub.publish(self._camera_info(stamp))
+
+    def _camera_info(self, stamp) -> CameraInfo:
+        kinect = self._kinect
+        fx, fy, cx, cy = kinect.intrinsics
+        info = CameraInfo()
+        info.header.frame_id, info.header.stamp = self.config.camera_frame, stamp
+        info.width, info.height = kinect.config.width, kinect.config.height
+        info.distortion_model = 'plumb_bob'
+        info.d = [0.0] * PLUMB_BOB_COEFFICIENTS
+        info.k = kinect.intrinsics.matrix.ravel().tolist()
+        info.r = np.eye(3).ravel().tolist()
+        info.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+        return info
+
+    def _publish_joint_states(self) -> None:
+        with self._lock:
+            if not self._running:
+                return
+            names, positions, velocities, efforts = self._world.joint_state()
+        message = arrays_to_joint_state(names, positions, velocities=velocities,
+                                        efforts=efforts, stamp=self.get_clock().now().to_msg())
+        with self._publish_lock:
+            if self._running:
+                self._joint_pub.publish(message)
+
+    # --- services -------------------------------------------------------------------------
+    def _reset(self, request: SceneRequest) -> str:
+        # The pose is chosen outside the lock: a first random pose builds the reachable
+        # region (seconds of IK), which needs no PyBullet.
+        info, pose, how = choose_pose(self._world, request, region=self.config.region)
+        with self._lock:
+            placed = place(self._world, request.source.strip(), pose, how=how)
+        x, y, z = placed.T_base_object[:3, 3]
+        return (f'placed {info.name!r} at {how}: (x {pose.x:.3f}, y {pose.y:.3f}, yaw '
+                f'{pose.yaw:.3f}); settled at ({x:.3f}, {y:.3f}, {z:.3f}) m in '
+                f'{self.config.base_frame}')
+
+    def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response
+                  ) -> ResetScene.Response:
+        try:
+            pose = TablePose(request.x, request.y, request.yaw) if request.use_pose else None
+            seed = int(request.seed) if request.random_pose and not request.use_pose else None
+            response.message = self._reset(SceneRequest(request.object, pose=pose, seed=seed))
+            with self._lock:
+                T_base_object = self._world.object_pose()
+            response.object_pose = matrix_to_pose_stamped(
+                T_base_object, frame_id=self.config.base_frame,
+                stamp=self.get_clock().now().to_msg())
+            response.success = True
+        except GraspError as exc:
+            response.success, response.message = False, f'reset failed: {exc}'
+        self.get_logger().info(response.message) if response.success else \
+            self.get_logger().warning(response.message)
+        return response
+
+    def _on_ground_truth(self, request: GetGroundTruth.Request,
+                         response: GetGroundTruth.Response) -> GetGroundTruth.Response:
+        try:
+            with self._lock:
+                truth = ground_truth(self._world)
+                sim_time = self._world.time
+        except GraspError as exc:
+            response.success, response.message = False, f'no ground truth: {exc}'
+            return response
+        stamp, frame = self.get_clock().now().to_msg(), self.config.base_frame
+        response.object = truth.object_source
+        response.object_pose = matrix_to_pose_stamped(truth.T_base_object, frame_id=frame,
+                                                      stamp=stamp)
+        response.palm_pose = matrix_to_pose_stamped(truth.T_base_palm, frame_id=frame,
+                                                    stamp=stamp)
+        response.lift_height, response.slip = truth.lift_height, truth.slip
+        response.lifted = truth.lifted
+        slip = 'no grasp closed yet' if np.isnan(truth.slip) else f'slip {truth.slip:.4f} m'
+        response.message = (f'simulated time {sim_time:.2f} s: lift {truth.lift_height:.3f} m, '
+                            f'{slip}, in hand: {truth.in_hand}, on table: {truth.on_table}')
+        response.success = True
+        return response
+
+    # --- action ---------------------------------------------------------------------------
+    def _on_execute(self, goal_handle) -> ExecuteTrajectory.Result:
+        result = ExecuteTrajectory.Result()
+        wall_start = time.monotonic()
+        try:
+            arrays = msg_to_trajectory(goal_handle.request.trajectory)
+            trajectory = Trajectory(arrays.joint_names, arrays.times, arrays.positions,
+                                    arrays.velocities)
+            with self._lock:
+                follower = TrajectoryFollower(self._world, trajectory, self.config.execution)
+                start_following(self._world, follower)
+        except GraspError as exc:
+            result.success, result.message = False, f'trajectory rejected: {exc}'
+            goal_handle.abort()
+            return result
+        feedback = ExecuteTrajectory.Feedback()
+        while follower.result is None:
+            if goal_handle.is_cancel_requested:
+                follower.cancel('cancelled by the client')
+            if not self._running:
+                follower.cancel('the node is shutting down')
+                break
+            feedback.time_from_start, feedback.progress = follower.elapsed, follower.progress
+            goal_handle.publish_feedback(feedback)
+            time.sleep(self.config.feedback_period)
+        outcome = follower.result
+        result.duration = time.monotonic() - wall_start
+        if outcome is None:
+            result.success, result.message = False, 'the node shut down during execution'
+            goal_handle.abort()
+            return result
+        result.success = outcome.success
+        result.message = f'{outcome.message} (outcome {outcome.outcome!r})'
+        result.max_tracking_error = outcome.max_tracking_error
+        if outcome.success:
+            goal_handle.succeed()
+        elif outcome.outcome == 'cancelled' and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return result
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run ar601m_grasp sim``: spin the node until Ctrl-C."""
+    rclpy.init(args=args)
+    node = SimNode()
+    executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,134 @@
+"""Where an object stands on the table: named defaults, explicit poses, seeded random poses.
+
+A pose is (x, y, yaw) of the object's link origin in base_link: the shipped objects put that
+origin at the bottom centre of their resting footprint (objects.py), so the object stands on
+the table top at z = TableConfig.top_z. Explicit poses are checked: the footprint (the
+collision bounding box, turned by yaw) must lie on the table top. Random poses come from the
+reachable region of the object's grasp (reachability.py), so that every drawn pose is one the
+right hand can grasp and lift.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from ar601m_grasp.errors import InvalidInputError, UnreachableError, check_finite
+from ar601m_grasp.sim.config import RegionConfig, TableConfig
+from ar601m_grasp.sim.objects import ObjectInfo
+
+RANDOM_POSE_ATTEMPTS = 100
+
+
+@dataclass(frozen=True)
+class TablePose:
+    """An object's pose on the table: link origin at (x, y) [m] in base_link, yaw [rad] about z."""
+
+    x: float
+    y: float
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        values = check_finite('TablePose (x, y, yaw)', [self.x, self.y, self.yaw], shape=(3,))
+        object.__setattr__(self, 'x', float(values[0]))
+        object.__setattr__(self, 'y', float(values[1]))
+        object.__setattr__(self, 'yaw', float(values[2]))
+
+    def position(self, table: TableConfig) -> np.ndarray:
+        """The link origin in base_link (3,) [m]: on the table top."""
+        return np.array([self.x, self.y, table.top_z])
+
+    def pose_in_base(self, table: TableConfig) -> np.ndarray:
+        """The object's pose in base_link (4, 4) as placed (before it settles)."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        transform = np.eye(4)
+        transform[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        transform[:3, 3] = self.position(table)
+        return transform
+
+
+# Default poses (base_link): inside the right hand's reachable region (checked by
+# test_sim_world against reachability.py), in front of the right shoulder (y -0.123) where
+# the head camera sees them. The ladle lies with its handle across the table (OBJECTS.md),
+# pointing to the right (-y), the arm's side, with the handle's middle near the shoulder's
+# line; its bowl is further left.
+_DEFAULT_POSES: dict[str, TablePose] = {
+    'bottle': TablePose(0.30, -0.20, 0.0),
+    'vitamin_box': TablePose(0.30, -0.20, 0.0),
+    'juice_box': TablePose(0.30, -0.20, 0.0),
+    'cup': TablePose(0.30, -0.20, 0.0),
+    'ladle': TablePose(0.30, -0.05, -math.pi / 2),
+}
+DEFAULT_POSES: Mapping[str, TablePose] = MappingProxyType(_DEFAULT_POSES)
+
+
+def default_pose(name: str) -> TablePose:
+    """The named default pose of a shipped object; InvalidInputError lists the known names."""
+    if name not in DEFAULT_POSES:
+        raise InvalidInputError(f'no default pose for {name!r}; objects with one: '
+                                f'{", ".join(DEFAULT_POSES)} (give a pose or a random seed)')
+    return DEFAULT_POSES[name]
+
+
+def footprint_xy(info: ObjectInfo, pose: TablePose) -> np.ndarray:
+    """Corners (4, 2) [m] in base_link of the object's bounding box seen from above, at pose."""
+    (x0, y0, _), (x1, y1, _) = info.bbox_min, info.bbox_max
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return corners @ np.array([[c, s], [-s, c]]) + [pose.x, pose.y]
+
+
+def check_on_table(info: ObjectInfo, pose: TablePose, table: TableConfig,
+                   margin: float = 0.0) -> None:
+    """InvalidInputError unless the object's footprint at ``pose`` lies on the table top.
+
+    Args:
+        margin: least distance of the footprint from the table's edges [m].
+    """
+    corners = footprint_xy(info, pose)
+    inside = table.contains(corners, margin)
+    if not inside.all():
+        worst = corners[~inside][0]
+        raise InvalidInputError(
+            f'pose (x {pose.x:.3f}, y {pose.y:.3f}, yaw {pose.yaw:.3f}) puts {info.name!r} off '
+            f'the table: footprint corner ({worst[0]:.3f}, {worst[1]:.3f}) m lies outside the '
+            f'top x [{table.x_min + margin:.3f}, {table.x_max - margin:.3f}], y '
+            f'[{table.y_min + margin:.3f}, {table.y_max - margin:.3f}] m (base_link)')
+
+
+def random_pose(info: ObjectInfo, rng: np.random.Generator, *, table: TableConfig,
+                region: RegionConfig | None = None, model=None) -> TablePose:
+    """A pose drawn uniformly from the object's reachable region (reachability.py).
+
+    The pose lies within half a grid cell and half a yaw step of a (cell, yaw) of the region,
+    and a grasp at the pose itself is verified by IK (reachability.find_grasp).
+
+    Args:
+        info: the object (its name picks the grasp; unknown names get the generic rule).
+        rng: source of the draw (the region itself is built once per object kind, seeded).
+        model: the RobotModel to reach with (default: the shipped one).
+    Raises:
+        UnreachableError: no cell of the table admits a grasp of this object.
+    """
+    from ar601m_grasp.sim.reachability import find_grasp, reachable_region
+
+    region_config = region or RegionConfig()
+    grid = reachable_region(info, table=table, config=region_config, model=model)
+    # A draw spreads over its cell and yaw bin, which at the region's edge can leave the
+    # grasp's reach (or the table): such draws are verified and drawn again.
+    for _ in range(RANDOM_POSE_ATTEMPTS):
+        x, y, yaw = grid.sample(rng)
+        pose = TablePose(x, y, yaw)
+        try:
+            check_on_table(info, pose, table)
+        except InvalidInputError:
+            continue
+        if find_grasp(info, x, y, yaw, table=table, config=region_config,
+                      model=model) is not None:
+            return pose
+    raise UnreachableError(f'no random pose of {info.name!r} in {RANDOM_POSE_ATTEMPTS} draws '
+                           'from its reachable region both lies on the table and is reachable')

@@ -1,0 +1,391 @@
+"""The region of the table where the right hand can grasp an object: a lazily built, cached grid.
+
+Random object poses must be poses the arm can grasp, and which those are follows from the arm's
+workspace, not from hand-picked numbers. For each cell of a grid over the table top (and each
+object yaw, where the yaw matters) we look for a grasp of the object standing there, with the
+hand posed as the grasp would pose it:
+
+- side grasp (upright objects: bottle, cup, boxes, and user objects taller than wide): the
+  handle axis vertical along the grasp frame's y (pinky down), the palm normal horizontal
+  towards the object, the open hand's thumb-index midpoint B on the object's axis (the paper's
+  hand target, A = B). Round objects may be approached from any azimuth (steps of
+  ``yaw_step_deg``); boxes only square to a face (yaw + k 90 deg). Only approaches within 90
+  deg of the natural one (fingers pointing away from the shoulder) are tried.
+- top grasp (lying objects: the ladle, and user objects wider than tall): the palm normal
+  down, the handle axis along the grasp frame's y (either way round), B on the handle.
+
+A (cell, yaw) counts when the object's footprint lies on the table and some allowed grasp pose
+has an IK solution (and, with ``lift_check``, the same pose raised by the lift height too).
+IK is only tried where the arm's sampled workspace comes close: ``workspace_samples`` seeded
+random configurations give hand poses; a grasp pose with a sample within ``match_distance``
+and ``match_angle_deg`` is solved from that sample's configuration, one without is taken as
+out of reach. That keeps a grid of hundreds of cells to a second or two of IK.
+
+Measured on the shipped arm and the default table (top at z = -0.18 in base_link): no side
+grasp exists with B lower than about 0.10 m above the top (the hand cannot be horizontal that
+low: the wrist's range runs out), so side grasps put B high on the handle (_SHIPPED_SPECS).
+
+The grid of one object kind is built on first use and kept for the process, keyed by what it
+depends on (model file, table, region config, grasp spec, footprint). Collisions are not
+checked: the region says where a grasp pose exists; the planner finds the way there.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.robot.ik import IkConfig, IkSolver
+from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.robot.workspace import BatchedForwardKinematics
+from ar601m_grasp.sim.config import LIFT_HEIGHT_M, RegionConfig, TableConfig
+from ar601m_grasp.sim.hand_frame import HandFrame, measure_hand_frame
+from ar601m_grasp.sim.objects import ObjectInfo, object_urdf_path
+
+SIDE, TOP = 'side', 'top'
+# B sits this far below the top of a side-grasped handle, so that the index and thumb tips
+# (radius ~0.0085 m) lie on it entirely.
+SIDE_GRASP_TOP_CLEARANCE = 0.015  # [m]
+# Side approaches are tried within this angle of the natural one [rad].
+MAX_APPROACH_DEVIATION = math.pi / 2
+
+
+@dataclass(frozen=True)
+class GraspSpec:
+    """How an object is grasped, in its own frame (origin on the table, z up).
+
+    kind: 'side' or 'top'. point: (3,) [m] where B goes. axis: (3,) the handle axis of a top
+    grasp (horizontal). yaw_period: [rad] the object's symmetry about z (0 = round: any
+    approach azimuth; pi/2 for boxes; 2 pi for none).
+    """
+
+    kind: str
+    point: tuple[float, float, float]
+    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    yaw_period: float = 2 * math.pi
+
+
+# The shipped objects (urdf/objects/generate.py). Side grasps: B high on the handle (see the
+# module docstring) - the bottle's cylindrical body ends at 0.150 m, the cup at 0.095 m, the
+# boxes at 0.110 and 0.105 m. The ladle: the middle of its handle (axis from x 0.034, z 0.046
+# to x 0.294, z 0.034, along +x).
+_SHIPPED_SPECS = {
+    'bottle': GraspSpec(SIDE, (0.0, 0.0, 0.150 - SIDE_GRASP_TOP_CLEARANCE), yaw_period=0.0),
+    'cup': GraspSpec(SIDE, (0.0, 0.0, 0.095 - SIDE_GRASP_TOP_CLEARANCE), yaw_period=0.0),
+    'vitamin_box': GraspSpec(SIDE, (0.0, 0.0, 0.110 - SIDE_GRASP_TOP_CLEARANCE),
+                             yaw_period=math.pi / 2),
+    'juice_box': GraspSpec(SIDE, (0.0, 0.0, 0.105 - SIDE_GRASP_TOP_CLEARANCE),
+                           yaw_period=math.pi / 2),
+    'ladle': GraspSpec(TOP, (0.164, 0.0, 0.040), axis=(1.0, 0.0, 0.0)),
+}
+
+
+def grasp_spec(info: ObjectInfo) -> GraspSpec:
+    """The grasp of a shipped object, or for a user object one from its bounding box.
+
+    A user object at least as tall as its widest side is taken from the side, B at its top
+    less SIDE_GRASP_TOP_CLEARANCE, square to its box faces; otherwise from the top at its box
+    centre, along its longer side.
+    """
+    if info.name in _SHIPPED_SPECS and \
+            info.path.resolve() == object_urdf_path(info.name).resolve():
+        return _SHIPPED_SPECS[info.name]
+    low, high = np.asarray(info.bbox_min), np.asarray(info.bbox_max)
+    centre, size = (low + high) / 2, high - low
+    if size[2] >= max(size[0], size[1]):
+        height = max(float(high[2]) - SIDE_GRASP_TOP_CLEARANCE, float(centre[2]))
+        return GraspSpec(SIDE, (float(centre[0]), float(centre[1]), height),
+                         yaw_period=math.pi / 2)
+    axis = (1.0, 0.0, 0.0) if size[0] >= size[1] else (0.0, 1.0, 0.0)
+    return GraspSpec(TOP, (float(centre[0]), float(centre[1]), float(centre[2])), axis=axis)
+
+
+@dataclass(frozen=True, eq=False)
+class ReachableRegion:
+    """Grid cells (x, y) [m] in base_link and object yaws [rad] that admit a grasp.
+
+    cells: (N, 2) cell centres; yaws: (M,) yaw bins; reachable: (N, M) bool; cell_size [m]
+    and yaw_size [rad]: the extent a sample spreads over; any_yaw: the object is round (one
+    bin, any yaw); solves: IK solves spent building it; seconds: wall time of the build.
+    """
+
+    cells: np.ndarray
+    yaws: np.ndarray
+    reachable: np.ndarray
+    cell_size: float
+    yaw_size: float
+    any_yaw: bool
+    solves: int
+    seconds: float
+
+    @property
+    def count(self) -> int:
+        """Number of reachable (cell, yaw) pairs."""
+        return int(self.reachable.sum())
+
+    def sample(self, rng: np.random.Generator) -> tuple[float, float, float]:
+        """(x [m], y [m], yaw [rad]) uniform over the reachable (cell, yaw) pairs."""
+        pairs = np.argwhere(self.reachable)
+        if len(pairs) == 0:
+            raise UnreachableError(
+                'no cell of the table admits a grasp of this object (the reachable region is '
+                'empty): the table may be too low or too far for the arm; see '
+                'ar601m_grasp.sim.reachability')
+        cell, yaw = pairs[rng.integers(len(pairs))]
+        x, y = self.cells[cell] + rng.uniform(-0.5, 0.5, size=2) * self.cell_size
+        if self.any_yaw:
+            angle = rng.uniform(-math.pi, math.pi)
+        else:
+            angle = self.yaws[yaw] + rng.uniform(-0.5, 0.5) * self.yaw_size
+        return float(x), float(y), float(angle)
+
+    def contains(self, x: float, y: float, yaw: float = 0.0) -> bool:
+        """Whether (x, y, yaw) falls in a reachable (cell, yaw) pair."""
+        distance = np.abs(self.cells - [x, y]).max(axis=1)
+        cell = int(np.argmin(distance))
+        if distance[cell] > self.cell_size / 2 + 1e-9:
+            return False
+        if self.any_yaw:
+            return bool(self.reachable[cell].any())
+        period = self.yaw_size * len(self.yaws)
+        offset = (yaw - self.yaws + period / 2) % period - period / 2
+        return bool(self.reachable[cell, int(np.argmin(np.abs(offset)))])
+
+
+def grasp_frames(spec: GraspSpec, x: float, y: float, yaw: float, *, top_z: float,
+                 yaw_step: float, shoulder: np.ndarray) -> list[np.ndarray]:
+    """Candidate grasp frames G (4, 4) in base_link with their origin at B, most natural first.
+
+    The natural side approach points the fingers away from the shoulder (x_G along the
+    shoulder-to-object direction), which a right arm reaches with least twist.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    R_object = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    point = np.array([x, y, top_z]) + R_object @ np.asarray(spec.point)
+    frames = []
+    if spec.kind == SIDE:
+        if spec.yaw_period == 0.0:
+            azimuths = np.arange(0.0, 2 * math.pi, yaw_step)
+        else:
+            azimuths = yaw + np.arange(0.0, 2 * math.pi - 1e-9, spec.yaw_period)
+        outward = math.atan2(point[1] - shoulder[1], point[0] - shoulder[0])
+        natural = outward + math.pi / 2  # z_G is x_G turned +90 deg about z
+        deviation = np.abs((azimuths - natural + math.pi) % (2 * math.pi) - math.pi)
+        for k in np.argsort(deviation):
+            if deviation[k] > MAX_APPROACH_DEVIATION + 1e-9:
+                break
+            z_axis = np.array([math.cos(azimuths[k]), math.sin(azimuths[k]), 0.0])
+            y_axis = np.array([0.0, 0.0, -1.0])
+            frames.append(_frame(np.cross(y_axis, z_axis), y_axis, z_axis, point))
+    else:
+        handle = R_object @ np.asarray(spec.axis)
+        z_axis = np.array([0.0, 0.0, -1.0])
+        for y_axis in (handle, -handle):
+            frames.append(_frame(np.cross(y_axis, z_axis), y_axis, z_axis, point))
+    return frames
+
+
+def _frame(x_axis, y_axis, z_axis, origin) -> np.ndarray:
+    transform = np.eye(4)
+    transform[:3, :3] = np.column_stack([x_axis, y_axis, z_axis])
+    transform[:3, 3] = origin
+    return transform
+
+
+def palm_target(hand: HandFrame, T_base_grasp_at_b: np.ndarray) -> np.ndarray:
+    """The palm pose (4, 4) that puts the open hand's pinch point B at the frame's origin."""
+    T_base_grasp = T_base_grasp_at_b.copy()
+    T_base_grasp[:3, 3] -= T_base_grasp[:3, :3] @ hand.pinch_grasp
+    return hand.palm_pose(T_base_grasp)
+
+
+class _WorkspaceSample:
+    """Seeded random configurations with the pose of their grasp frame G at B."""
+
+    def __init__(self, model: RobotModel, hand: HandFrame, samples: int, seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        self.q = rng.uniform(model.arm_lower, model.arm_upper, size=(samples, model.n_arm))
+        positions, rotations = BatchedForwardKinematics(model)(self.q)
+        self.R = rotations @ hand.R_palm_grasp
+        self.B = positions + self.R @ hand.pinch_grasp
+        self.tree = cKDTree(self.B)
+
+    def seeds(self, T_grasp: np.ndarray, distance: float, angle: float) -> np.ndarray:
+        """Configurations (K, n) whose G lies near T_grasp, nearest first."""
+        index = np.asarray(self.tree.query_ball_point(T_grasp[:3, 3], distance), dtype=int)
+        if index.size == 0:
+            return self.q[:0]
+        cosine = (np.einsum('kij,ij->k', self.R[index], T_grasp[:3, :3]) - 1.0) / 2.0
+        close = index[cosine >= math.cos(angle)]
+        order = np.argsort(np.linalg.norm(self.B[close] - T_grasp[:3, 3], axis=1))
+        return self.q[close[order]]
+
+
+@functools.lru_cache(maxsize=4)
+def _workspace_sample(path: str, samples: int, seed: int) -> tuple[_WorkspaceSample, HandFrame]:
+    model = _model(path)
+    hand = measure_hand_frame(model)
+    return _WorkspaceSample(model, hand, samples, seed), hand
+
+
+@dataclass(frozen=True, eq=False)
+class GraspPose:
+    """A grasp found for an object pose: frames (4, 4) in base_link and joint angles [rad].
+
+    T_base_grasp: G with its origin at B (on the handle); T_base_palm: the palm frame there;
+    q: (n_arm,) an IK solution for T_base_palm; q_lifted: one for it raised by the lift
+    height, or None when the lift was not checked.
+    """
+
+    T_base_grasp: np.ndarray
+    T_base_palm: np.ndarray
+    q: np.ndarray
+    q_lifted: np.ndarray | None
+
+
+class GraspFinder:
+    """Finds a grasp pose with an IK solution for an object standing at (x, y, yaw).
+
+    Tries the allowed grasp frames (grasp_frames) in order; each one with a workspace sample
+    nearby is solved from that sample (see the module docstring). ``solves`` counts IK calls.
+    """
+
+    def __init__(self, model: RobotModel, spec: GraspSpec, table: TableConfig,
+                 config: RegionConfig, *, lift_height: float = LIFT_HEIGHT_M) -> None:
+        self.spec, self.table, self.config = spec, table, config
+        self.workspace, self.hand = _workspace_sample(str(model.path), config.workspace_samples,
+                                                      config.seed)
+        self.solver = IkSolver(model, config=IkConfig(time_budget=config.ik_time_budget))
+        self.shoulder = _shoulder(model)
+        self.lift_height = lift_height
+        self.solves = 0
+        self._angle = math.radians(config.match_angle_deg)
+        self._yaw_step = math.radians(config.yaw_step_deg)
+
+    def find(self, x: float, y: float, yaw: float) -> GraspPose | None:
+        """The first allowed grasp at object pose (x [m], y [m], yaw [rad]) that IK reaches."""
+        config = self.config
+        rng = np.random.default_rng(config.seed)  # per call: a pose's answer is its own
+        for T_grasp in grasp_frames(self.spec, x, y, yaw, top_z=self.table.top_z,
+                                    yaw_step=self._yaw_step, shoulder=self.shoulder):
+            seeds = self.workspace.seeds(T_grasp, config.match_distance, self._angle)
+            if len(seeds) == 0:
+                continue
+            target = palm_target(self.hand, T_grasp)
+            self.solves += 1
+            result = self.solver.solve(target, seed=seeds[0], rng=rng)
+            if not result.success:
+                continue
+            lifted = None
+            if config.lift_check:
+                raised = target.copy()
+                raised[2, 3] += self.lift_height
+                self.solves += 1
+                lifted_result = self.solver.solve(raised, seed=result.q, rng=rng)
+                if not lifted_result.success:
+                    continue
+                lifted = lifted_result.q
+            return GraspPose(T_base_grasp=T_grasp, T_base_palm=target, q=result.q,
+                             q_lifted=lifted)
+        return None
+
+
+def build_region(model: RobotModel, spec: GraspSpec, table: TableConfig, config: RegionConfig,
+                 *, footprint: tuple[tuple[float, ...], tuple[float, ...]],
+                 lift_height: float = LIFT_HEIGHT_M) -> ReachableRegion:
+    """Test every (cell, yaw) of the table grid for a grasp pose with an IK solution.
+
+    Args:
+        footprint: the object's bounding box (min, max) in its frame [m]; a (cell, yaw) whose
+            footprint leaves the table (less ``table_margin`` [m]) is not reachable.
+        lift_height: how far the grasp pose must also be reachable raised [m].
+    """
+    start = time.perf_counter()
+    finder = GraspFinder(model, spec, table, config, lift_height=lift_height)
+    step = config.grid_step
+    xs = np.arange(table.x_min + step / 2, table.x_max, step)
+    ys = np.arange(table.y_min + step / 2, table.y_max, step)
+    cells = np.array([(x, y) for x in xs for y in ys]).reshape(-1, 2)
+    (x0, y0, _), (x1, y1, _) = footprint
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    yaw_step = math.radians(config.yaw_step_deg)
+    any_yaw = spec.kind == SIDE and spec.yaw_period == 0.0
+    period = 2 * math.pi if spec.kind == TOP else (spec.yaw_period or 2 * math.pi)
+    yaws = np.array([0.0]) if any_yaw else np.arange(0.0, period - 1e-9, yaw_step)
+    reachable = np.zeros((len(cells), len(yaws)), dtype=bool)
+    for i, (x, y) in enumerate(cells):
+        for j, yaw in enumerate(yaws):
+            if _on_table(corners, x, y, yaw, table, config.table_margin, any_yaw):
+                reachable[i, j] = finder.find(x, y, yaw) is not None
+    return ReachableRegion(cells=cells, yaws=yaws, reachable=reachable, cell_size=step,
+                           yaw_size=2 * math.pi if any_yaw else yaw_step, any_yaw=any_yaw,
+                           solves=finder.solves, seconds=time.perf_counter() - start)
+
+
+def _on_table(corners: np.ndarray, x: float, y: float, yaw: float, table: TableConfig,
+              margin: float, any_yaw: bool) -> bool:
+    """Whether the footprint's corners (4, 2) at (x, y, yaw) stay ``margin`` inside the top."""
+    if any_yaw:  # every yaw: the footprint's circumscribed circle must fit
+        radius = float(np.linalg.norm(corners, axis=1).max())
+        return bool(table.contains(np.array([[x, y]]), margin + radius)[0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    placed = corners @ np.array([[c, s], [-s, c]]) + [x, y]
+    return bool(table.contains(placed, margin).all())
+
+
+def _shoulder(model: RobotModel) -> np.ndarray:
+    """Position (3,) [m] of the arm's first joint in the root frame."""
+    import pinocchio as pin
+
+    data = model.pin_model.createData()
+    pin.forwardKinematics(model.pin_model, data, model.configuration(np.zeros(model.n_arm)))
+    return data.oMi[model.pin_model.getJointId(model.arm_joint_names[0])].translation.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _model(path: str) -> RobotModel:
+    return RobotModel(path)
+
+
+_REGIONS: dict[tuple, ReachableRegion] = {}
+
+
+def reachable_region(info: ObjectInfo, *, table: TableConfig, config: RegionConfig,
+                     model: RobotModel | None = None,
+                     lift_height: float = LIFT_HEIGHT_M) -> ReachableRegion:
+    """The object's reachable region, built on first use and cached for the process."""
+    path = str(model.path) if model is not None else str(_model_default_path())
+    spec = grasp_spec(info)
+    footprint = (tuple(info.bbox_min), tuple(info.bbox_max))
+    key = (path, spec, table, config, footprint, lift_height)
+    if key not in _REGIONS:
+        _REGIONS[key] = build_region(model or _model(path), spec, table, config,
+                                     footprint=footprint, lift_height=lift_height)
+    return _REGIONS[key]
+
+
+def find_grasp(info: ObjectInfo, x: float, y: float, yaw: float, *, table: TableConfig,
+               config: RegionConfig, model: RobotModel | None = None,
+               lift_height: float = LIFT_HEIGHT_M) -> GraspPose | None:
+    """A grasp of the object standing at (x, y, yaw) that the arm reaches, or None."""
+    path = str(model.path) if model is not None else str(_model_default_path())
+    key = (path, grasp_spec(info), table, config, lift_height)
+    if key not in _FINDERS:
+        _FINDERS[key] = GraspFinder(model or _model(path), key[1], table, config,
+                                    lift_height=lift_height)
+    return _FINDERS[key].find(x, y, yaw)
+
+
+_FINDERS: dict[tuple, GraspFinder] = {}
+
+
+def _model_default_path():
+    from ar601m_grasp.paths import urdf_path
+
+    return urdf_path()
