@@ -1,0 +1,312 @@
+"""detect_handles: a cloud in base_link in, handles out, best first.
+
+The stages (each timed into ``timings`` when given):
+crop (validation; workspace box and range, which also drop NaN) -> table (seeded RANSAC
+plane; the objects above it, the table near them) -> voxel (object points on the base
+grid) -> cluster (DBSCAN on a coarse grid) -> quadric1 (Taubin fits at the first radius on
+seeded samples: curvature) -> quadric2 (second fits with the radius scaled to each sample's
+curvature radius, on the scale level made for it; circle fits: shells) -> clearance ->
+align -> refine (cylinder fits: handles; duplicates dropped) -> box (objects without a
+cylinder handle).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+
+from ar601m_grasp.perception.boxes import fit_upright_box
+from ar601m_grasp.perception.cloud import (
+    VoxelGrid,
+    as_cloud_array,
+    cap_points,
+    check_some_finite,
+    voxel_downsample,
+    workspace_mask,
+)
+from ar601m_grasp.perception.config import HandleDetectorConfig
+from ar601m_grasp.perception.handles import (
+    Handle,
+    align_shells,
+    canonical_axis,
+    cylinder_handle,
+    frozen_array,
+    suppress_duplicates,
+)
+from ar601m_grasp.perception.neighbourhoods import (
+    TABLE_LABEL,
+    build_level,
+    gather,
+    level_radii,
+)
+from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
+from ar601m_grasp.perception.shells import ShellArray, clearance, fit_shells
+from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
+
+
+class _Clock:
+    """Stage times [s] ('<stage>_s') and counts ('n_<what>') into a dict, if one is given."""
+
+    def __init__(self, timings: dict | None) -> None:
+        self.timings = timings
+        self.start = time.perf_counter()
+
+    @contextmanager
+    def __call__(self, stage: str) -> Iterator[None]:
+        begin = time.perf_counter()
+        try:
+            yield
+        finally:
+            if self.timings is not None:
+                key = f'{stage}_s'
+                self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - begin
+
+    def count(self, what: str, value: int) -> None:
+        if self.timings is not None:
+            self.timings[f'n_{what}'] = int(value)
+
+    def finish(self, handles: list[Handle]) -> list[Handle]:
+        if self.timings is not None:
+            self.timings['n_handles'] = len(handles)
+            self.timings['total_s'] = time.perf_counter() - self.start
+        return handles
+
+
+def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
+                   rng: np.random.Generator | None = None,
+                   timings: dict | None = None) -> list[Handle]:
+    """Handles in a point cloud, best first (highest score).
+
+    Args:
+        points_base: (N, 3) or organised (H, W, 3) x, y, z [m] in base_link (z up); NaN
+            rows (no return) are ignored.
+        config: the detector's parameters; the defaults if None.
+        rng: the random source of the sampling; a Generator seeded with config.seed if None,
+            so that the same cloud gives the same handles.
+        timings: if given, filled with each stage's time ('<stage>_s' [s], and 'total_s')
+            and counts ('n_input', 'n_cropped', 'n_table_near', 'n_objects',
+            'n_voxels', 'n_clusters', 'n_samples', 'n_curved', 'n_shells', 'n_clear',
+            'n_handles').
+
+    Raises:
+        PerceptionError: the cloud is not (N, 3) / (H, W, 3) numbers, or has no finite point.
+        A valid cloud with nothing graspable in the workspace gives an empty list.
+    """
+    config = config or HandleDetectorConfig()
+    rng = rng if rng is not None else np.random.default_rng(config.seed)
+    clock = _Clock(timings)
+    with clock('crop'):
+        flat = as_cloud_array(points_base)
+        columns = np.ascontiguousarray(flat.T)
+        inside = workspace_mask(columns, lower=config.workspace_min,
+                                upper=config.workspace_max, max_range=config.max_range)
+        if not inside.any():
+            check_some_finite(flat)
+        inside = cap_points(inside, config.max_points, rng)
+        cropped = np.flatnonzero(inside)
+    clock.count('input', len(flat))
+    clock.count('cropped', len(cropped))
+    if len(cropped) == 0:
+        return clock.finish([])
+    with clock('table'):
+        subset = cropped if len(cropped) <= config.table_ransac_points else rng.choice(
+            cropped, config.table_ransac_points, replace=False)
+        table = fit_table_plane(
+            flat[subset].astype(np.float64), distance=config.table_distance,
+            iterations=config.table_ransac_iterations, sample_points=config.table_ransac_points,
+            max_tilt_deg=config.table_max_tilt_deg, min_fraction=config.table_min_fraction,
+            rng=rng)
+        if table is None:
+            objects, table_points = _points(columns, inside), np.empty((0, 3))
+        else:
+            height = table.height_of_columns(columns)
+            objects = _points(columns, inside & (height >= config.object_min_height)
+                              & (height <= config.object_max_height))
+            table_points = _table_near(columns, inside & (np.abs(height) <= config.table_distance),
+                                       objects, config.table_margin)
+    clock.count('table_near', len(table_points))
+    clock.count('objects', len(objects))
+    with clock('voxel'):
+        grid = voxel_downsample(objects, config.voxel_size)
+        if len(grid.points) > config.max_object_voxels:
+            keep = np.sort(rng.choice(len(grid.points), config.max_object_voxels,
+                                      replace=False))
+            grid = VoxelGrid(grid.points[keep], grid.labels[keep], grid.counts[keep],
+                             np.empty(0, dtype=np.int64))
+    clock.count('voxels', len(grid.points))
+    with clock('cluster'):
+        labels = cluster_on_grid(grid.points, distance=config.cluster_distance,
+                                 min_neighbours=config.cluster_min_neighbours,
+                                 min_points=config.cluster_min_points)
+        on_object = labels >= 0
+        object_points, object_labels = grid.points[on_object], labels[on_object]
+        base_points, base_labels, base_weights = _with_table_nearby(
+            object_points, object_labels, grid.counts[on_object], table_points, config)
+    num_clusters = int(object_labels.max()) + 1 if len(object_labels) else 0
+    clock.count('clusters', num_clusters)
+    if num_clusters == 0:
+        return clock.finish([])
+    with clock('quadric1'):
+        count = min(config.num_samples, len(object_points))
+        chosen = np.sort(rng.choice(len(object_points), count, replace=False))
+        samples, sample_labels = object_points[chosen], object_labels[chosen]
+        patches, curvature_radius, curved = _first_pass(
+            samples, sample_labels, base_points, base_labels, base_weights, config)
+    clock.count('samples', count)
+    clock.count('curved', int(np.count_nonzero(curved)))
+    with clock('quadric2'):
+        levels, shells_by_level = _second_pass(
+            samples[curved], sample_labels[curved], curvature_radius[curved], base_points,
+            base_labels, base_weights, config)
+    clock.count('shells', sum(len(s) for s in shells_by_level))
+    with clock('clearance'):
+        clear_parts = []
+        for level_l, shells_l in zip(levels, shells_by_level, strict=True):
+            clear, _, _ = clearance(
+                shells_l, level_l, gap=config.affordance_gap, step=config.clearance_step,
+                max_growth=config.clearance_max_growth, max_gap_points=config.gap_max_points,
+                min_inner_points=config.shell_min_points)
+            clear_parts.append(shells_l.take(clear))
+        shells = ShellArray.concatenate(clear_parts)
+    clock.count('clear', len(shells))
+    with clock('align'):
+        if len(shells) > config.alignment_max_shells:
+            shells = shells.take(np.sort(rng.choice(len(shells), config.alignment_max_shells,
+                                                    replace=False)))
+        sets = align_shells(shells, distance=config.alignment_distance,
+                            orientation=config.alignment_orientation,
+                            radius_tolerance=config.alignment_radius,
+                            min_shells=config.alignment_min_shells,
+                            max_sets=config.max_handles)
+    with clock('refine'):
+        handles = []
+        for members in sets:
+            cluster_id = int(shells.cluster[members[0]])
+            handle = cylinder_handle(
+                shells.take(members), object_points[object_labels == cluster_id],
+                cluster_id=cluster_id, band=config.refine_band,
+                iterations=config.refine_iterations, min_shells=config.alignment_min_shells)
+            if handle is not None:
+                handles.append(handle)
+        handles = suppress_duplicates(handles, distance=config.alignment_distance,
+                                      orientation=config.alignment_orientation,
+                                      radius_tolerance=config.alignment_radius)
+    with clock('box'):
+        if config.box_enabled and table is not None:
+            with_handle = {h.cluster_id for h in handles}
+            for cluster_id in range(num_clusters):
+                if cluster_id in with_handle:
+                    continue
+                mine = sample_labels == cluster_id
+                box = _box_handle(object_points[object_labels == cluster_id],
+                                  patches.normal[mine & patches.valid], table, cluster_id,
+                                  config)
+                if box is not None:
+                    handles.append(box)
+    handles.sort(key=lambda h: (-h.score, h.cluster_id))
+    return clock.finish(handles)
+
+
+def _points(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The masked points of (3, N) rows as (M, 3) float64."""
+    return np.ascontiguousarray(columns[:, mask].T, dtype=np.float64)
+
+
+def _table_near(columns: np.ndarray, on_table: np.ndarray, objects: np.ndarray,
+                margin: float) -> np.ndarray:
+    """The table points (mask on_table over (3, N) rows) within margin [m] (xy) of all
+    objects, as (M, 3)."""
+    if len(objects) == 0:
+        return np.empty((0, 3))
+    lo, hi = objects[:, :2].min(axis=0) - margin, objects[:, :2].max(axis=0) + margin
+    near = on_table & (columns[0] >= lo[0]) & (columns[0] <= hi[0])
+    near &= (columns[1] >= lo[1]) & (columns[1] <= hi[1])
+    return _points(columns, near)
+
+
+def _with_table_nearby(points, labels, weights, table_points, config):
+    """Object points plus the table points within table_margin (xy) of each object's box."""
+    if len(table_points) == 0 or len(points) == 0:
+        return points, labels, weights
+    table_grid = voxel_downsample(table_points, config.voxel_size)
+    near = np.zeros(len(table_grid.points), dtype=bool)
+    for cluster_id in range(int(labels.max()) + 1):
+        mine = points[labels == cluster_id, :2]
+        lo, hi = mine.min(axis=0) - config.table_margin, mine.max(axis=0) + config.table_margin
+        near |= np.all((table_grid.points[:, :2] >= lo) & (table_grid.points[:, :2] <= hi),
+                       axis=1)
+    return (np.concatenate([points, table_grid.points[near]]),
+            np.concatenate([labels, np.full(np.count_nonzero(near), TABLE_LABEL)]),
+            np.concatenate([weights, table_grid.counts[near]]))
+
+
+def _first_pass(samples, labels, base_points, base_labels, base_weights,
+                config: HandleDetectorConfig):
+    """Quadrics at the first radius: (patches, curvature radius [m], which go on).
+
+    A sample goes on to the second pass if its curvature radius is near the target's, or
+    if its patch is too flat to tell at this radius (then it is looked at with the largest).
+    """
+    level = build_level(base_points, base_labels, base_weights,
+                        radius=config.neighbourhood_radius,
+                        points_per_radius=config.points_per_radius,
+                        min_voxel=config.voxel_size)
+    near = gather(level, samples, labels, max_neighbours=config.max_neighbours)
+    patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
+    curvature_radius = config.neighbourhood_radius / np.maximum(
+        np.abs(patches.curvature_max), 1e-12)
+    enough = patches.valid & (near.count >= config.min_neighbours)
+    near_target = ((curvature_radius >= config.target_radius_min
+                    / config.curvature_radius_factor)
+                   & (curvature_radius <= config.target_radius_max
+                      * config.curvature_radius_factor))
+    unsure = enough & ~patches.curvature_valid
+    curved = (enough & patches.curvature_valid & near_target) | unsure
+    return patches, np.where(unsure, np.inf, curvature_radius), curved
+
+
+def _second_pass(samples, labels, curvature_radius, base_points, base_labels, base_weights,
+                 config: HandleDetectorConfig):
+    """Shells fitted at each sample's own scale level: (levels, shells per level)."""
+    radii = level_radii(config.neighbourhood_radius_min, config.neighbourhood_radius_max,
+                        config.scale_level_ratio)
+    wanted = np.clip(config.adaptive_scale * curvature_radius, radii[0], radii[-1])
+    choice = np.argmin(np.abs(np.log(wanted[:, None] / radii[None, :])), axis=1)
+    levels, shells = [], []
+    finer = (base_points, base_labels, base_weights, config.voxel_size)
+    for index in range(int(choice.max()) + 1 if len(choice) else 0):
+        level = build_level(*finer[:3], radius=float(radii[index]),
+                            points_per_radius=config.points_per_radius, min_voxel=finer[3])
+        finer = (level.points, level.labels, level.weights, level.voxel)
+        mine = choice == index
+        if not mine.any():
+            continue
+        near = gather(level, samples[mine], labels[mine], max_neighbours=config.max_neighbours)
+        patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
+        fitted = fit_shells(near, patches, samples[mine], labels[mine])
+        good = (patches.curvature_valid & (near.count >= config.min_neighbours)
+                & (fitted.radius >= config.target_radius_min)
+                & (fitted.radius <= config.target_radius_max)
+                & (fitted.rms <= config.shell_max_rms))
+        levels.append(level)
+        shells.append(fitted.take(good))
+    return levels, shells
+
+
+def _box_handle(points: np.ndarray, normals: np.ndarray, table: TablePlane, cluster_id: int,
+                config: HandleDetectorConfig) -> Handle | None:
+    box = fit_upright_box(points, normals, table, side_normal_cos=config.box_side_normal_cos,
+                          fit_distance=config.box_fit_distance)
+    if box is None or box.fit_fraction < config.box_min_fit_fraction:
+        return None
+    long_side, short_side, height = (float(v) for v in box.size)
+    if short_side > config.box_max_width or height < config.box_min_height:
+        return None
+    return Handle('box', frozen_array(box.center),
+                  frozen_array(canonical_axis(box.rotation[:, 2])), short_side / 2, height,
+                  box.fit_fraction * config.box_score_scale, ShellArray.concatenate([]),
+                  cluster_id, box.num_points,
+                  box_size=frozen_array(box.size), box_rotation=frozen_array(box.rotation))

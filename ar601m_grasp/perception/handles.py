@@ -1,0 +1,251 @@
+"""Handles: aligned shells made into one pose each, refined by a cylinder fit to their points.
+
+Alignment as in handle_detector: a seed shell gathers the shells whose axes are nearly
+parallel to its own, whose centres lie near its axis line and whose radii are similar; the
+largest set is a handle, its shells are removed, and the search repeats. What we add: the
+set's axis, centre and radius are refined by a least-squares cylinder fit (Gauss-Newton) to
+all the object's points near the set's surface, and the handle gets an extent and a score.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ar601m_grasp.perception.shells import ShellArray
+
+HandleKind = Literal['cylinder', 'box']
+_STEEP = 0.5  # |axis . z| from which an axis is signed to point up (within 60 deg of z)
+_EXTENT_PERCENTILES = (1.0, 99.0)  # the inlier points' axial range, robust to strays
+_FIT_MIN_POINTS = 12
+_REGATHER_ROUNDS = 2
+
+
+def frozen_array(array) -> np.ndarray:
+    """A read-only float64 copy of array: Handle values are immutable."""
+    out = np.array(array, dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+def canonical_axis(axis: np.ndarray) -> np.ndarray:
+    """Unit axes (..., 3) signed to point up if within 60 deg of vertical, else to +x
+    (+y if exactly along y): the grasp does not care, but the same handle should print the
+    same."""
+    axis = np.asarray(axis, dtype=float)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    flip = np.where(np.abs(z) >= _STEEP, z < 0, np.where(x != 0, x < 0, y < 0))
+    return axis * np.where(flip, -1.0, 1.0)[..., None]
+
+
+@dataclass(frozen=True, eq=False)
+class Handle:
+    """A graspable handle in base_link: the hand's fingers wrap around axis at center.
+
+    kind: 'cylinder' (aligned shells) or 'box' (an object's oriented box: axis along its
+    vertical edges, radius half its smaller horizontal side); center (3,) [m], the middle
+    of the handle on its axis; axis (3,) unit (see canonical_axis); radius [m]; extent [m]
+    along the axis; score in [0, 1], higher is better; shells: the aligned shells (axes
+    signed like axis; empty for a box); cluster_id: the object (cluster) it belongs to;
+    num_points: object points that support it; box_size (3,) [m] (long horizontal side,
+    short horizontal side, height) and box_rotation (3, 3) R_base_box, columns along those
+    sides, for a box (None for a cylinder).
+    """
+
+    kind: HandleKind
+    center: np.ndarray
+    axis: np.ndarray
+    radius: float
+    extent: float
+    score: float
+    shells: ShellArray
+    cluster_id: int
+    num_points: int
+    box_size: np.ndarray | None = None
+    box_rotation: np.ndarray | None = None
+
+    @property
+    def diameter(self) -> float:
+        """2 radius [m]: the width the thumb and index close on."""
+        return 2.0 * self.radius
+
+
+def align_shells(shells: ShellArray, *, distance: float, orientation: float,
+                 radius_tolerance: float, min_shells: int, max_sets: int) -> list[np.ndarray]:
+    """Index sets (into shells) of aligned shells, largest first, at most max_sets.
+
+    Shell j joins seed i when sin(angle(a_i, a_j)) <= orientation, the distance of c_j
+    from i's axis line <= distance [m], and |r_j - r_i| <= radius_tolerance [m]; shells
+    of different clusters never align. A set needs at least min_shells shells.
+    """
+    a, r = shells.axis, shells.radius
+    c = shells.center - shells.center.mean(axis=0) if len(shells) else shells.center
+    cosine = np.clip(np.abs(a @ a.T), 0.0, 1.0)
+    sine = np.sqrt(1.0 - cosine**2)
+    # d[i, j] = c_j - c_i without the (S, S, 3) array: |d|^2 and a_i . d from Gram matrices.
+    cc = np.einsum('ij,ij->i', c, c)
+    d2 = cc[None, :] + cc[:, None] - 2.0 * (c @ c.T)
+    along = a @ c.T - np.einsum('ij,ij->i', a, c)[:, None]
+    off_axis = np.sqrt(np.maximum(d2 - along**2, 0.0))
+    compatible = ((sine <= orientation) & (off_axis <= distance)
+                  & (np.abs(r[None, :] - r[:, None]) <= radius_tolerance)
+                  & (shells.cluster[None, :] == shells.cluster[:, None]))
+    alive = np.ones(len(shells), dtype=bool)
+    sets: list[np.ndarray] = []
+    while len(sets) < max_sets and alive.any():
+        counts = (compatible & alive[None, :]).sum(axis=1) * alive
+        seed = int(np.argmax(counts))
+        if counts[seed] < min_shells:
+            break
+        members = np.flatnonzero(compatible[seed] & alive)
+        for _ in range(_REGATHER_ROUNDS):
+            # Re-gather around the set's mean line: a seed's own axis is noisy, and a long
+            # handle would otherwise split into pieces along it.
+            members = _regather(shells, members, alive, distance=distance,
+                                orientation=orientation, radius_tolerance=radius_tolerance)
+        alive[members] = False
+        sets.append(members)
+    return sets
+
+
+def _regather(shells: ShellArray, members: np.ndarray, alive: np.ndarray, *, distance: float,
+              orientation: float, radius_tolerance: float) -> np.ndarray:
+    """The alive shells of the members' cluster aligned with the members' mean line."""
+    axes = shells.axis[members]
+    axis = (axes * np.where(axes @ axes[0] < 0, -1.0, 1.0)[:, None]).mean(axis=0)
+    axis /= np.linalg.norm(axis)
+    point = shells.center[members].mean(axis=0)
+    radius = float(np.median(shells.radius[members]))
+    d = shells.center - point
+    off_axis = np.linalg.norm(d - np.outer(d @ axis, axis), axis=1)
+    sine = np.sqrt(np.maximum(1.0 - (shells.axis @ axis) ** 2, 0.0))
+    aligned = (alive & (shells.cluster == shells.cluster[members[0]])
+               & (sine <= orientation) & (off_axis <= distance)
+               & (np.abs(shells.radius - radius) <= radius_tolerance))
+    return np.flatnonzero(aligned) if aligned.sum() >= len(members) else members
+
+
+def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(axis, e1)
+
+
+@dataclass(frozen=True)
+class CylinderFit:
+    """A least-squares cylinder: point (3,) on the axis [m], unit axis (3,), radius [m],
+    rms residual [m], and the mask (N,) of the points that were fitted."""
+
+    point: np.ndarray
+    axis: np.ndarray
+    radius: float
+    rms: float
+    inliers: np.ndarray
+
+
+def _cylinder_residuals(points, point, axis, radius):
+    d = points - point
+    along = d @ axis
+    radial_vec = d - along[:, None] * axis
+    dist = np.linalg.norm(radial_vec, axis=1)
+    return d, along, radial_vec, dist, dist - radius
+
+
+def fit_cylinder(points: np.ndarray, point: np.ndarray, axis: np.ndarray, radius: float, *,
+                 band: float, axial_range: tuple[float, float],
+                 iterations: int) -> CylinderFit | None:
+    """Refine a cylinder to points (N, 3) [m] by Gauss-Newton on the radial residuals.
+
+    The points within band [m] of the surface and within axial_range [m] (along axis from
+    point) take part; the selection is redone after each iteration. None if too few points.
+    """
+    point, axis = np.asarray(point, float), np.asarray(axis, float) / np.linalg.norm(axis)
+    lo, hi = axial_range
+    inliers = np.zeros(len(points), dtype=bool)
+    for iteration in range(iterations + 1):
+        _, along, radial_vec, dist, residual = _cylinder_residuals(points, point, axis, radius)
+        inliers = (np.abs(residual) <= band) & (along >= lo) & (along <= hi)
+        if np.count_nonzero(inliers) < _FIT_MIN_POINTS:
+            return None
+        if iteration == iterations:
+            break
+        e1, e2 = _perpendicular_basis(axis)
+        u = radial_vec[inliers] / np.maximum(dist[inliers], 1e-12)[:, None]
+        s = along[inliers]
+        # d(dist)/d(point shift e_k) = -u.e_k; d(dist)/d(axis tilt e_k) = -s u.e_k.
+        J = np.column_stack([-u @ e1, -u @ e2, -s * (u @ e1), -s * (u @ e2),
+                             -np.ones(len(s))])
+        step, *_ = np.linalg.lstsq(J, -residual[inliers], rcond=None)
+        point = point + step[0] * e1 + step[1] * e2
+        axis = axis + step[2] * e1 + step[3] * e2
+        axis /= np.linalg.norm(axis)
+        radius = float(radius + step[4])
+        # Keep the reference point level with the inliers' middle so that tilts stay small.
+        middle = float(np.mean(s))
+        point = point + axis * middle
+        lo, hi = lo - middle, hi - middle
+    rms = float(np.sqrt(np.mean(residual[inliers] ** 2)))
+    return CylinderFit(point, axis, radius, rms, inliers)
+
+
+def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, band: float,
+                    iterations: int, min_shells: int) -> Handle | None:
+    """The handle of one set of aligned shells, refined on its object's points (N, 3) [m]."""
+    seed_axis = shells.axis[0]
+    signs = np.where(shells.axis @ seed_axis < 0, -1.0, 1.0)
+    axis = (shells.axis * signs[:, None]).mean(axis=0)
+    axis /= np.linalg.norm(axis)
+    point = shells.center.mean(axis=0)
+    radius = float(np.median(shells.radius))
+    # Only between the shells' centres: beyond them a cap's rim would pass the band test.
+    along = (shells.center - point) @ axis
+    axial_range = (float(along.min()), float(along.max()))
+    fit = fit_cylinder(points, point, axis, radius, band=band, axial_range=axial_range,
+                       iterations=iterations)
+    if fit is None or not fit.radius > 0:
+        return None
+    axis = canonical_axis(fit.axis)
+    along_points = (points[fit.inliers] - fit.point) @ axis
+    p_lo, p_hi = np.percentile(along_points, _EXTENT_PERCENTILES)
+    along_shells = (shells.center - fit.point) @ axis
+    lo = max(float(p_lo), float((along_shells - shells.half_length).min()))
+    hi = min(float(p_hi), float((along_shells + shells.half_length).max()))
+    if hi <= lo:
+        return None
+    center = fit.point + axis * (lo + hi) / 2
+    support = len(shells) / (len(shells) + min_shells)
+    quality = max(0.0, 1.0 - fit.rms / band)
+    signed = shells.axis * np.where(shells.axis @ axis < 0, -1.0, 1.0)[:, None]
+    shells = dataclasses.replace(shells, axis=signed)
+    return Handle('cylinder', frozen_array(center), frozen_array(axis), float(fit.radius), hi - lo,
+                  float(support * quality), shells, cluster_id,
+                  int(np.count_nonzero(fit.inliers)))
+
+
+def suppress_duplicates(handles: list[Handle], *, distance: float, orientation: float,
+                        radius_tolerance: float) -> list[Handle]:
+    """Handles without those that repeat a better one of the same object: nearly parallel,
+    centre within distance [m] of its axis line, similar radius, overlapping extents."""
+    kept: list[Handle] = []
+    for handle in sorted(handles, key=lambda h: -h.score):
+        duplicate = False
+        for better in kept:
+            if better.cluster_id != handle.cluster_id or better.kind != handle.kind:
+                continue
+            d = handle.center - better.center
+            along = float(d @ better.axis)
+            off_axis = float(np.linalg.norm(d - along * better.axis))
+            sine = float(np.sqrt(max(0.0, 1.0 - float(handle.axis @ better.axis) ** 2)))
+            overlap = abs(along) <= (handle.extent + better.extent) / 2
+            duplicate = (sine <= orientation and off_axis <= distance and overlap
+                         and abs(handle.radius - better.radius) <= radius_tolerance)
+            if duplicate:
+                break
+        if not duplicate:
+            kept.append(handle)
+    return kept

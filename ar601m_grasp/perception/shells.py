@@ -1,0 +1,177 @@
+"""Cylindrical shells: circle fits across the curvature axis and the clearance test.
+
+A shell is a short piece of cylinder at one sample: its axis from the quadric's direction of
+least curvature, its centre and radius from a circle fitted to the neighbourhood projected
+onto the plane across that axis (Taubin's circle fit, in Chernov's Newton form, batched).
+A shell is a handle candidate when the ring just outside it (the "affordance gap") is
+nearly empty and enough points lie inside it: a hand can get around it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ar601m_grasp.perception.neighbourhoods import Neighbourhoods, ScaleLevel
+from ar601m_grasp.perception.quadric import SurfacePatches
+
+_NEWTON_ITERATIONS = 20
+_MIN_DETERMINANT = 1e-14
+
+
+@dataclass(frozen=True, eq=False)
+class ShellArray:
+    """S cylindrical shells as arrays [m] in base_link.
+
+    center (S, 3): on the axis, level with the sample; axis (S, 3) unit; radius (S,);
+    half_length (S,): the shell covers center +/- half_length along the axis; rms (S,):
+    circle fit residual; num_points (S,): points in the fitted neighbourhood; cluster (S,).
+    """
+
+    center: np.ndarray
+    axis: np.ndarray
+    radius: np.ndarray
+    half_length: np.ndarray
+    rms: np.ndarray
+    num_points: np.ndarray
+    cluster: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            array = np.array(getattr(self, name))  # a private, read-only copy
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
+
+    def __len__(self) -> int:
+        return len(self.radius)
+
+    @property
+    def extent(self) -> np.ndarray:
+        """(S,) length [m] of each shell along its axis."""
+        return 2.0 * self.half_length
+
+    def take(self, index) -> ShellArray:
+        """The shells at index (a boolean mask or integer indices)."""
+        return ShellArray(*(getattr(self, name)[index] for name in self.__dataclass_fields__))
+
+    @staticmethod
+    def concatenate(parts: list[ShellArray]) -> ShellArray:
+        """All shells of parts, in order."""
+        if not parts:
+            return ShellArray(np.empty((0, 3)), np.empty((0, 3)), *(np.empty(0),) * 4,
+                              np.empty(0, dtype=np.int64))
+        return ShellArray(*(np.concatenate([getattr(p, name) for p in parts])
+                            for name in ShellArray.__dataclass_fields__))
+
+
+def fit_circles_taubin(u: np.ndarray, v: np.ndarray, weights: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Taubin circle fits to S padded 2D point sets (S, K) (N. Chernov, Circular and Linear
+    Regression, 2010, CircleFitByTaubin): centre u, v (S,), radius (S,), rms residual (S,).
+
+    Degenerate sets (collinear, fewer than 3 points) give a NaN radius.
+    """
+    count = np.maximum(weights.sum(axis=1), 1.0)
+    mu = (u * weights).sum(axis=1) / count
+    mv = (v * weights).sum(axis=1) / count
+    x = (u - mu[:, None]) * weights
+    y = (v - mv[:, None]) * weights
+    z = x * x + y * y
+    Mxx, Myy, Mxy = ((a * b).sum(axis=1) / count for a, b in ((x, x), (y, y), (x, y)))
+    Mxz, Myz, Mzz = ((a * b).sum(axis=1) / count for a, b in ((x, z), (y, z), (z, z)))
+    Mz = Mxx + Myy
+    cov_xy = Mxx * Myy - Mxy * Mxy
+    var_z = Mzz - Mz * Mz
+    A3 = 4 * Mz
+    A2 = -3 * Mz * Mz - Mzz
+    A1 = var_z * Mz + 4 * cov_xy * Mz - Mxz * Mxz - Myz * Myz
+    A0 = Mxz * (Mxz * Myy - Myz * Mxy) + Myz * (Myz * Mxx - Mxz * Mxy) - var_z * cov_xy
+    root = np.zeros_like(Mz)
+    value = A0.copy()
+    active = np.ones(len(Mz), dtype=bool)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        for _ in range(_NEWTON_ITERATIONS):
+            slope = A1 + root * (2 * A2 + root * 3 * A3)
+            new_root = root - value / slope
+            new_value = A0 + new_root * (A1 + new_root * (A2 + new_root * A3))
+            step_ok = active & np.isfinite(new_root) & (np.abs(new_value) <= np.abs(value))
+            root = np.where(step_ok, new_root, root)
+            value = np.where(step_ok, new_value, value)
+            active = step_ok
+        det = root * root - root * Mz + cov_xy
+        det = np.where(np.abs(det) > _MIN_DETERMINANT * np.maximum(Mz * Mz, 1e-300), det,
+                       np.nan)
+        cu = (Mxz * (Myy - root) - Myz * Mxy) / det / 2
+        cv = (Myz * (Mxx - root) - Mxz * Mxy) / det / 2
+        radius = np.sqrt(cu * cu + cv * cv + Mz)
+        residual = (np.hypot(x - cu[:, None], y - cv[:, None]) - radius[:, None]) * weights
+        rms = np.sqrt((residual * residual).sum(axis=1) / count)
+    radius = np.where(weights.sum(axis=1) >= 3, radius, np.nan)
+    return cu + mu, cv + mv, radius, rms
+
+
+def fit_shells(neighbourhoods: Neighbourhoods, patches: SurfacePatches, centres: np.ndarray,
+               clusters: np.ndarray) -> ShellArray:
+    """Shells of S samples: circle fits across each patch's axis.
+
+    Args:
+        neighbourhoods: the samples' neighbourhoods (local, scaled coordinates).
+        patches: the quadric geometry fitted to the same neighbourhoods.
+        centres: (S, 3) [m] the samples (the neighbourhoods' origins).
+        clusters: (S,) the samples' cluster labels.
+    """
+    axis, normal = patches.axis, patches.normal
+    e1 = normal - np.einsum('si,si->s', normal, axis)[:, None] * axis
+    e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+    e2 = np.cross(axis, e1)
+    q, w = neighbourhoods.local, neighbourhoods.weights
+    u = np.einsum('ski,si->sk', q, e1)
+    v = np.einsum('ski,si->sk', q, e2)
+    cu, cv, radius, rms = fit_circles_taubin(u, v, w)
+    rho = neighbourhoods.radius
+    center = centres + rho * (cu[:, None] * e1 + cv[:, None] * e2)
+    return ShellArray(center, axis, radius * rho, np.full(len(radius), rho), rms * rho,
+                      neighbourhoods.count, clusters)
+
+
+def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
+              max_growth: float, max_gap_points: int, min_inner_points: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which shells a hand can get around: (clear (S,), inner (S,), in_gap (S,) counts).
+
+    Over the shell's length, the points of the level (every object and the table near them)
+    are counted inside the radius r_k and in the ring (r_k, r_k + gap], for
+    r_k = r, r + step, ... r + max_growth (the growth absorbs depth noise and thin walls);
+    a shell is clear if some r_k has at most max_gap_points in the ring and at least
+    min_inner_points inside. The counts returned are those of the first clear r_k (else r).
+    """
+    S = len(shells)
+    steps = int(np.floor(max_growth / step + 1e-9)) + 1
+    empty = np.zeros(S, dtype=np.int64)
+    if S == 0:
+        return np.zeros(0, dtype=bool), empty, empty
+    reach = np.hypot(shells.radius + (steps - 1) * step + gap, shells.half_length)
+    pairs = cKDTree(shells.center).sparse_distance_matrix(
+        level.tree, float(reach.max()), output_type='ndarray')
+    pairs = pairs[pairs['v'] <= reach[pairs['i']]]
+    if len(pairs) == 0:
+        return np.zeros(S, dtype=bool), empty, empty
+    shell, index = pairs['i'].astype(np.int64), pairs['j'].astype(np.int64)
+    d = level.points[index] - shells.center[shell]
+    axial = np.einsum('ij,ij->i', d, shells.axis[shell])
+    radial = np.sqrt(np.maximum(pairs['v'] ** 2 - axial**2, 0.0))
+    keep = np.abs(axial) <= shells.half_length[shell]
+    shell, excess = shell[keep], radial[keep] - shells.radius[shell[keep]]
+    clear = np.zeros(S, dtype=bool)
+    inner_out, gap_out = empty.copy(), empty.copy()
+    for k in range(steps):
+        growth = k * step
+        inner = np.bincount(shell[excess <= growth], minlength=S)
+        ring = np.bincount(shell[(excess > growth) & (excess <= growth + gap)], minlength=S)
+        ok = (ring <= max_gap_points) & (inner >= min_inner_points) & ~clear
+        first = ok | ((k == 0) & ~clear)
+        inner_out[first], gap_out[first] = inner[first], ring[first]
+        clear |= ok
+    return clear, inner_out, gap_out

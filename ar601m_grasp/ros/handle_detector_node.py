@@ -1,0 +1,170 @@
+"""The handle_detector node: point clouds in, handles out (HandleArray + MarkerArray).
+
+Subscribes to a PointCloud2 (any frame the robot's URDF fixes relative to its base frame,
+e.g. the head camera's ``camera_depth_optical_frame``), transforms it into the base frame
+with the URDF's fixed transform (there is no tf2 on these machines), runs
+``ar601m_grasp.perception.detect_handles`` and publishes the handles and their markers.
+Service ``detect_handles`` (ar601m_grasp_interfaces/srv/DetectHandles) runs the detector on
+the latest received cloud or on one given in the request. Parameters: every field of
+HandleDetectorConfig (config/handle_detector.yaml) plus the node's topics and frames.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import rclpy
+from ar601m_grasp_interfaces.msg import HandleArray
+from ar601m_grasp_interfaces.srv import DetectHandles
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from ar601m_grasp.errors import GraspError, InvalidInputError
+from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
+from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.ros.conversions import msg_to_cloud
+from ar601m_grasp.ros.handle_msgs import handles_to_markers, handles_to_msg
+from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+
+NODE_NAME = 'handle_detector'
+
+
+@dataclass(frozen=True)
+class HandleDetectorNodeConfig:
+    """The node's own parameters (the detector's are HandleDetectorConfig's)."""
+
+    cloud_topic: str = field(default='camera/depth/points', metadata={
+        'description': 'PointCloud2 topic to detect handles in', 'read_only': True})
+    handles_topic: str = field(default='handles', metadata={
+        'description': 'HandleArray topic the handles are published on', 'read_only': True})
+    markers_topic: str = field(default='handle_markers', metadata={
+        'description': 'MarkerArray topic for RViz/Foxglove', 'read_only': True})
+    service: str = field(default='detect_handles', metadata={
+        'description': 'DetectHandles service name', 'read_only': True})
+    base_frame: str = field(default='base_link', metadata={
+        'description': 'frame the handles are given in (the robot model root)',
+        'read_only': True})
+    urdf_path: str = field(default='', metadata={
+        'description': 'robot URDF with the camera frames (empty: the shipped AR-601M)',
+        'read_only': True})
+    detect_on_receive: bool = field(default=True, metadata={
+        'description': 'run the detector on every received cloud (else only on request)'})
+
+
+class CloudFrames:
+    """Fixed transforms from the URDF's frames into its root frame (base_link)."""
+
+    def __init__(self, model: RobotModel, base_frame: str) -> None:
+        self._model = model
+        self._base = base_frame
+        self._cache: dict[str, np.ndarray] = {base_frame: np.eye(4)}
+        self._rest = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
+
+    def transform_to_base(self, frame: str) -> np.ndarray:
+        """T_base_frame (4x4) for a frame fixed to the base; InvalidInputError otherwise."""
+        frame = frame.lstrip('/')
+        if frame not in self._cache:
+            if not frame or not self._model.pin_model.existFrame(frame):
+                raise InvalidInputError(
+                    f"cloud frame '{frame}' is unknown; valid: '{self._base}' or a frame of "
+                    f'{self._model.path.name} fixed to it, such as camera_depth_optical_frame')
+            moved = self._model.forward_kinematics(self._rest + 0.1, frame)
+            here = self._model.forward_kinematics(self._rest, frame)
+            if not np.allclose(moved, here, atol=1e-9):
+                raise InvalidInputError(f"cloud frame '{frame}' moves with the arm; clouds "
+                                        'must come from a sensor fixed to the robot base')
+            self._cache[frame] = here
+        return self._cache[frame]
+
+
+class HandleDetectorNode(Node):
+    """Adapter: PointCloud2 -> detect_handles -> HandleArray + MarkerArray."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.node_config = declare_from_dataclass(self, HandleDetectorNodeConfig)
+        declare_from_dataclass(self, HandleDetectorConfig)
+        model = RobotModel(self.node_config.urdf_path or None)
+        self.frames = CloudFrames(model, self.node_config.base_frame)
+        self._latest: PointCloud2 | None = None
+        self._lock = threading.Lock()  # one detection at a time; the latest cloud is shared
+        group = MutuallyExclusiveCallbackGroup()
+        self.handles_pub = self.create_publisher(HandleArray, self.node_config.handles_topic, 10)
+        self.markers_pub = self.create_publisher(MarkerArray, self.node_config.markers_topic, 10)
+        self.create_subscription(PointCloud2, self.node_config.cloud_topic, self._on_cloud,
+                                 qos_profile_sensor_data, callback_group=group)
+        self.create_service(DetectHandles, self.node_config.service, self._on_request,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(f'ready: {self.node_config.cloud_topic} -> '
+                               f'{self.node_config.handles_topic}, service '
+                               f'{self.node_config.service}')
+
+    def detect(self, cloud: PointCloud2) -> tuple[HandleArray, float]:
+        """Handles of one cloud (raises GraspError subclasses on bad input) and the time [s]."""
+        started = time.perf_counter()
+        points = msg_to_cloud(cloud)
+        T_base_cloud = self.frames.transform_to_base(cloud.header.frame_id)
+        flat = points.reshape(-1, 3).astype(np.float64)
+        points_base = flat @ T_base_cloud[:3, :3].T + T_base_cloud[:3, 3]
+        config = read_config(self, HandleDetectorConfig)
+        with self._lock:
+            handles = detect_handles(points_base, config)
+        header = Header(stamp=cloud.header.stamp, frame_id=self.node_config.base_frame)
+        result = handles_to_msg(handles, header)
+        self.markers_pub.publish(handles_to_markers(handles, header))
+        return result, time.perf_counter() - started
+
+    def _on_cloud(self, cloud: PointCloud2) -> None:
+        self._latest = cloud
+        if not read_config(self, HandleDetectorNodeConfig).detect_on_receive:
+            return
+        try:
+            handles, seconds = self.detect(cloud)
+        except GraspError as exc:
+            self.get_logger().warning(f'cloud rejected: {type(exc).__name__}: {exc}')
+            return
+        self.handles_pub.publish(handles)
+        self.get_logger().debug(f'{len(handles.handles)} handle(s) in {seconds * 1e3:.0f} ms')
+
+    def _on_request(self, request: DetectHandles.Request,
+                    response: DetectHandles.Response) -> DetectHandles.Response:
+        cloud = self._latest if request.use_latest else request.cloud
+        if cloud is None:
+            response.success = False
+            response.message = (f'no cloud received yet on {self.node_config.cloud_topic}; '
+                                'send one in the request (use_latest = false)')
+            return response
+        try:
+            response.handles, response.detection_time = self.detect(cloud)
+        except GraspError as exc:
+            response.success = False
+            response.message = f'{type(exc).__name__}: {exc}'
+            return response
+        count = len(response.handles.handles)
+        response.success = True
+        response.message = (f'{count} handle(s) found' if count else
+                            'no graspable handle in the cloud')
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    """ros2 run ar601m_grasp handle_detector [--ros-args --params-file ...]."""
+    rclpy.init(args=args)
+    node = HandleDetectorNode()
+    executor = MultiThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

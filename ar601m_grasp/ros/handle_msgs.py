@@ -1,0 +1,102 @@
+"""Handles <-> messages: our HandleArray for other nodes, a MarkerArray for RViz/Foxglove."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from ar601m_grasp_interfaces.msg import Cylinder as CylinderMsg
+from ar601m_grasp_interfaces.msg import Handle as HandleMsg
+from ar601m_grasp_interfaces.msg import HandleArray
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ar601m_grasp.perception.handles import Handle
+from ar601m_grasp.ros.conversions import (
+    array_to_point,
+    array_to_vector3,
+    matrix_to_quaternion,
+)
+
+KIND_TO_MSG = {'cylinder': HandleMsg.KIND_CYLINDER, 'box': HandleMsg.KIND_BOX}
+MARKER_NAMESPACE = 'handles'
+HANDLE_COLOUR = (0.1, 0.8, 0.2, 0.6)   # the handle's cylinder or box: translucent green
+SHELL_COLOUR = (0.9, 0.6, 0.1, 0.8)    # its aligned shells: orange
+AXIS_WIDTH = 0.004                     # [m] width of the axis line
+
+
+def handle_to_msg(handle: Handle, header: Header) -> HandleMsg:
+    """A Handle message (in ``header.frame_id``) of a core Handle."""
+    msg = HandleMsg(header=header, kind=KIND_TO_MSG[handle.kind],
+                    center=array_to_point(handle.center), axis=array_to_vector3(handle.axis),
+                    radius=float(handle.radius), extent=float(handle.extent),
+                    score=float(handle.score), cluster_id=int(handle.cluster_id),
+                    num_points=int(handle.num_points))
+    if handle.box_size is not None and handle.box_rotation is not None:
+        msg.box_size = array_to_vector3(handle.box_size)
+        msg.box_orientation = matrix_to_quaternion(handle.box_rotation)
+    shells = handle.shells
+    if shells is not None:
+        msg.cylinders = [
+            CylinderMsg(center=array_to_point(shells.center[i]),
+                        axis=array_to_vector3(shells.axis[i]), radius=float(shells.radius[i]),
+                        extent=float(shells.extent[i]))
+            for i in range(len(shells))]
+    return msg
+
+
+def handles_to_msg(handles: Sequence[Handle], header: Header) -> HandleArray:
+    """A HandleArray, best first as given."""
+    return HandleArray(header=header, handles=[handle_to_msg(h, header) for h in handles])
+
+
+def handles_to_markers(handles: Sequence[Handle], header: Header) -> MarkerArray:
+    """Markers: each handle's cylinder (or box), its axis, its shells; a DELETEALL first."""
+    markers = [Marker(header=header, ns=MARKER_NAMESPACE, action=Marker.DELETEALL)]
+    marker_id = 0
+    for handle in handles:
+        rotation = _frame_with_z(handle.axis) if handle.box_rotation is None else \
+            handle.box_rotation
+        body = Marker(header=header, ns=MARKER_NAMESPACE, id=marker_id, action=Marker.ADD)
+        body.pose.position = array_to_point(handle.center)
+        body.pose.orientation = matrix_to_quaternion(rotation)
+        if handle.kind == 'box' and handle.box_size is not None:
+            body.type = Marker.CUBE
+            body.scale.x, body.scale.y, body.scale.z = (float(v) for v in handle.box_size)
+        else:
+            body.type = Marker.CYLINDER
+            body.scale.x = body.scale.y = 2.0 * float(handle.radius)
+            body.scale.z = float(handle.extent)
+        body.color = ColorRGBA(r=HANDLE_COLOUR[0], g=HANDLE_COLOUR[1], b=HANDLE_COLOUR[2],
+                               a=HANDLE_COLOUR[3])
+        marker_id += 1
+        axis = Marker(header=header, ns=MARKER_NAMESPACE, id=marker_id, action=Marker.ADD,
+                      type=Marker.LINE_LIST)
+        half = 0.5 * float(handle.extent) * np.asarray(handle.axis)
+        axis.points = [array_to_point(handle.center - half), array_to_point(handle.center + half)]
+        axis.scale.x = AXIS_WIDTH
+        axis.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
+        marker_id += 1
+        markers += [body, axis]
+        shells = handle.shells
+        if shells is not None and len(shells):
+            centres = Marker(header=header, ns=MARKER_NAMESPACE, id=marker_id,
+                             action=Marker.ADD, type=Marker.SPHERE_LIST)
+            centres.points = [Point(x=float(c[0]), y=float(c[1]), z=float(c[2]))
+                              for c in shells.center]
+            centres.scale.x = centres.scale.y = centres.scale.z = 2.0 * AXIS_WIDTH
+            centres.color = ColorRGBA(r=SHELL_COLOUR[0], g=SHELL_COLOUR[1], b=SHELL_COLOUR[2],
+                                      a=SHELL_COLOUR[3])
+            marker_id += 1
+            markers.append(centres)
+    return MarkerArray(markers=markers)
+
+
+def _frame_with_z(axis: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is ``axis`` (a cylinder marker's length runs along z)."""
+    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])

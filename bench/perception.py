@@ -1,0 +1,116 @@
+"""Benchmark of detect_handles: time per full Kinect frame, stage by stage, and its growth
+with the number of input points. Prints markdown tables.
+
+The scene is synthetic (ar601m_grasp.perception.synthetic): a table filling the image, a
+0.5 l bottle and a juice box on it, seen by the URDF's head Kinect (640 x 480, organised,
+NaN where there is no return, Nguyen et al. depth noise). One core: BLAS and OpenMP threads
+are limited to 1 before numpy loads. Times are wall clock (perf_counter) medians over the
+runs after a warm-up; the CPU time of the process is given beside the total, since other
+jobs on a shared machine stretch the wall clock.
+
+    .venv/bin/python bench/perception.py [--runs 11]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+for _variable in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_variable] = '1'
+
+import math  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ar601m_grasp.perception import (  # noqa: E402
+    HandleDetectorConfig,
+    detect_handles,
+    synthetic,  # noqa: E402
+)
+
+STAGES = ('crop', 'table', 'voxel', 'cluster', 'quadric1', 'quadric2', 'clearance', 'align',
+          'refine', 'box')
+# The points each stage starts from, as detect_handles counts them.
+STAGE_POINTS = {'crop': 'n_input', 'table': 'n_cropped', 'voxel': 'n_objects',
+                'cluster': 'n_voxels', 'quadric1': 'n_samples', 'quadric2': 'n_curved',
+                'clearance': 'n_shells', 'align': 'n_clear', 'refine': 'n_clear',
+                'box': 'n_clusters'}
+SIZES = (50_000, 100_000, 200_000, 300_000)  # input points for the scaling table
+WARMUP = 2
+
+
+def scene() -> synthetic.TabletopScene:
+    """A bottle (r 0.0325, 0.205 m) and a juice box (0.063 x 0.040 x 0.105) on a table
+    that fills most of the image; beyond its far edge the Kinect gets no return (NaN)."""
+    x, y = synthetic.DEFAULT_OBJECT_XY
+    bottle = synthetic.upright_cylinder((x, y), 0.0325, 0.205)
+    juice = synthetic.upright_box((x + 0.04, y - 0.15), (0.063, 0.040, 0.105), 0.4)
+    return synthetic.TabletopScene(objects=(bottle, juice), table_center_xy=(0.45, -0.1),
+                                   table_size_xy=(0.7, 2.0))
+
+
+def camera_for(points: int) -> synthetic.DepthCamera:
+    """A Kinect with the same field of view and about this many pixels."""
+    scale = math.sqrt(points / (synthetic.KINECT_WIDTH * synthetic.KINECT_HEIGHT))
+    return synthetic.DepthCamera(width=round(synthetic.KINECT_WIDTH * scale),
+                                 height=round(synthetic.KINECT_HEIGHT * scale))
+
+
+def measure(cloud: np.ndarray, config: HandleDetectorConfig, runs: int):
+    """Median stage times [s], the counts, median CPU time [s] and the handles."""
+    records, cpu = [], []
+    handles = []
+    for run in range(WARMUP + runs):
+        timings: dict = {}
+        start = time.process_time()
+        handles = detect_handles(cloud, config, timings=timings)
+        if run >= WARMUP:
+            cpu.append(time.process_time() - start)
+            records.append(timings)
+    medians = {key: float(np.median([r[key] for r in records]))
+               for key in records[0] if key.endswith('_s')}
+    counts = {key: value for key, value in records[0].items() if key.startswith('n_')}
+    return medians, counts, float(np.median(cpu)), handles
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--runs', type=int, default=11, help='timed runs per measurement')
+    parser.add_argument('--seed', type=int, default=0, help='noise seed of the scene')
+    args = parser.parse_args(argv)
+    config = HandleDetectorConfig()
+    frame = synthetic.render_scene(scene(), seed=args.seed).points
+    medians, counts, cpu, handles = measure(frame, config, args.runs)
+
+    print(f'## detect_handles on one 640 x 480 frame (median of {args.runs} runs, 1 thread)')
+    print()
+    print('| stage | points in | time [ms] |')
+    print('|---|---:|---:|')
+    for stage in STAGES:
+        print(f'| {stage} | {counts[STAGE_POINTS[stage]]:,} | '
+              f'{1e3 * medians[f"{stage}_s"]:.1f} |')
+    print(f'| **total** (CPU {1e3 * cpu:.1f}) | {counts["n_input"]:,} | '
+          f'**{1e3 * medians["total_s"]:.1f}** |')
+    print()
+    print('Found: ' + '; '.join(
+        f'{h.kind} r={1e3 * h.radius:.1f} mm extent={1e3 * h.extent:.0f} mm '
+        f'score={h.score:.2f}' for h in handles))
+    print()
+    print(f'## Growth with the input size (median of {args.runs} runs)')
+    print()
+    print('| input points | image | with a return | object points | total [ms] | CPU [ms] |')
+    print('|---:|---|---:|---:|---:|---:|')
+    for size in SIZES:
+        camera = camera_for(size)
+        cloud = synthetic.render_scene(scene(), camera=camera, seed=args.seed).points
+        medians, counts, cpu, _ = measure(cloud, config, args.runs)
+        finite = int(np.isfinite(cloud).all(axis=2).sum())
+        print(f'| {counts["n_input"]:,} | {camera.width} x {camera.height} | {finite:,} | '
+              f'{counts["n_objects"]:,} | {1e3 * medians["total_s"]:.1f} | '
+              f'{1e3 * cpu:.1f} |')
+
+
+if __name__ == '__main__':
+    main()
