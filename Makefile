@@ -2,6 +2,8 @@
 VENV := .venv
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# Our matrices are small: threaded BLAS only adds stalls on a shared 2-core machine.
+export OPENBLAS_NUM_THREADS ?= 1
 PYTHON := $(VENV)/bin/python
 
 .PHONY: setup demo test lint bench workspace clean

@@ -7,6 +7,8 @@ import pytest
 # Before rclpy is imported anywhere: no traffic off the machine, no cross-talk between runs.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 180))
+# Small matrix products on a shared 2-core machine: threaded BLAS only adds stalls.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 
 @pytest.fixture(scope='session')
