@@ -1,0 +1,163 @@
+"""Straight palm motions in Cartesian space: the final approach and the lift.
+
+The palm pose is interpolated from one pose to another (position on the line, orientation
+by slerp) in steps of at most ``step`` [m] and ``rotation_step`` [rad]; IK at each step is
+seeded with the previous step's joints, so the arm follows one IK branch. A step whose
+joints jump more than ``max_joint_jump`` (the IK switched branch or met a singularity)
+breaks the motion, as does a collision anywhere on the joint-space segments between steps.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
+from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+from ar601m_grasp.robot.ik import IkSolver
+
+# The seeded step solver: iterations before falling back to the full IK, and its damping
+# (small: the steps start a few millimetres from the goal, far from singular in practice).
+STEP_ITERATIONS = 6
+STEP_DAMPING = 1e-6
+# A step the step solver cannot make within max_joint_jump is halved up to this many times.
+REFINE_DEPTH = 3
+
+
+def interpolate_poses(T_from: np.ndarray, T_to: np.ndarray, *, step: float,
+                      rotation_step: float) -> np.ndarray:
+    """Poses (K, 4, 4) from ``T_from`` to ``T_to`` inclusive, no step longer than ``step`` [m]
+    or turning more than ``rotation_step`` [rad]; K >= 2. Positions move on the line,
+    orientations about one fixed axis (slerp: R_from exp(f log(R_from^T R_to)))."""
+    T_from = check_finite('T_from', T_from, shape=(4, 4))
+    T_to = check_finite('T_to', T_to, shape=(4, 4))
+    if step <= 0.0 or rotation_step <= 0.0:
+        raise InvalidInputError(f'step and rotation_step must be > 0, got {step}, {rotation_step}')
+    R_from = T_from[:3, :3]
+    rotation = pin.log3(R_from.T @ T_to[:3, :3])  # axis * angle, in T_from's axes
+    distance = float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3]))
+    angle = float(np.linalg.norm(rotation))
+    count = max(1, int(np.ceil(max(distance / step, angle / rotation_step))))
+    fractions = np.linspace(0.0, 1.0, count + 1)
+    poses = np.tile(np.eye(4), (count + 1, 1, 1))
+    for k, fraction in enumerate(fractions):
+        poses[k, :3, :3] = R_from @ pin.exp3(fraction * rotation)
+    poses[-1, :3, :3] = T_to[:3, :3]
+    poses[:, :3, 3] = T_from[:3, 3] + fractions[:, None] * (T_to[:3, 3] - T_from[:3, 3])
+    return poses
+
+
+class _StepSolver:
+    """Damped Gauss-Newton from the previous step's joints on the scene's 7-joint model: the
+    target is a few millimetres away, so a couple of iterations land within the IK solver's
+    tolerances at a fraction of a full solve's cost (no restarts, no input checks)."""
+
+    def __init__(self, ik: IkSolver, scene: PlanningScene) -> None:
+        self.model = scene.pin_model
+        self.data = self.model.createData()
+        self.frame_id = self.model.getFrameId(ik.frame)
+        self.lower, self.upper = scene.model.arm_lower, scene.model.arm_upper
+        self.position_tolerance = ik.config.position_tolerance
+        self.orientation_tolerance = ik.config.orientation_tolerance
+        self.eye = np.eye(6)
+
+    def solve(self, q: np.ndarray, T: np.ndarray) -> np.ndarray | None:
+        """Joints putting the frame at ``T`` near ``q``, or None if the descent stalls."""
+        goal = pin.SE3(T[:3, :3], T[:3, 3])
+        model, data, frame_id = self.model, self.data, self.frame_id
+        for _ in range(STEP_ITERATIONS):
+            pin.computeJointJacobians(model, data, q)  # forward kinematics included
+            current = pin.updateFramePlacement(model, data, frame_id)
+            error = pin.log6(current.actInv(goal)).vector
+            if (np.linalg.norm(goal.translation - current.translation)
+                    <= self.position_tolerance
+                    and np.linalg.norm(error[3:]) <= self.orientation_tolerance):
+                return q
+            J = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL)
+            step = J.T @ np.linalg.solve(J @ J.T + STEP_DAMPING * self.eye, error)
+            q = np.minimum(np.maximum(q + step, self.lower), self.upper)
+        return None
+
+
+def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
+                   T_to: np.ndarray, *, mode: CollisionMode, step: float, rotation_step: float,
+                   max_joint_jump: float, resolution: float, deadline: float,
+                   rng: np.random.Generator | None = None) -> np.ndarray:
+    """Joint waypoints (K, n_arm) [rad] moving the IK frame straight from where ``q_start``
+    puts it to ``T_to`` (4x4, base_link), collision-checked in ``mode``.
+
+    Each step is first solved by a few Gauss-Newton iterations from the previous step (halving
+    the step where they do not converge or move a joint more than ``max_joint_jump``); failing
+    that, by the full IK solver (seeded the same way, with restarts), whose answer must not
+    jump more than ``max_joint_jump`` either.
+
+    Args:
+        resolution: joint step between collision checks along the path [rad].
+        deadline: ``time.perf_counter()`` value by which the motion must be found.
+        rng: the IK's restart seeds (default: the IK solver's own, seeded per pose).
+    Raises:
+        PlanningError: IK fails at a step, the joints jump, a collision, or the deadline.
+    """
+    q_start = check_finite('q_start', q_start, shape=(scene.model.n_arm,))
+    T_from = scene.model.forward_kinematics(q_start, ik.frame)
+    poses = interpolate_poses(T_from, T_to, step=step, rotation_step=rotation_step)
+    stepper = _StepSolver(ik, scene)
+    waypoints = [q_start]
+    for k, T in enumerate(poses[1:], start=1):
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0.0:
+            raise PlanningError(f'{mode.value}: ran out of time at step {k} of {len(poses) - 1}')
+        travelled = float(np.linalg.norm(T[:3, 3] - T_from[:3, 3]))
+        steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump, REFINE_DEPTH)
+        if steps is None:
+            # Off the branch (a joint limit, a singularity): the full IK, with restarts.
+            result = ik.solve(T, seed=waypoints[-1], rng=rng,
+                              time_budget=min(remaining, ik.config.time_budget))
+            if not result.success:
+                raise PlanningError(
+                    f'{mode.value}: no IK solution {travelled * 1e3:.0f} mm along the straight '
+                    f'motion (step {k} of {len(poses) - 1}; error '
+                    f'{result.position_error * 1e3:.2f} mm)')
+            jump = float(np.abs(result.q - waypoints[-1]).max())
+            if jump > max_joint_jump:
+                raise PlanningError(
+                    f'{mode.value}: the joints jump {jump:.2f} rad (> max_joint_jump '
+                    f'{max_joint_jump} rad) {travelled * 1e3:.0f} mm along the straight '
+                    'motion: a singularity or a joint limit is in the way')
+            steps = [result.q]
+        bad = scene.first_invalid(np.stack([waypoints[-1], *steps]), mode,
+                                  resolution=resolution)
+        if bad is not None:
+            raise PlanningError(
+                f'{mode.value}: {scene.describe_collision(bad, mode)} '
+                f'{travelled * 1e3:.0f} mm along the straight motion')
+        waypoints.extend(steps)
+    return np.array(waypoints)
+
+
+def _follow(stepper: _StepSolver, q: np.ndarray, T_from: np.ndarray, T_to: np.ndarray,
+            max_joint_jump: float, depth: int) -> list[np.ndarray] | None:
+    """Joints from ``q`` (at ``T_from``) to ``T_to`` by the step solver, the step halved (up
+    to ``depth`` times) where it does not converge or moves a joint more than
+    ``max_joint_jump``: fast but continuous joint motion passes, a branch switch does not."""
+    q_next = stepper.solve(q, T_to)
+    if q_next is not None and np.abs(q_next - q).max() <= max_joint_jump:
+        return [q_next]
+    if depth == 0:
+        return None
+    T_middle = _middle(T_from, T_to)
+    first = _follow(stepper, q, T_from, T_middle, max_joint_jump, depth - 1)
+    if first is None:
+        return None
+    second = _follow(stepper, first[-1], T_middle, T_to, max_joint_jump, depth - 1)
+    return None if second is None else first + second
+
+
+def _middle(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
+    """The pose halfway from ``T_a`` to ``T_b`` (position on the line, rotation by slerp)."""
+    T = np.eye(4)
+    T[:3, :3] = T_a[:3, :3] @ pin.exp3(0.5 * pin.log3(T_a[:3, :3].T @ T_b[:3, :3]))
+    T[:3, 3] = 0.5 * (T_a[:3, 3] + T_b[:3, 3])
+    return T

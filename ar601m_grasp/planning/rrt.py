@@ -1,0 +1,141 @@
+"""RRTConnect in the arm's joint space with OMPL (2.x Python bindings), and path shortcutting.
+
+The state validity test is a Python callable, but the work in it is compiled (one
+``pinocchio.computeCollisions`` call); OMPL checks each edge at a fixed joint-space step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
+
+# OMPL informs on every solve; our callers report outcomes themselves.
+ou.setLogLevel(ou.LOG_WARN)
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """An RRTConnect result: waypoints (N, n) [rad] from the start to one of the goals.
+
+    goal_index: which goal (row of the goals given) the path ends at; planning_time and
+    simplify_time [s]: wall time of the search and of the shortcutting.
+    """
+
+    waypoints: np.ndarray
+    goal_index: int
+    planning_time: float
+    simplify_time: float
+
+
+class JointSpacePlanner:
+    """RRTConnect between joint configurations within box limits.
+
+    Args:
+        lower, upper: joint limits (n,) [rad].
+        is_valid: validity test of one configuration (n floats); it must not hold a reference
+            to this planner (OMPL keeps it in C++, out of Python's cycle collector).
+        resolution: joint-space step (L2) between validity checks along an edge [rad].
+        planner_range: RRTConnect's longest extension [rad].
+    """
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray,
+                 is_valid: Callable[[Sequence[float]], bool], *, resolution: float,
+                 planner_range: float) -> None:
+        self.lower = check_finite('lower', lower, shape=(-1,))
+        self.upper = check_finite('upper', upper, shape=self.lower.shape)
+        if np.any(self.upper <= self.lower):
+            raise InvalidInputError('every upper joint limit must exceed its lower limit')
+        for name, value in (('resolution', resolution), ('planner_range', planner_range)):
+            if not np.isfinite(value) or value <= 0.0:
+                raise InvalidInputError(f'{name} must be > 0 rad, got {value}')
+        self.n = len(self.lower)
+        self.planner_range = planner_range
+        self._space = ob.RealVectorStateSpace(self.n)
+        bounds = ob.RealVectorBounds(self.n)
+        for i, (lo, hi) in enumerate(zip(self.lower, self.upper)):
+            bounds.setLow(i, float(lo))
+            bounds.setHigh(i, float(hi))
+        self._space.setBounds(bounds)
+        self._si = ob.SpaceInformation(self._space)
+        self._si.setStateValidityChecker(is_valid)
+        self._si.setStateValidityCheckingResolution(
+            min(1.0, resolution / self._space.getMaximumExtent()))
+        self._si.setup()
+
+    def plan(self, start: np.ndarray, goals: np.ndarray, *, timeout: float,
+             simplify_time: float) -> JointPath:
+        """A collision-free path from ``start`` (n,) to the nearest reachable row of ``goals``
+        (K, n) [rad], shortcut for ``simplify_time`` [s].
+
+        The start and goals must be valid; the caller checks them (with better messages).
+        Raises:
+            PlanningError: no path found within ``timeout`` [s].
+        """
+        start = check_finite('start', start, shape=(self.n,))
+        goals = check_finite('goals', goals, shape=(-1, self.n))
+        if len(goals) == 0:
+            raise InvalidInputError('goals must hold at least one configuration')
+        if not np.isfinite(timeout) or timeout <= 0.0:
+            raise InvalidInputError(f'timeout must be > 0 s, got {timeout}')
+        problem = ob.ProblemDefinition(self._si)
+        problem.addStartState(self._state(start))
+        goal_states = ob.GoalStates(self._si)
+        for goal in goals:
+            goal_states.addState(self._state(goal))
+        problem.setGoal(goal_states)
+        planner = og.RRTConnect(self._si)
+        planner.setRange(self.planner_range)
+        planner.setProblemDefinition(problem)
+        planner.setup()
+        began = time.perf_counter()
+        status = planner.solve(float(timeout))
+        planning_time = time.perf_counter() - began
+        if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION:
+            raise PlanningError(f'RRTConnect found no collision-free path to any of {len(goals)} '
+                                f'goal configuration(s) within {timeout:.3f} s ({status})')
+        path = problem.getSolutionPath()
+        began = time.perf_counter()
+        if simplify_time > 0.0:
+            self._shortcut(path, began + simplify_time)
+        simplify_seconds = time.perf_counter() - began
+        waypoints = np.array([[state[i] for i in range(self.n)]
+                              for state in (path.getState(k)
+                                            for k in range(path.getStateCount()))])
+        goal_index = int(np.argmin(np.linalg.norm(goals - waypoints[-1], axis=1)))
+        # The tree connects to the goal state exactly; make that so to the last bit.
+        waypoints[-1] = goals[goal_index]
+        waypoints[0] = start
+        return JointPath(waypoints=waypoints, goal_index=goal_index,
+                         planning_time=planning_time, simplify_time=simplify_seconds)
+
+    def _shortcut(self, path: og.PathGeometric, deadline: float) -> None:
+        """Shortcut ``path`` in place until no pass helps or ``deadline`` (perf_counter) passes.
+
+        OMPL's own ``simplify`` ends with B-spline smoothing, which adds many waypoints; the
+        time parameterisation smooths the path instead, so only the shortcutting passes run
+        (vertex reduction, partial shortcuts). Repeating them until neither helps made the
+        paths here about 20 % shorter than one pass of each, for about 20 % more checks.
+        """
+        simplifier = og.PathSimplifier(self._si)
+        while time.perf_counter() < deadline:
+            improved = simplifier.reduceVertices(path)
+            if time.perf_counter() >= deadline:
+                break
+            improved = simplifier.partialShortcutPath(path) or improved
+            if not improved:
+                break
+        simplifier.collapseCloseVertices(path)
+
+    def _state(self, q: np.ndarray) -> ob.State:
+        state = self._si.allocState()
+        for i, value in enumerate(q):
+            state[i] = float(value)
+        return state

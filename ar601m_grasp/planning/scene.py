@@ -1,0 +1,391 @@
+"""The planning scene: the arm's collision geometry, the table and the target object, in coal.
+
+The robot's shapes come from the URDF (``pinocchio.buildGeomFromUrdf``). The hand keeps one
+configuration while the arm moves (open by default), so the scene's kinematics is the arm alone
+(7 joints; the fingers locked at the planned angles, see ``_arm_model``) and the hand's links
+are merged into convex hulls fixed to the last arm joint: the palm with the fingers
+of ``SceneConfig.palm_hull_fingers`` in one hull, each other finger (the thumb) in its own, so
+the space between thumb and palm, where the handle goes, stays free. The palm's own box is
+kept as well, for the final approach, where only it may not touch the object.
+
+Collision pairs (each checked by coal with a positive security margin, the padding):
+  - robot vs table: ``padding``;
+  - arm body vs arm body, torso, head and camera: ``self_padding`` (the robot's own links are
+    known better than the table; at the zero pose the shoulder roll link is only 11 mm from
+    the torso);
+  - robot vs target object: ``object_padding``.
+Excluded: bodies on the same joint or on parent and child joints (adjacent: they meet at the
+joint; this also drops the first shoulder link against the torso, which it turns inside),
+and robot-robot pairs already in collision in the reference pose (the zero pose clipped to
+the limits, hand as planned): such a pair can never be separated, so checking it would forbid
+every state (none in the shipped URDF; ``allowed_pairs`` lists them).
+
+Modes (one GeometryData each, sharing the GeometryModel):
+  - TRANSIT: every pair; the hull-object pairs use ``object_padding``.
+  - APPROACH: the straight final approach: the finger hulls may touch the object (not
+    checked); the palm box against the object with ``contact_padding``; the rest as TRANSIT.
+  - LIFT: the object is in the hand and moves with it: object pairs not checked.
+"""
+
+from __future__ import annotations
+
+import copy
+import enum
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ar601m_grasp.errors import InvalidInputError, UrdfError, check_finite
+from ar601m_grasp.planning.config import SceneConfig
+from ar601m_grasp.planning.geometry import SceneObject, convex_hull, outer_points, table_shape
+from ar601m_grasp.robot.model import RobotModel
+
+TABLE_NAME = 'table'
+OBJECT_NAME = 'object'
+PALM_HULL_NAME = 'palm_hull'
+
+
+class CollisionMode(enum.Enum):
+    """Which pairs count, by stage of the motion (see the module docstring)."""
+
+    TRANSIT = 'transit'
+    APPROACH = 'approach'
+    LIFT = 'lift'
+
+
+class _Role(enum.Enum):
+    STATIC = 'static'      # fixed robot links (torso, head, camera) and the table
+    ARM = 'arm'            # links moved by the arm joints, up to the wrist
+    HAND = 'hand'          # convex hulls of the palm and fingers
+    PALM = 'palm'          # the palm's own shapes (final approach only)
+    OBJECT = 'object'      # the target object
+
+
+@dataclass(frozen=True)
+class _Body:
+    name: str
+    role: _Role
+    geometry: pin.GeometryObject
+
+
+@dataclass(frozen=True)
+class CollisionPair:
+    """One checked pair: body names, its padding [m] and the modes it is checked in."""
+
+    first: str
+    second: str
+    padding: float
+    modes: frozenset[CollisionMode]
+
+
+class PlanningScene:
+    """Collision checks of arm configurations against the scene, compiled (coal via Pinocchio).
+
+    Args:
+        model: the robot.
+        config: table, paddings and hull groups.
+        target_object: the object to be grasped, or None.
+        finger_active: the hand's active finger angles while the arm moves (5,) [rad];
+            default: the open hand.
+    """
+
+    def __init__(self, model: RobotModel, config: SceneConfig | None = None, *,
+                 target_object: SceneObject | None = None,
+                 finger_active: np.ndarray | None = None) -> None:
+        self.model = model
+        self.config = config or SceneConfig()
+        self.target_object = target_object
+        self.finger_active = (model.open_hand() if finger_active is None else
+                              check_finite('finger_active', finger_active,
+                                           shape=(len(model.fingers),)))
+        unknown = sorted(set(self.config.palm_hull_fingers) - set(model.finger_names))
+        if unknown:
+            raise InvalidInputError(f'palm_hull_fingers {unknown} are not fingers of the model; '
+                                    f'fingers: {list(model.finger_names)}')
+        self.pin_model, urdf_geometry = _arm_model(model, self.finger_active)
+        self._q_reference = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
+        self._data = self.pin_model.createData()
+        self._robot_bodies = self._bodies(urdf_geometry)
+        # Robot-robot pairs in collision in the reference pose cannot ever be separated.
+        robot_pairs = self._candidate_pairs(self._robot_bodies)
+        self.allowed_pairs = tuple((p.first, p.second) for p, hit in zip(
+            robot_pairs, self._probe(self._robot_bodies, robot_pairs)) if hit)
+        self.checks = 0  # states checked by is_valid and the fast checkers of state_checker
+        self._assemble()
+
+    def with_object(self, target_object: SceneObject | None) -> PlanningScene:
+        """This scene with another target object (or none); the robot's shapes are reused."""
+        scene = copy.copy(self)
+        scene.target_object = target_object
+        scene.checks = 0
+        scene._data = self.pin_model.createData()
+        scene._assemble()
+        return scene
+
+    def _assemble(self) -> None:
+        """The geometry model, the pairs and the per-mode data, from the robot's bodies, the
+        table and the object."""
+        bodies = list(self._robot_bodies)
+        if self.config.table.enabled:
+            shape, placement = table_shape(self.config.table)
+            bodies.append(_Body(TABLE_NAME, _Role.STATIC,
+                                pin.GeometryObject(TABLE_NAME, 0, placement, shape)))
+        if self.target_object is not None:
+            bodies.append(_Body(OBJECT_NAME, _Role.OBJECT, pin.GeometryObject(
+                OBJECT_NAME, 0, self.target_object.placement, self.target_object.shape())))
+        self.geometry_model = pin.GeometryModel()
+        for body in bodies:
+            self.geometry_model.addGeometryObject(body.geometry)
+        self.body_names = tuple(body.name for body in bodies)
+        allowed = set(self.allowed_pairs)
+        self.pairs = [p for p in self._candidate_pairs(bodies)
+                      if (p.first, p.second) not in allowed]
+        for pair in self.pairs:
+            self.geometry_model.addCollisionPair(pin.CollisionPair(
+                self.body_names.index(pair.first), self.body_names.index(pair.second)))
+        self._geometry_data = {mode: self._mode_data(mode) for mode in CollisionMode}
+        self._checkers: dict[tuple[CollisionMode, float],
+                             Callable[[Sequence[float]], bool]] = {}
+
+    # --- queries -----------------------------------------------------------------------------
+    def is_valid(self, q_arm: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT) -> bool:
+        """True if ``q_arm`` (n_arm,) [rad] is within the limits and collides with nothing."""
+        q_arm = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
+        if not self.model.within_limits(q_arm):
+            return False
+        self.checks += 1
+        return not pin.computeCollisions(self.pin_model, self._data, self.geometry_model,
+                                         self._geometry_data[mode], q_arm, True)
+
+    def colliding_pairs(self, q_arm: np.ndarray,
+                        mode: CollisionMode = CollisionMode.TRANSIT) -> list[tuple[str, str]]:
+        """The pairs closer than their padding at ``q_arm`` (n_arm,) [rad], by body name."""
+        q = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
+        data = self._geometry_data[mode]
+        pin.computeCollisions(self.pin_model, self._data, self.geometry_model, data, q, False)
+        names = self.body_names
+        return [(names[pair.first], names[pair.second])
+                for k, pair in enumerate(self.geometry_model.collisionPairs)
+                if data.activeCollisionPairs[k] and data.collisionResults[k].isCollision()]
+
+    def describe_collision(self, q_arm: np.ndarray,
+                           mode: CollisionMode = CollisionMode.TRANSIT) -> str:
+        """Why ``q_arm`` is invalid, in words (limits or colliding pairs)."""
+        q_arm = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
+        outside = [name for name, q, lo, hi in zip(self.model.arm_joint_names, q_arm,
+                                                  self.model.arm_lower, self.model.arm_upper)
+                   if not lo <= q <= hi]
+        if outside:
+            return f'joints {outside} outside their limits'
+        pairs = self.colliding_pairs(q_arm, mode)
+        if not pairs:
+            return 'no collision'
+        return 'collision of ' + ', '.join(f'{a}-{b}' for a, b in pairs)
+
+    def state_checker(self, mode: CollisionMode = CollisionMode.TRANSIT, *,
+                      padding_scale: float = 1.0) -> Callable[[Sequence[float]], bool]:
+        """A fast validity test of one configuration given as n_arm floats (e.g. an OMPL state),
+        with every pair's padding multiplied by ``padding_scale`` (in (0, 1]).
+
+        It does not test joint limits (OMPL keeps its samples inside the bounds). It has data of
+        its own and culls pairs by bounding boxes first (Pinocchio's broad phase over a dynamic
+        AABB tree, with the same pairs and paddings: about 1.5 times faster here than testing
+        each pair). It holds no reference to a planner, so OMPL may keep it without a cycle.
+        """
+        model, data = self.pin_model, self.pin_model.createData()
+        manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+            model, self.geometry_model, self._mode_data(mode, padding_scale))
+        q = np.zeros(self.model.n_arm)
+        index = range(self.model.n_arm)
+        compute = pin.computeCollisions
+        counter = self._counter
+
+        def is_valid(state: Sequence[float]) -> bool:
+            for i in index:
+                q[i] = state[i]
+            counter()
+            return not compute(model, data, manager, q, True)
+
+        return is_valid
+
+    def first_invalid(self, path: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT, *,
+                      resolution: float) -> np.ndarray | None:
+        """The first invalid configuration on the polyline ``path`` (N, n_arm) [rad], or None.
+
+        Each segment is checked at steps of at most ``resolution`` [rad] in every joint, the
+        waypoints included; limits are checked too.
+        """
+        path = check_finite('path', path, shape=(-1, self.model.n_arm))
+        return self.first_invalid_state(densify(path, resolution), mode)
+
+    def first_invalid_state(self, states: np.ndarray,
+                            mode: CollisionMode = CollisionMode.TRANSIT, *,
+                            padding_scale: float = 1.0) -> np.ndarray | None:
+        """The first of ``states`` (M, n_arm) [rad] outside the limits or in collision (paddings
+        times ``padding_scale``), or None."""
+        states = check_finite('states', states, shape=(-1, self.model.n_arm))
+        outside = np.any((states < self.model.arm_lower) | (states > self.model.arm_upper),
+                         axis=1)
+        key = (mode, padding_scale)
+        if key not in self._checkers:
+            self._checkers[key] = self.state_checker(mode, padding_scale=padding_scale)
+        checker = self._checkers[key]
+        for k, q in enumerate(states):
+            if outside[k] or not checker(q):
+                return states[k]
+        return None
+
+    def _counter(self) -> None:
+        self.checks += 1
+
+    # --- construction ------------------------------------------------------------------------
+    def _bodies(self, urdf: pin.GeometryModel) -> list[_Body]:
+        model = self.model
+        hand_joint = self.pin_model.njoints - 1  # the last arm joint carries the hand
+        finger_of_joint = {joint: finger.name for finger in model.fingers
+                           for joint in finger.joints}
+        hull_points: dict[str, list[np.ndarray]] = {}
+        bodies: list[_Body] = []
+        for geometry in urdf.geometryObjects:
+            joint = geometry.parentJoint
+            if joint == 0:
+                bodies.append(_Body(geometry.name, _Role.STATIC, geometry))
+                continue
+            if joint != hand_joint:
+                bodies.append(_Body(geometry.name, _Role.ARM, geometry))
+                continue
+            # The hand (the fingers are locked onto the hand joint): shapes in its frame.
+            finger = self._finger_of(geometry, finger_of_joint)
+            group = (PALM_HULL_NAME if finger is None or finger in self.config.palm_hull_fingers
+                     else f'{finger}_hull')
+            placement = geometry.placement
+            points = outer_points(geometry.geometry) @ placement.rotation.T + \
+                placement.translation
+            hull_points.setdefault(group, []).append(points)
+            if finger is None:
+                bodies.append(_Body(geometry.name, _Role.PALM, geometry))
+        for group, points in hull_points.items():
+            hull = pin.GeometryObject(group, hand_joint, pin.SE3.Identity(),
+                                      convex_hull(np.vstack(points)))
+            bodies.append(_Body(group, _Role.HAND, hull))
+        return bodies
+
+    def _finger_of(self, geometry: pin.GeometryObject,
+                   finger_of_joint: dict[str, str]) -> str | None:
+        """The finger a hand shape belongs to (up its frame tree), or None for the palm."""
+        frames = self.pin_model.frames
+        hand_joint = self.model.arm_joint_names[-1]
+        index = geometry.parentFrame
+        while index > 0:
+            frame = frames[index]
+            if frame.name in finger_of_joint:
+                return finger_of_joint[frame.name]
+            if frame.name == hand_joint:
+                return None
+            index = frame.parentFrame
+        return None
+
+    def _candidate_pairs(self, bodies: list[_Body]) -> list[CollisionPair]:
+        """Every pair that can collide, with its padding and modes (see the module docstring)."""
+        parents = self.pin_model.parents
+        config = self.config
+        every = frozenset(CollisionMode)
+        moving = (_Role.ARM, _Role.HAND)
+        candidates: list[CollisionPair] = []
+        for a, b in itertools.combinations(bodies, 2):
+            ja, jb = a.geometry.parentJoint, b.geometry.parentJoint
+            roles = {a.role, b.role}
+            if ja == jb or parents[ja] == jb or parents[jb] == ja:
+                continue  # the same body, or adjacent bodies
+            if _Role.OBJECT in roles:
+                other = b.role if a.role is _Role.OBJECT else a.role
+                if other is _Role.PALM:
+                    candidates.append(CollisionPair(a.name, b.name, config.contact_padding,
+                                                    frozenset({CollisionMode.APPROACH})))
+                elif other is _Role.HAND:
+                    candidates.append(CollisionPair(a.name, b.name, config.object_padding,
+                                                    frozenset({CollisionMode.TRANSIT})))
+                elif other is _Role.ARM:
+                    candidates.append(CollisionPair(
+                        a.name, b.name, config.object_padding,
+                        frozenset({CollisionMode.TRANSIT, CollisionMode.APPROACH})))
+                continue
+            if _Role.PALM in roles or not roles & set(moving):
+                continue  # the palm is inside its hull; static-static never changes
+            # The table is known less well than the robot's own links (torso, head included).
+            padding = config.padding if TABLE_NAME in (a.name, b.name) else config.self_padding
+            candidates.append(CollisionPair(a.name, b.name, padding, every))
+        return candidates
+
+    def _probe(self, bodies: list[_Body], pairs: list[CollisionPair]) -> list[bool]:
+        """Whether each pair is in collision (within its padding) in the reference pose."""
+        geometry_model = pin.GeometryModel()
+        names = [body.name for body in bodies]
+        for body in bodies:
+            geometry_model.addGeometryObject(body.geometry)
+        for pair in pairs:
+            geometry_model.addCollisionPair(pin.CollisionPair(names.index(pair.first),
+                                                              names.index(pair.second)))
+        data = pin.GeometryData(geometry_model)
+        for k, pair in enumerate(pairs):
+            data.collisionRequests[k].security_margin = pair.padding
+        pin.computeCollisions(self.pin_model, self._data, geometry_model, data,
+                              self._q_reference, False)
+        return [data.collisionResults[k].isCollision() for k in range(len(pairs))]
+
+    def _mode_data(self, mode: CollisionMode, padding_scale: float = 1.0) -> pin.GeometryData:
+        if not 0.0 < padding_scale <= 1.0:
+            raise InvalidInputError(f'padding_scale must be in (0, 1], got {padding_scale}')
+        data = pin.GeometryData(self.geometry_model)
+        for k, pair in enumerate(self.pairs):
+            data.collisionRequests[k].security_margin = pair.padding * padding_scale
+            if mode not in pair.modes:
+                data.deactivateCollisionPair(k)
+        return data
+
+
+def _arm_model(model: RobotModel, finger_active: np.ndarray
+               ) -> tuple[pin.Model, pin.GeometryModel]:
+    """The arm alone (n_arm joints) with the fingers locked at ``finger_active``, and its shapes.
+
+    The fingers do not move while the arm is planned, so locking them makes forward
+    kinematics and shape placement cheaper (7 joints instead of 20). Pinocchio's
+    buildReducedModel crashes on a model built with mimic=True, so this builds the same URDF
+    without the mimic map and sets every finger joint, active and follower, to the angle the
+    mimic map gives (RobotModel.expand_fingers).
+    """
+    try:
+        full = pin.buildModelFromUrdf(str(model.path))
+        geometry = pin.buildGeomFromUrdf(full, str(model.path), pin.GeometryType.COLLISION)
+    except (RuntimeError, ValueError) as exc:
+        raise UrdfError(f'{model.path}: Pinocchio could not build the collision model: '
+                        f'{exc}') from exc
+    q = pin.neutral(full)
+    for name, angle in zip(model.finger_joint_names, model.expand_fingers(finger_active)):
+        q[full.idx_qs[full.getJointId(name)]] = angle
+    lock = [full.getJointId(name) for name in model.finger_joint_names]
+    arm, arm_geometry = pin.buildReducedModel(full, geometry, lock, q)
+    names = tuple(arm.names[i] for i in range(1, arm.njoints))
+    if names != model.arm_joint_names:
+        raise UrdfError(f'{model.path}: the arm model has joints {names}, expected '
+                        f'{model.arm_joint_names} (a joint that is neither arm nor finger?)')
+    return arm, arm_geometry
+
+
+def densify(path: np.ndarray, resolution: float) -> np.ndarray:
+    """The polyline ``path`` (N, n) sampled so that no joint moves more than ``resolution``
+    between consecutive rows; the waypoints are kept. Returns (M, n)."""
+    if not np.isfinite(resolution) or resolution <= 0.0:
+        raise InvalidInputError(f'resolution must be > 0 rad, got {resolution}')
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return path.copy()
+    rows = [path[:1]]
+    for a, b in itertools.pairwise(path):
+        steps = max(1, int(np.ceil(np.abs(b - a).max() / resolution)))
+        fractions = np.arange(1, steps + 1)[:, None] / steps
+        rows.append(a + fractions * (b - a))
+    return np.vstack(rows)

@@ -1,0 +1,197 @@
+"""The arm_planner node: a palm target pose (+ start state, timeout) in, a timed trajectory out.
+
+Service ``plan_arm`` (ar601m_grasp_interfaces/srv/PlanArm): target and optional pre-grasp
+palm poses (PoseStamped in ``planning_frame``, quaternion x, y, z, w), the start JointState
+(joints it lacks are taken from the latest ``joint_states`` message), a timeout (0: the
+configured default) and a lift height -> a trajectory_msgs/JointTrajectory of the arm's
+joints (positions, velocities, accelerations; stamp 0: start on receipt), the arm's state at
+the grasp, the planning time, success and a message. The trajectory comes to rest at the
+pre-grasp and at the grasp (the point equal to goal_state), where a caller closes the hand.
+
+The object to grasp is taken from the latest HandleArray on ``handles_topic`` (in
+``planning_frame``; an empty frame_id is taken to mean it): the handle
+whose centre lies nearest the target's pinch point (within ``object_match_distance``) enters
+the collision scene as a cylinder (or box); none: the scene has only the robot and the table.
+
+Parameters (ArmPlannerNodeConfig; defaults in config/arm_planner.yaml): ``scene.*``
+(SceneConfig, with ``scene.table.*``), ``planner.*`` (PlannerConfig) and the names above;
+updates apply to the next request. A failure is an answer with success = false.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import rclpy
+from ar601m_grasp_interfaces.msg import Handle as HandleMsg
+from ar601m_grasp_interfaces.msg import HandleArray
+from ar601m_grasp_interfaces.srv import PlanArm
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ar601m_grasp.errors import GraspError, InvalidInputError
+from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
+from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.ros.conversions import (
+    JointTrajectoryArrays,
+    arrays_to_joint_state,
+    joint_state_to_arrays,
+    point_to_array,
+    pose_stamped_to_matrix,
+    quaternion_to_matrix,
+    trajectory_to_msg,
+    vector3_to_array,
+)
+from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+
+NODE_NAME = 'arm_planner'
+
+
+@dataclass(frozen=True)
+class ArmPlannerNodeConfig:
+    """The node's parameters: names, the object matching, and the core's configs."""
+
+    planning_frame: str = field(default='base_link', metadata={
+        'description': 'frame of target poses, handles and trajectories (the URDF root)',
+        'read_only': True})
+    service_name: str = field(default='plan_arm', metadata={
+        'description': 'name of the PlanArm service', 'read_only': True})
+    joint_states_topic: str = field(default='joint_states', metadata={
+        'description': 'JointState topic giving start joints a request leaves out',
+        'read_only': True})
+    handles_topic: str = field(default='handles', metadata={
+        'description': 'HandleArray topic of the detected handles (the object to grasp)',
+        'read_only': True})
+    object_match_distance: float = field(default=0.05, metadata={
+        'description': 'a handle whose centre lies this close to the target pinch point is '
+                       'the object being grasped [m]', 'range': (0.0, 1.0)})
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+
+def scene_object_from_handle(msg: HandleMsg) -> SceneObject:
+    """The collision shape of a detected handle: its cylinder (radius, extent along the axis)
+    or its box (box_size along box_orientation, x, y, z, w)."""
+    center = point_to_array(msg.center)
+    if msg.kind == HandleMsg.KIND_CYLINDER:
+        return SceneObject.cylinder(center, vector3_to_array(msg.axis), float(msg.radius),
+                                    float(msg.extent))
+    if msg.kind == HandleMsg.KIND_BOX:
+        return SceneObject.box(center, quaternion_to_matrix(msg.box_orientation),
+                               vector3_to_array(msg.box_size))
+    raise InvalidInputError(f'handle kind {msg.kind} is unknown; valid: '
+                            f'{HandleMsg.KIND_CYLINDER} (cylinder), {HandleMsg.KIND_BOX} (box)')
+
+
+class ArmPlannerNode(Node):
+    """Answers PlanArm with ar601m_grasp.planning.ArmPlanner.plan_to_pose."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.config = declare_from_dataclass(self, ArmPlannerNodeConfig)
+        self.model = RobotModel()
+        self.planner = ArmPlanner(self.model, self.config.scene, self.config.planner)
+        self._joint_state: JointState | None = None
+        self._objects: list[SceneObject] = []
+        self.create_subscription(JointState, self.config.joint_states_topic,
+                                 self._on_joint_state, 10)
+        self.create_subscription(HandleArray, self.config.handles_topic, self._on_handles, 10)
+        self.service = self.create_service(PlanArm, self.config.service_name, self._on_request)
+        self.get_logger().info(f'ready: {self.config.service_name} in '
+                               f'{self.config.planning_frame}')
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._joint_state = msg
+
+    def _on_handles(self, msg: HandleArray) -> None:
+        if msg.header.frame_id not in ('', self.config.planning_frame):
+            self.get_logger().warning(
+                f"handles in frame '{msg.header.frame_id}' ignored; expected "
+                f"'{self.config.planning_frame}'")
+            return
+        objects = []
+        for handle in msg.handles:
+            try:
+                objects.append(scene_object_from_handle(handle))
+            except GraspError as exc:
+                self.get_logger().warning(f'handle ignored: {exc}')
+        self._objects = objects
+
+    def _on_request(self, request: PlanArm.Request,
+                    response: PlanArm.Response) -> PlanArm.Response:
+        frame = self.config.planning_frame
+        try:
+            self._update_config()
+            T_target = pose_stamped_to_matrix(request.target, expected_frame=frame)
+            T_pregrasp = (None if not request.pregrasp.header.frame_id else
+                          pose_stamped_to_matrix(request.pregrasp, expected_frame=frame))
+            start = self._start(request.start_state)
+            target_object = self.planner.nearest_object(
+                self._objects, T_target, max_distance=self.config.object_match_distance)
+            result = self.planner.plan_to_pose(
+                start, T_target, T_pregrasp=T_pregrasp, lift_height=request.lift_height,
+                timeout=None if request.timeout == 0.0 else request.timeout,
+                target_object=target_object)
+        except GraspError as exc:
+            response.success = False
+            response.message = f'{type(exc).__name__}: {exc}'
+            self.get_logger().warning(response.message)
+            return response
+        response.success = result.success
+        response.message = result.message
+        response.planning_time = float(result.planning_time)
+        trajectory = result.trajectory
+        if not result.success:
+            self.get_logger().warning(result.message)
+            return response
+        assert trajectory is not None and result.goal_q is not None  # success guarantees them
+        response.trajectory = trajectory_to_msg(JointTrajectoryArrays(
+            joint_names=result.joint_names, times=trajectory.times,
+            positions=trajectory.positions, velocities=trajectory.velocities,
+            accelerations=trajectory.accelerations), stamp=0.0, frame_id=frame)
+        response.goal_state = arrays_to_joint_state(
+            result.joint_names, result.goal_q, stamp=self.get_clock().now().to_msg())
+        return response
+
+    def _update_config(self) -> None:
+        """Rebuild the planner when a parameter changed since the last request."""
+        config = read_config(self, ArmPlannerNodeConfig)
+        if config != self.config:
+            self.planner = ArmPlanner(self.model, config.scene, config.planner)
+            self.config = config
+
+    def _start(self, msg: JointState):
+        """The arm's start joints: the request's, completed from the latest joint_states."""
+        names = self.model.arm_joint_names
+        given = dict(zip(*joint_state_to_arrays(msg))) if msg.name else {}
+        missing = [name for name in names if name not in given]
+        if missing and self._joint_state is not None:
+            current = dict(zip(*joint_state_to_arrays(self._joint_state)))
+            given.update({name: current[name] for name in missing if name in current})
+            missing = [name for name in names if name not in given]
+        if missing:
+            raise InvalidInputError(
+                f'start_state lacks joints {missing} and no {self.config.joint_states_topic} '
+                'message has them; give them in start_state or publish the joint states')
+        return [given[name] for name in names]
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node until Ctrl-C."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ArmPlannerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,145 @@
+"""Straight palm motions (pose interpolation, IK-followed paths) and RRTConnect on its own."""
+
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ar601m_grasp.errors import InvalidInputError, PlanningError
+from ar601m_grasp.planning import (
+    CollisionMode,
+    JointSpacePlanner,
+    PlanningScene,
+    cartesian_path,
+    densify,
+    interpolate_poses,
+)
+from ar601m_grasp.robot.ik import IkSolver
+
+STEP, ROTATION_STEP = 0.01, 0.05
+# The arm reaching over the table, the palm 13 cm above its top: room for straight moves.
+Q_OVER_TABLE = np.array([0.179, 0.554, 0.798, 1.311, 1.015, -0.43, -0.504])
+
+
+@pytest.fixture(scope='module')
+def scene(robot_model):
+    return PlanningScene(robot_model)
+
+
+@pytest.fixture(scope='module')
+def ik(robot_model):
+    return IkSolver(robot_model)
+
+
+def test_interpolated_poses_move_straight_in_bounded_steps():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        T_a, T_b = np.eye(4), np.eye(4)
+        T_a[:3, :3] = pin.exp3(rng.uniform(-1, 1, 3))
+        T_b[:3, :3] = pin.exp3(rng.uniform(-1, 1, 3))
+        T_a[:3, 3], T_b[:3, 3] = rng.uniform(-0.2, 0.2, (2, 3))
+        poses = interpolate_poses(T_a, T_b, step=STEP, rotation_step=ROTATION_STEP)
+        np.testing.assert_allclose(poses[0], T_a, atol=1e-12)
+        np.testing.assert_allclose(poses[-1], T_b, atol=1e-12)
+        positions = poses[:, :3, 3]
+        steps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+        assert steps.max() <= STEP + 1e-12
+        # On the segment, evenly.
+        line = T_b[:3, 3] - T_a[:3, 3]
+        across = np.cross(positions - T_a[:3, 3], line / np.linalg.norm(line))
+        assert np.abs(across).max() < 1e-12
+        turns = [np.linalg.norm(pin.log3(a[:3, :3].T @ b[:3, :3]))
+                 for a, b in zip(poses[:-1], poses[1:])]
+        assert max(turns) <= ROTATION_STEP + 1e-9
+        assert np.ptp(turns) < 1e-9  # one fixed axis, at a constant rate
+        for T in poses:
+            R = T[:3, :3]
+            np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+
+
+def test_interpolation_rejects_bad_steps():
+    with pytest.raises(InvalidInputError):
+        interpolate_poses(np.eye(4), np.eye(4), step=0.0, rotation_step=0.1)
+    with pytest.raises(InvalidInputError):
+        interpolate_poses(np.full((4, 4), np.nan), np.eye(4), step=0.01, rotation_step=0.1)
+
+
+def test_cartesian_path_follows_the_line(robot_model, scene, ik):
+    T_start = robot_model.forward_kinematics(Q_OVER_TABLE)
+    T_goal = T_start.copy()
+    T_goal[:3, 3] += [0.0, 0.0, 0.08]  # 8 cm up
+    path = cartesian_path(ik, scene, Q_OVER_TABLE, T_goal, mode=CollisionMode.LIFT, step=STEP,
+                          rotation_step=ROTATION_STEP, max_joint_jump=0.15, resolution=0.02,
+                          deadline=time.perf_counter() + 1.0)
+    assert len(path) >= 9
+    np.testing.assert_array_equal(path[0], Q_OVER_TABLE)
+    for q in densify(path, 0.005):  # between waypoints, too, the palm stays on the line
+        p = robot_model.forward_kinematics(q)[:3, 3]
+        assert np.linalg.norm(p[:2] - T_start[:2, 3]) < 1e-3
+    T_end = robot_model.forward_kinematics(path[-1])
+    assert np.linalg.norm(T_end[:3, 3] - T_goal[:3, 3]) <= ik.config.position_tolerance
+    assert np.linalg.norm(pin.log3(T_end[:3, :3].T @ T_goal[:3, :3])) <= \
+        ik.config.orientation_tolerance
+    assert np.abs(np.diff(path, axis=0)).max() <= 0.15
+    assert scene.first_invalid(path, CollisionMode.LIFT, resolution=0.01) is None
+
+
+def test_cartesian_path_stops_at_a_collision(robot_model, scene, ik):
+    T_start = robot_model.forward_kinematics(Q_OVER_TABLE)
+    T_down = T_start.copy()
+    T_down[2, 3] = scene.config.table.top_z - 0.05  # through the table top
+    with pytest.raises(PlanningError, match='table'):
+        cartesian_path(ik, scene, Q_OVER_TABLE, T_down, mode=CollisionMode.APPROACH, step=STEP,
+                       rotation_step=ROTATION_STEP, max_joint_jump=0.15, resolution=0.02,
+                       deadline=time.perf_counter() + 1.0)
+
+
+def test_cartesian_path_reports_a_jump_or_no_solution(robot_model, scene, ik):
+    T_start = robot_model.forward_kinematics(Q_OVER_TABLE)
+    T_far = T_start.copy()
+    T_far[:3, 3] += [0.6, 0.0, 0.0]  # beyond the reach
+    with pytest.raises(PlanningError, match='no IK solution|jump'):
+        cartesian_path(ik, scene, Q_OVER_TABLE, T_far, mode=CollisionMode.LIFT, step=STEP,
+                       rotation_step=ROTATION_STEP, max_joint_jump=0.15, resolution=0.02,
+                       deadline=time.perf_counter() + 1.0)
+    with pytest.raises(PlanningError, match='out of time'):
+        cartesian_path(ik, scene, Q_OVER_TABLE, T_far, mode=CollisionMode.LIFT, step=STEP,
+                       rotation_step=ROTATION_STEP, max_joint_jump=0.15, resolution=0.02,
+                       deadline=time.perf_counter() - 1.0)
+
+
+def test_rrt_path_is_valid_and_ends_exactly_at_a_goal(robot_model, scene):
+    rng = np.random.default_rng(2)
+    checker = scene.state_checker(CollisionMode.TRANSIT)
+    rrt = JointSpacePlanner(robot_model.arm_lower, robot_model.arm_upper, checker,
+                            resolution=0.04, planner_range=2.0)
+    valid = [q for q in (robot_model.random_arm_configuration(rng) for _ in range(200))
+             if scene.is_valid(q)]
+    for start, goal in zip(valid[0:6:2], valid[1:6:2]):
+        # The second goal is in collision-free space too; the path may end at either.
+        goals = np.stack([goal, valid[-1]])
+        path = rrt.plan(start, goals, timeout=1.0, simplify_time=0.01)
+        np.testing.assert_array_equal(path.waypoints[0], start)
+        np.testing.assert_array_equal(path.waypoints[-1], goals[path.goal_index])
+        # Edges checked every 0.04 rad (L2) keep at least half the padding between checks.
+        assert scene.first_invalid_state(densify(path.waypoints, 0.01),
+                                         padding_scale=0.5) is None
+        assert path.planning_time > 0.0
+
+
+def test_rrt_rejects_bad_input(robot_model):
+    def free(state):
+        return True
+
+    with pytest.raises(InvalidInputError):
+        JointSpacePlanner(robot_model.arm_upper, robot_model.arm_lower, free, resolution=0.05,
+                          planner_range=1.0)
+    rrt = JointSpacePlanner(robot_model.arm_lower, robot_model.arm_upper, free,
+                            resolution=0.05, planner_range=1.0)
+    with pytest.raises(InvalidInputError):
+        rrt.plan(np.zeros(7), np.zeros((0, 7)), timeout=1.0, simplify_time=0.0)
+    with pytest.raises(InvalidInputError):
+        rrt.plan(np.zeros(7), np.zeros((1, 7)), timeout=0.0, simplify_time=0.0)
+    with pytest.raises(InvalidInputError):
+        rrt.plan(np.zeros(6), np.zeros((1, 7)), timeout=1.0, simplify_time=0.0)
