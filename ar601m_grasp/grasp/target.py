@@ -1,0 +1,250 @@
+"""The hand target: where the palm goes so that the open hand's thumb-index midpoint B lands
+on the handle's centre A, and the pre-grasp pose before it, IK-checked and ranked.
+
+The paper (Khusnutdinov et al., 2019) translates the hand: C, D = the open thumb and index
+tips, B = their midpoint, displacement = A - B, target = current hand position + displacement.
+``paper_displacement`` computes exactly that. The orientations and grasp points we add are
+in ``ar601m_grasp.grasp.candidates``; here they are checked with IK for the target and the
+pre-grasp (backed off along the approach) until enough are reachable, in the order of their
+distance to the nearest sampled arm pose of the seed table (which also gives the IK its
+start, with the current configuration as the second) less a weight times the prior; those
+far from every sample are not tried. The reachable ones are ranked by prior plus joint-limit
+margin, and (``check_fingers``) the first whose fingers close in force closure goes first:
+the issue's "ranked by reachability and by expected quality".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from ar601m_grasp.errors import UnreachableError, check_finite
+from ar601m_grasp.grasp.candidates import (
+    TargetCandidate,
+    candidate_orientations,
+)
+from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
+from ar601m_grasp.grasp.fingers import FingerSolution, preshape, solve_fingers, solve_pinch
+from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.seeds import SeedTable
+from ar601m_grasp.grasp.surfaces import HandleLike, Surface, surface_from_handle
+from ar601m_grasp.robot.ik import IkSolver
+from ar601m_grasp.robot.model import RobotModel
+
+_MAX_MARGIN = 0.5  # a joint in the middle of its range is half its range from either limit
+
+
+@dataclass(frozen=True, eq=False)
+class HandTarget:
+    """The hand target for one handle.
+
+    Attributes:
+        best: the best reachable candidate; candidates: the IK-checked ones, best first.
+        A: (3,) handle centre [m]; B_current: (3,) midpoint of the open thumb and index tips
+            at the current arm configuration [m]; displacement: (3,) A - B_current [m].
+        T_base_paper: (4, 4) the paper's target: the current palm pose moved by the
+            displacement (orientation unchanged).
+        preshape_active: (n_fingers,) active finger angles to approach with [rad].
+        fingers: the finger solution at the best pose (None unless config.check_fingers).
+        considered: candidate orientations generated; dropped: how many the direction and
+            table filters removed; message: a summary.
+    """
+
+    best: TargetCandidate
+    candidates: tuple[TargetCandidate, ...]
+    A: np.ndarray
+    B_current: np.ndarray
+    displacement: np.ndarray
+    T_base_paper: np.ndarray
+    preshape_active: np.ndarray
+    fingers: FingerSolution | None
+    considered: int
+    dropped: int
+    message: str
+
+
+def paper_displacement(hand: HandKinematics, q_arm: np.ndarray, A: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's step: (displacement A - B (3,), B (3,), target (4, 4)) at arm config q_arm.
+
+    B is the midpoint of the thumb and index tips with the hand open (by FK); the target is
+    the current palm pose translated by the displacement.
+    """
+    T_current = hand.model.forward_kinematics(q_arm)
+    B = T_current[:3, :3] @ hand.B_palm + T_current[:3, 3]
+    displacement = check_finite('A', A, shape=(3,)) - B
+    T_paper = T_current.copy()
+    T_paper[:3, 3] += displacement
+    return displacement, B, T_paper
+
+
+def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.ndarray, *,
+                        config: HandTargetConfig, finger_config: FingerSolverConfig,
+                        ik: IkSolver | None = None, seeds: SeedTable | None = None
+                        ) -> HandTarget:
+    """Candidate palm poses for a handle, IK-checked and ranked; the best one first.
+
+    Args:
+        hand: the hand's kinematics; handle: the handle in the base frame.
+        q_current: (n_arm,) current arm configuration [rad] (the paper's "current hand
+            position").
+        config, finger_config: parameters (the pinch at S = d sets the orientation).
+        ik: an IK solver for the palm frame (default: one with config.ik_config()).
+        seeds: the IK seed table (default: ``seed_table(hand, config)``, cached on the hand).
+    Raises:
+        InvalidInputError: a bad handle or configuration (HandleTooLargeError /
+            HandleTooSmallError if the pinch cannot take the diameter).
+        UnreachableError: the handle lies beyond the arm's reach, every orientation is
+            filtered out, or no candidate is reachable (the message says which).
+    """
+    model = hand.model
+    q = check_finite('q_current', q_current, shape=(model.n_arm,))
+    surface = surface_from_handle(handle, taper_threshold=finger_config.taper_threshold)
+    A = surface.center
+    distance = float(np.linalg.norm(A - hand.shoulder_base))
+    if distance > hand.reach + config.workspace_margin:
+        raise UnreachableError(
+            f'handle centre {np.round(A, 3).tolist()} is {distance:.3f} m from the shoulder '
+            f'{np.round(hand.shoulder_base, 3).tolist()}: outside the workspace, the arm '
+            f'reaches at most {hand.reach:.3f} m')
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=finger_config)
+    displacement, B, T_paper = paper_displacement(hand, q, A)
+    shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
+                     config=finger_config)
+    candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
+                                                    finger_config=finger_config,
+                                                    approach_shape=shape)
+    if not candidates:
+        raise UnreachableError(
+            f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '
+            'approach from below, from beyond the object or put the hand into the table '
+            f'(table top z = {config.table_height} m)')
+    ik = ik or IkSolver(model, config=config.ik_config())
+    table = seeds or seed_table(hand, config)
+    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm)
+    near = np.flatnonzero(seed_distance <= config.seed_gate)
+    order = near[np.argsort(seed_distance[near]
+                            - config.seed_prior_weight * candidates.prior[near], kind='stable')]
+    checked: list[TargetCandidate] = []
+    reachable = 0
+    for i in order:
+        if config.max_ik_checks and len(checked) >= config.max_ik_checks:
+            break
+        checked.append(_check_ik(candidates[int(i)], ik, (seeds_q[i], q), config, model))
+        reachable += checked[-1].reachable
+        if config.max_reachable and reachable >= config.max_reachable:
+            break
+    checked.sort(key=lambda c: (not c.reachable, -c.score))
+    summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '
+               f'({considered} orientations, {considered - len(candidates)} filtered out by '
+               f'direction or table, {len(candidates) - len(near)} far from every sampled '
+               'arm pose)')
+    if not reachable:
+        raise UnreachableError(f'no palm orientation reaches the handle at '
+                               f'{np.round(A, 3).tolist()}: {summary}')
+    fingers = None
+    if config.check_fingers:
+        checked, fingers = _rank_by_fingers(hand, surface, checked, finger_config)
+    best = checked[0]
+    verdict = '' if fingers is None else (
+        f', fingers {"" if fingers.force_closure else "NOT "}force closure (epsilon '
+        f'{fingers.epsilon:.3g})')
+    return HandTarget(best=best, candidates=tuple(checked), A=_frozen(A), B_current=_frozen(B),
+                      displacement=_frozen(displacement), T_base_paper=_frozen(T_paper),
+                      preshape_active=_frozen(shape), fingers=fingers, considered=considered,
+                      dropped=considered - len(candidates),
+                      message=f'best: tilt {best.tilt:.2f}, approach '
+                              f'{np.round(best.approach, 3).tolist()}, shift '
+                              f'{best.axial_shift:.3f} m, score {best.score:.3f}{verdict}; '
+                              f'{summary}')
+
+
+def _rank_by_fingers(hand: HandKinematics, surface: Surface,
+                     checked: list[TargetCandidate], finger_config: FingerSolverConfig
+                     ) -> tuple[list[TargetCandidate], FingerSolution | None]:
+    """Close the fingers at the reachable candidates, best score first, until one grasp is
+    force closure; that one goes first. Returns the candidates and the best's solution."""
+    first: FingerSolution | None = None
+    for index, candidate in enumerate(checked):
+        if not candidate.reachable:
+            break
+        solution = solve_fingers(hand, surface, np.asarray(candidate.T_base_palm),
+                                 config=finger_config)
+        checked[index] = replace(candidate, force_closure=solution.force_closure,
+                                 epsilon=solution.epsilon)
+        first = first or solution
+        if solution.force_closure:
+            checked.insert(0, checked.pop(index))
+            return checked, solution
+    return checked, first
+
+
+def default_palm_pose(hand: HandKinematics, handle: HandleLike | Surface, *,
+                      config: HandTargetConfig, finger_config: FingerSolverConfig
+                      ) -> np.ndarray:
+    """(4, 4) the best-prior palm pose for a handle, without IK (for the finger solver when
+    no target is given). Raises UnreachableError if every orientation is filtered out."""
+    surface = handle if isinstance(handle, Surface) else surface_from_handle(
+        handle, taper_threshold=finger_config.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=finger_config)
+    candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
+                                                    finger_config=finger_config)
+    if not candidates:
+        raise UnreachableError(f'all {considered} palm orientations for the handle are '
+                               'filtered out (from below, beyond the object or into the table)')
+    return np.array(candidates[0].T_base_palm)
+
+
+def seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
+    """The hand's IK seed table for these settings, built once and cached on the hand."""
+    key = ('seeds', config.seed_samples, config.seed_rotation_scale, config.seed_rng)
+    return hand.cached(key, lambda: SeedTable.build(
+        hand.model, samples=config.seed_samples, rotation_scale=config.seed_rotation_scale,
+        seed=config.seed_rng))
+
+
+def _check_ik(candidate: TargetCandidate, ik: IkSolver, seeds: tuple[np.ndarray, ...],
+              config: HandTargetConfig, model: RobotModel) -> TargetCandidate:
+    q_target = _descend(ik, np.asarray(candidate.T_base_palm), seeds)
+    if q_target is None:
+        return replace(candidate, ik_checked=True)
+    q_pregrasp = _descend(ik, np.asarray(candidate.T_base_pregrasp), (q_target, *seeds[1:]))
+    if q_pregrasp is None:
+        return replace(candidate, ik_checked=True)
+    span = model.arm_upper - model.arm_lower
+    margin = min(float(np.min(np.minimum(q - model.arm_lower, model.arm_upper - q) / span))
+                 for q in (q_target, q_pregrasp))
+    return replace(candidate, ik_checked=True, reachable=True, q_target=_frozen(q_target),
+                   q_pregrasp=_frozen(q_pregrasp), joint_margin=margin,
+                   score=candidate.prior + config.weight_margin * margin / _MAX_MARGIN)
+
+
+def _descend(ik: IkSolver, T: np.ndarray, seeds: tuple[np.ndarray, ...]) -> np.ndarray | None:
+    """Arm configuration reaching T within the IK tolerances, or None: one Levenberg-Marquardt
+    descent (ik.config.max_iterations) from each seed in turn.
+
+    Bounded by iterations, not by time, so the answer does not depend on the machine's load:
+    IkSolver.solve restarts from random seeds until a time budget runs out, and a loaded
+    machine made reachable poses fail there. From the seed table's nearest sample or the
+    current configuration, one descent each found every pose that 50 ms of restarts found
+    (86 of 86 on 30 random handles, measured), at ~0.3 ms (success) to ~0.7 ms (failure).
+    This uses IkSolver's single-descent step; see the report to the lead.
+    """
+    goal = pin.SE3(T[:3, :3], T[:3, 3])
+    model, config = ik.model, ik.config
+    for seed in seeds:
+        start = np.clip(seed, model.arm_lower, model.arm_upper)
+        q, position_error, orientation_error, _ = ik._attempt(start, goal, math.inf)
+        if position_error <= config.position_tolerance and \
+                orientation_error <= config.orientation_tolerance:
+            return q
+    return None
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    out = np.array(array, dtype=np.float64)
+    out.setflags(write=False)
+    return out

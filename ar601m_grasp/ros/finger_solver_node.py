@@ -1,0 +1,97 @@
+"""The finger_solver node: a handle in, the fingers' joint positions and force closure out.
+
+Service ``solve_fingers`` (ar601m_grasp_interfaces/srv/SolveFingers): the handle (in the
+robot's base frame) and a friction coefficient (0: the configured one) -> all finger joints
+(active and mimic, commanded with the squeeze margin) as a JointState, the active angles,
+S and |S - d| of the touching pinch, the force-closure verdict and epsilon, and the contacts.
+The request carries no palm pose, so the hand is placed at the best-prior orientation of the
+hand target (no IK); for a cylinder the contacts do not depend on the approach direction
+around the axis. Parameters (FingerSolverNodeConfig): ``robot.*`` (read-only), ``fingers.*``
+(FingerSolverConfig), ``target.*`` (HandTargetConfig); defaults in config/finger_solver.yaml.
+success is true when the solver answered, whether or not the grasp is force closure (see
+force_closure and the message); false, with the reason, when it could not.
+"""
+
+from __future__ import annotations
+
+import rclpy
+from ar601m_grasp_interfaces.msg import FingerSolution as FingerSolutionMsg
+from ar601m_grasp_interfaces.srv import SolveFingers
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from ar601m_grasp.errors import GraspError
+from ar601m_grasp.grasp.config import FingerSolverNodeConfig
+from ar601m_grasp.grasp.fingers import FingerSolution, solve_fingers
+from ar601m_grasp.grasp.target import default_palm_pose
+from ar601m_grasp.ros.conversions import array_to_point, arrays_to_joint_state
+from ar601m_grasp.ros.hand_target_node import handle_from_msg, load_hand
+from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+
+NODE_NAME = 'finger_solver'
+SERVICE_NAME = 'solve_fingers'
+
+
+def solution_to_msg(solution: FingerSolution, *, stamp) -> FingerSolutionMsg:
+    """The FingerSolution message of a core solution (joints in the model's order)."""
+    return FingerSolutionMsg(
+        finger_joints=arrays_to_joint_state(solution.joint_names, solution.positions,
+                                            stamp=stamp),
+        active_angles=[float(a) for a in solution.active],
+        thumb_index_distance=float(solution.thumb_index_distance),
+        distance_error=float(solution.distance_error),
+        force_closure=bool(solution.force_closure), epsilon=float(solution.epsilon),
+        contact_links=[c.link for c in solution.contacts],
+        contact_points=[array_to_point(c.point) for c in solution.contacts])
+
+
+class FingerSolverNode(Node):
+    """Answers SolveFingers with ar601m_grasp.grasp.fingers.solve_fingers."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        config = declare_from_dataclass(self, FingerSolverNodeConfig)
+        self.robot_config = config.robot  # read-only parameters
+        self.hand = load_hand(self.robot_config)
+        self.service = self.create_service(SolveFingers, SERVICE_NAME, self._on_request)
+        self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
+
+    def _on_request(self, request: SolveFingers.Request,
+                    response: SolveFingers.Response) -> SolveFingers.Response:
+        try:
+            config = read_config(self, FingerSolverNodeConfig)  # updates apply per request
+            handle = handle_from_msg(request.handle, base_frame=self.robot_config.base_frame)
+            T_base_palm = default_palm_pose(self.hand, handle, config=config.target,
+                                            finger_config=config.fingers)
+            friction = request.friction if request.friction != 0.0 else None
+            solution = solve_fingers(self.hand, handle, T_base_palm, config=config.fingers,
+                                     friction=friction)
+        except GraspError as exc:
+            response.success = False
+            response.message = f'{type(exc).__name__}: {exc}'
+            self.get_logger().warning(response.message)
+            return response
+        response.solution = solution_to_msg(solution, stamp=self.get_clock().now().to_msg())
+        response.success = True
+        response.message = solution.message
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node until Ctrl-C."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = FingerSolverNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,116 @@
+# Parameters of the hand_target node (ROS 2 parameter file). Generated from the config
+# dataclasses of ar601m_grasp.grasp.config, then kept by hand; test_grasp_nodes checks
+# that they load and match the defaults.
+hand_target:
+  ros__parameters:
+    robot:
+      # URDF of the arm and hand; empty: the shipped AR-601M right arm
+      urdf_path: ''
+      # frame the hand target poses (the palm)
+      palm_frame: 'r_palm'
+      # fingertip frames, thumb first and index second
+      tip_frames: ['r_thumb_tip', 'r_index_tip', 'r_middle_tip', 'r_ring_tip', 'r_pinky_tip']
+      # the URDF's root frame; handles must be expressed in it
+      base_frame: 'base_link'
+    target:
+      # spacing of the approach directions sampled around the handle axis [rad]; range [0.0174533,
+      # 3.14159]
+      approach_step: 0.5235987755982988
+      # where the handle axis may lie in the palm frame: 0 = along the fingers' flexion axis, 1 =
+      # perpendicular to the thumb-index line at S = d, between = that fraction of the angle
+      # between them [-]; range [0, 1]
+      tilt_fractions: [1.0, 0.5, 0.0]
+      # prior penalty of tilt 0 against tilt 1 (linear between) [-]; range [0, 100]
+      weight_untilted: 0.05
+      # the hand point put on the handle centre: 'open_tips' = the paper's B, midpoint of the open
+      # thumb and index tips; 'pinch_tips' = their midpoint at S = d (the tips then land on the
+      # surface); one of ['open_tips', 'pinch_tips']
+      hand_centre: 'open_tips'
+      # the hand approaches with the thumb and index pre-closed to S = d + this (open if wider);
+      # the table check uses that shape [m]; range [0, 1]
+      preshape_clearance: 0.03
+      # spacing of the alternative grasp points along the handle axis, B at A + s axis (a low
+      # handle centre can be out of the wrist's reach) [m]; range [0.001, 1]
+      axial_step: 0.02
+      # the grasp point stays this far inside the handle's ends (set it to half the extent or more
+      # to grasp at the centre only) [m]; range [0, 1]
+      axial_margin: 0.015
+      # score penalty of moving the grasp point from the centre to an end [-]; range [0, 100]
+      weight_axial: 0.3
+      # back-off of the pre-grasp pose along the approach [m]; range [0, 0.5]
+      pregrasp_distance: 0.08
+      # largest upward component of the approach direction (approaches from below the handle are
+      # dropped) [-]; range [-1, 1]
+      max_approach_up: 0.2
+      # smallest component of the approach along the horizontal shoulder-to-handle direction
+      # (approaches from beyond the object, towards the torso, are dropped) [-]; range [-1, 1]
+      min_approach_outward: -0.75
+      # score weight of approaching downwards, from above [-]; range [0, 100]
+      weight_above: 1.0
+      # score weight of approaching away from the shoulder [-]; range [0, 100]
+      weight_outward: 0.5
+      # score weight of the IK solutions' joint-limit margin [-]; range [0, 100]
+      weight_margin: 0.5
+      # table top height in the base frame; the approaching (pre-shaped) hand must stay above it
+      # (-10 disables) [m]; range [-10, 10]
+      table_height: -0.18
+      # margin of the approaching hand above the table [m]; range [0, 0.5]
+      table_clearance: 0.005
+      # stop the IK checks after this many reachable candidates (0: no limit); range [0, 1000]
+      max_reachable: 3
+      # IK-check at most this many candidates (0: no limit); range [0, 1000]
+      max_ik_checks: 8
+      # close the fingers at the reachable candidates, best first, until one is force closure, and
+      # put that one first
+      check_fingers: true
+      # sampled arm configurations in the IK seed table (built once, ~0.1 s per 50k); range [100,
+      # 5e+06]
+      seed_samples: 50000
+      # weight of orientation against position in the seed table: metres per unit of rotation-
+      # matrix difference [m]; range [0, 10]
+      seed_rotation_scale: 0.1
+      # IK checks go in the order of (distance to the nearest sampled arm pose - this x prior): how
+      # much prior buys of distance [m]; range [0, 10]
+      seed_prior_weight: 0.02
+      # candidates whose nearest sampled pose is farther than this are taken as unreachable without
+      # IK [m]; range [0, 10]
+      seed_gate: 0.15
+      # seed of the seed table sampling; range [0, 2.14748e+09]
+      seed_rng: 0
+      # handles farther than the arm reach plus this from the shoulder are rejected without IK [m];
+      # range [0, 1]
+      workspace_margin: 0.02
+      # accepted position error of the palm at the target and the pre-grasp [m]; range [1e-09,
+      # 0.05]
+      ik_position_tolerance: 0.0001
+      # accepted orientation error of the palm [rad]; range [1e-09, 0.5]
+      ik_orientation_tolerance: 0.001
+      # iterations of one IK descent from a seed (one from the seed table, one from the current
+      # configuration); range [1, 1000]
+      ik_max_iterations: 40
+    fingers:
+      # Coulomb friction coefficient at the contacts [-]; range [0, 5]
+      friction: 0.5
+      # edges of the linearised friction cones; range [3, 64]
+      num_edges: 8
+      # largest accepted |S - d| of the thumb-index pinch; beyond it the diameter is too large or
+      # too small for the hand [m]; range [1e-06, 0.05]
+      max_distance_error: 0.002
+      # how far each finger is commanded past touching, into the surface, so that it presses [m];
+      # range [0, 0.02]
+      squeeze_margin: 0.002
+      # a thumb/index tip this close to the surface is a contact; a pinch link deeper inside is
+      # reported [m]; range [0.0001, 0.05]
+      contact_tolerance: 0.005
+      # grid of a finger flexion scan before root refinement; range [4, 2000]
+      scan_steps: 24
+      # points per phalanx segment for distances to the surface; range [2, 200]
+      segment_samples: 7
+      # bracket of a refined finger angle before the final linear interpolation, whose error is far
+      # smaller [rad]; range [1e-09, 0.05]
+      angle_tolerance: 0.004
+      # a handle whose shells' radius changes more than this over its extent is treated as a cone
+      # [m]; range [0, 1]
+      taper_threshold: 0.003
+      # fingers that never touch the handle close fully (else stay open)
+      close_untouched: true

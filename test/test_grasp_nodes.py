@@ -1,0 +1,208 @@
+"""The hand_target and finger_solver nodes: services answered in-process, failures answered
+with success = false while the node keeps serving; and their parameter files."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import rclpy
+from ar601m_grasp_interfaces.msg import Cylinder
+from ar601m_grasp_interfaces.msg import Handle as HandleMsg
+from ar601m_grasp_interfaces.srv import ComputeHandTarget, SolveFingers
+from conftest import spin_until
+from geometry_msgs.msg import Point, Quaternion, Vector3
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from ar601m_grasp.grasp.config import FingerSolverNodeConfig, HandTargetNodeConfig
+from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.paths import config_path, urdf_path
+from ar601m_grasp.ros.conversions import pose_stamped_to_matrix, vector3_to_array
+from ar601m_grasp.ros.finger_solver_node import FingerSolverNode
+from ar601m_grasp.ros.hand_target_node import HandTargetNode, handle_from_msg
+from ar601m_grasp.ros.parameter_schema import load_yaml_config
+
+TABLE_Z = -0.18
+TIMEOUT = 10.0  # [s] for discovery and each call
+
+
+def handle_msg(center, axis, radius, extent=0.14, *, kind=HandleMsg.KIND_CYLINDER,
+               frame='base_link', cylinders=()) -> HandleMsg:
+    msg = HandleMsg(kind=kind, center=Point(x=center[0], y=center[1], z=center[2]),
+                    axis=Vector3(x=axis[0], y=axis[1], z=axis[2]), radius=radius,
+                    extent=extent, score=1.0, cylinders=list(cylinders), cluster_id=0,
+                    num_points=100, box_orientation=Quaternion(w=1.0))
+    msg.header.frame_id = frame
+    return msg
+
+
+LADLE = ((0.30, -0.25, TABLE_Z + 0.04), (0.0, 1.0, 0.0), 0.009, 0.20)
+BOTTLE = ((0.30, -0.25, TABLE_Z + 0.075), (0.0, 0.0, 1.0), 0.0325, 0.14)
+
+
+def call(executor, client, request):
+    assert spin_until(executor, client.service_is_ready, TIMEOUT), 'service not available'
+    future = client.call_async(request)
+    assert spin_until(executor, future.done, TIMEOUT), 'no answer'
+    return future.result()
+
+
+@pytest.fixture
+def client_node(ros_context, ros_executor):
+    node = rclpy.create_node('grasp_test_client', context=ros_context)
+    ros_executor.add_node(node)
+    return node
+
+
+def joint_state(model, q) -> JointState:
+    return JointState(name=list(model.arm_joint_names), position=[float(v) for v in q])
+
+
+def test_parameter_files_load_and_match_the_defaults():
+    assert load_yaml_config(config_path('hand_target.yaml'), 'hand_target',
+                            HandTargetNodeConfig) == HandTargetNodeConfig()
+    assert load_yaml_config(config_path('finger_solver.yaml'), 'finger_solver',
+                            FingerSolverNodeConfig) == FingerSolverNodeConfig()
+
+
+def test_handle_conversion():
+    shells = [Cylinder(center=Point(x=0.3, y=-0.25, z=-0.12 + 0.01 * k),
+                       axis=Vector3(z=1.0), radius=0.03 + 0.001 * k, extent=0.01)
+              for k in range(4)]
+    handle = handle_from_msg(handle_msg(*BOTTLE, cylinders=shells), base_frame='base_link')
+    assert handle.kind == 'cylinder' and handle.box_rotation is None
+    np.testing.assert_allclose(handle.shells.radius, [0.03, 0.031, 0.032, 0.033])
+    box = handle_msg(*BOTTLE, kind=HandleMsg.KIND_BOX)
+    box.box_size = Vector3(x=0.063, y=0.04, z=0.105)
+    box.box_orientation = Quaternion(z=math.sin(0.25), w=math.cos(0.25))
+    converted = handle_from_msg(box, base_frame='base_link')
+    assert converted.kind == 'box'
+    np.testing.assert_allclose(converted.box_rotation[:2, :2],
+                               [[math.cos(0.5), -math.sin(0.5)],
+                                [math.sin(0.5), math.cos(0.5)]], atol=1e-12)
+
+
+def test_handle_message_round_trip():
+    # The detector's handle_to_msg and our handle_from_msg are inverses.
+    from std_msgs.msg import Header
+
+    from ar601m_grasp.ros.handle_msgs import handle_to_msg
+
+    shells = handle_from_msg(handle_msg(*BOTTLE, cylinders=[
+        Cylinder(center=Point(x=0.3, y=-0.25, z=z), axis=Vector3(z=1.0), radius=0.0325,
+                 extent=0.02) for z in (-0.13, -0.11, -0.09)]), base_frame='base_link').shells
+    box = handle_msg(*BOTTLE, kind=HandleMsg.KIND_BOX)
+    box.box_size = Vector3(x=0.063, y=0.04, z=0.105)
+    box.box_orientation = Quaternion(z=math.sin(0.3), w=math.cos(0.3))
+    for original in (handle_from_msg(handle_msg(*BOTTLE), base_frame='base_link'),
+                     handle_from_msg(box, base_frame='base_link')):
+        original = replace(original, shells=shells) if original.kind == 'cylinder' else original
+        again = handle_from_msg(handle_to_msg(original, Header(frame_id='base_link')),
+                                base_frame='base_link')
+        assert again.kind == original.kind
+        for name in ('center', 'axis', 'radius', 'extent', 'box_size', 'box_rotation'):
+            a, b = getattr(original, name), getattr(again, name)
+            assert (a is None and b is None) or np.allclose(a, b, atol=1e-12), name
+        np.testing.assert_allclose(again.shells.center, original.shells.center)
+        np.testing.assert_allclose(again.shells.radius, original.shells.radius)
+
+
+def test_finger_solver_node_takes_another_hand(ros_context, ros_executor, client_node):
+    node = FingerSolverNode(context=ros_context, parameter_overrides=[
+        Parameter('robot.urdf_path', value=str(urdf_path('test_hands/three_finger_hand.urdf'))),
+        Parameter('robot.palm_frame', value='palm'),
+        Parameter('robot.tip_frames', value=['thumb_tip', 'index_tip', 'middle_tip'])])
+    ros_executor.add_node(node)
+    client = client_node.create_client(SolveFingers, 'solve_fingers')
+    response = call(ros_executor, client, SolveFingers.Request(
+        handle=handle_msg((0.1, 0.0, 0.3), (0.0, 0.0, 1.0), 0.03, 0.12)))
+    assert response.success, response.message
+    assert response.solution.force_closure
+    assert list(response.solution.finger_joints.name) == [
+        'thumb_proximal', 'thumb_distal', 'index_proximal', 'index_distal', 'middle_proximal',
+        'middle_distal']
+
+
+def test_hand_target_node_answers_and_survives_bad_requests(ros_context, ros_executor,
+                                                            client_node):
+    node = HandTargetNode(context=ros_context)
+    ros_executor.add_node(node)
+    model = node.hand.model
+    q = np.clip(np.array([0.6, 0.0, 0.0, 1.2, 0.0, 0.0, 0.0]), model.arm_lower, model.arm_upper)
+    client = client_node.create_client(ComputeHandTarget, 'compute_hand_target')
+
+    def ask(handle, state=None):
+        request = ComputeHandTarget.Request(handle=handle,
+                                            joint_state=state or joint_state(model, q))
+        return call(ros_executor, client, request)
+
+    good = ask(handle_msg(*LADLE))
+    assert good.success, good.message
+    assert good.best.reachable and good.best == good.candidates[0]
+    assert good.best.palm_target.header.frame_id == 'base_link'
+    T = pose_stamped_to_matrix(good.best.palm_target, expected_frame='base_link')
+    hand = HandKinematics.from_model(model)
+    np.testing.assert_allclose(T[:3, :3] @ hand.B_palm + T[:3, 3], LADLE[0], atol=1e-9)
+    T_now = model.forward_kinematics(q)
+    B_now = T_now[:3, :3] @ hand.B_palm + T_now[:3, 3]
+    np.testing.assert_allclose(vector3_to_array(good.best.displacement),
+                               np.array(LADLE[0]) - B_now, atol=1e-9)
+    pre = pose_stamped_to_matrix(good.best.palm_pregrasp)
+    assert np.linalg.norm(pre[:3, 3] - T[:3, 3]) == pytest.approx(0.08, abs=1e-9)
+
+    bad = [
+        (handle_msg(LADLE[0], LADLE[1], float('nan')), 'radius'),
+        (handle_msg(LADLE[0], LADLE[1], -0.01), 'radius'),
+        (handle_msg(LADLE[0], (0.0, 0.0, 0.0), 0.009), 'axis'),
+        (handle_msg((1.5, -0.2, 0.0), (0.0, 0.0, 1.0), 0.03), 'outside the workspace'),
+        (handle_msg(*LADLE, frame='camera_depth_optical_frame'), 'frame'),
+        (handle_msg(LADLE[0], LADLE[1], 0.07), 'too large'),
+    ]
+    for handle, match in bad:
+        response = ask(handle)
+        assert not response.success
+        assert match in response.message, response.message
+    missing = ask(handle_msg(*LADLE), JointState(name=['r_elbow_pitch'], position=[1.0]))
+    assert not missing.success and 'lacks joint' in missing.message
+    assert ask(handle_msg(*LADLE)).success  # still serving
+
+
+def test_finger_solver_node_answers_and_survives_bad_requests(ros_context, ros_executor,
+                                                              client_node):
+    node = FingerSolverNode(context=ros_context)
+    ros_executor.add_node(node)
+    model = node.hand.model
+    client = client_node.create_client(SolveFingers, 'solve_fingers')
+
+    def ask(handle, friction=0.0):
+        return call(ros_executor, client, SolveFingers.Request(handle=handle, friction=friction))
+
+    good = ask(handle_msg(*BOTTLE))
+    assert good.success, good.message
+    solution = good.solution
+    assert solution.force_closure and solution.epsilon > 0.0
+    assert solution.distance_error < 0.002
+    assert list(solution.finger_joints.name) == list(model.finger_joint_names)
+    assert len(solution.finger_joints.position) == 13 and len(solution.active_angles) == 5
+    position = dict(zip(solution.finger_joints.name, solution.finger_joints.position))
+    active = dict(zip(model.finger_active_names, solution.active_angles))
+    for follower, rule in model.mimic.items():
+        assert position[follower] == pytest.approx(rule.multiplier * active[rule.master]
+                                                   + rule.offset, abs=1e-15)
+    assert len(solution.contact_links) == len(solution.contact_points) == 5
+
+    frictionless = ask(handle_msg(*BOTTLE), friction=1e-9)
+    assert frictionless.success and not frictionless.solution.force_closure
+
+    for handle, friction, match in [
+        (handle_msg(BOTTLE[0], BOTTLE[1], 0.07), 0.0, 'too large'),
+        (handle_msg(BOTTLE[0], BOTTLE[1], -0.02), 0.0, 'radius'),
+        (handle_msg(BOTTLE[0], BOTTLE[1], float('nan')), 0.0, 'radius'),
+        (handle_msg(*BOTTLE), -0.5, 'friction'),
+        (handle_msg(*BOTTLE, kind=7), 0.0, 'kind'),
+    ]:
+        response = ask(handle, friction)
+        assert not response.success
+        assert match in response.message, response.message
+    assert ask(handle_msg(*BOTTLE)).success  # still serving

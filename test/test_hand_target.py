@@ -1,0 +1,255 @@
+"""The hand target: the paper's B and displacement, palm orientations, IK ranking, bad input.
+
+The AR-601M arm of urdf/ reaches an upright handle with the hand's grasp axis vertical only
+from about 0.13 m above the table on (measured; see the report to the lead), so the upright
+bottle whose target is IK-checked here stands on a shelf; the ladle lies on the table.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ar601m_grasp.errors import InvalidInputError, UnreachableError
+from ar601m_grasp.grasp.candidates import (
+    axial_shifts,
+    candidate_orientations,
+    grasp_axis_palm,
+    palm_target,
+    tilted_axis_palm,
+)
+from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
+from ar601m_grasp.grasp.fingers import HandleTooLargeError, solve_pinch
+from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.surfaces import surface_from_handle
+from ar601m_grasp.grasp.target import compute_hand_target, paper_displacement
+from ar601m_grasp.perception.handles import Handle
+from ar601m_grasp.robot.ik import IkConfig, IkSolver
+
+TABLE_Z = -0.18
+TARGET = HandTargetConfig()
+FINGERS = FingerSolverConfig()
+EXACT_IK = IkConfig(position_tolerance=1e-9, orientation_tolerance=1e-9, time_budget=0.5,
+                    max_iterations=200)
+
+
+def cylinder(center, axis, diameter, extent=0.14) -> Handle:
+    return Handle(kind='cylinder', center=np.asarray(center, float),
+                  axis=np.asarray(axis, float), radius=diameter / 2.0, extent=extent,
+                  score=1.0, shells=None, cluster_id=0, num_points=100)
+
+
+LADLE = cylinder((0.30, -0.25, TABLE_Z + 0.04), (0, 1, 0), 0.018, 0.20)
+SHELF_BOTTLE = cylinder((0.30, -0.30, 0.0), (0, 0, 1), 0.065)
+JUICE_BOX = Handle(kind='box', center=np.array([0.30, -0.30, 0.0]),
+                   axis=np.array([0.0, 0.0, 1.0]), radius=0.02, extent=0.105, score=1.0,
+                   shells=None, cluster_id=0, num_points=100,
+                   box_size=np.array([0.063, 0.040, 0.105]), box_rotation=np.eye(3))
+
+
+@pytest.fixture(scope='module')
+def hand(robot_model):
+    return HandKinematics.from_model(robot_model)
+
+
+@pytest.fixture(scope='module')
+def q_home(robot_model):
+    # Elbow bent, arm in front: a plausible "current" configuration.
+    q = np.zeros(robot_model.n_arm)
+    q[0], q[3] = 0.6, 1.2
+    return np.clip(q, robot_model.arm_lower, robot_model.arm_upper)
+
+
+def _tips_midpoint(model, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    thumb, index = model.fingers[0].tip_frame, model.fingers[1].tip_frame
+    poses = model.frame_poses(q, [thumb, index], model.open_hand())
+    C, D = poses[thumb][:3, 3], poses[index][:3, 3]
+    return C, D, 0.5 * (C + D)
+
+
+def test_b_is_equidistant_from_c_and_d_and_fixed_in_the_palm(hand):
+    model = hand.model
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q = model.random_arm_configuration(rng)
+        C, D, B = _tips_midpoint(model, q)
+        assert abs(np.linalg.norm(B - C) - np.linalg.norm(B - D)) < 1e-12
+        assert np.linalg.norm(B - C) == pytest.approx(hand.open_width / 2, abs=1e-12)
+        T = model.forward_kinematics(q)
+        np.testing.assert_allclose(np.linalg.inv(T)[:3, :3] @ B + np.linalg.inv(T)[:3, 3],
+                                   hand.B_palm, atol=1e-12)
+
+
+def test_moving_the_hand_by_the_displacement_puts_b_on_a(hand, q_home):
+    model = hand.model
+    _, _, B_now = _tips_midpoint(model, q_home)
+    A = B_now + np.array([0.04, -0.03, 0.02])
+    displacement, B, T_paper = paper_displacement(hand, q_home, A)
+    np.testing.assert_allclose(B, B_now, atol=1e-12)
+    np.testing.assert_allclose(displacement, A - B_now, atol=1e-12)
+    # The paper's target keeps the orientation; reach it (exact IK) and measure B by FK.
+    np.testing.assert_allclose(T_paper[:3, :3], model.forward_kinematics(q_home)[:3, :3])
+    q = IkSolver(model, config=EXACT_IK).solve_or_raise(T_paper, seed=q_home)
+    assert np.linalg.norm(_tips_midpoint(model, q)[2] - A) < 1e-6
+
+
+def test_the_best_target_puts_b_on_a_by_fk(hand, q_home):
+    result = compute_hand_target(hand, LADLE, q_home, config=TARGET, finger_config=FINGERS)
+    best = result.best
+    assert best.reachable
+    assert best.axial_shift == 0.0  # the paper's A: the ladle's handle is reachable there
+    T = np.asarray(best.T_base_palm)
+    np.testing.assert_allclose(T[:3, :3] @ hand.B_palm + T[:3, 3], LADLE.center, atol=1e-12)
+    q = IkSolver(hand.model, config=EXACT_IK).solve_or_raise(T, seed=best.q_target)
+    assert np.linalg.norm(_tips_midpoint(hand.model, q)[2] - LADLE.center) < 1e-6
+    np.testing.assert_allclose(result.displacement, LADLE.center - result.B_current, atol=1e-12)
+
+
+@pytest.mark.parametrize('handle', [LADLE, SHELF_BOTTLE])
+def test_candidate_orientations_follow_the_rules(hand, handle):
+    surface = surface_from_handle(handle, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    candidates, considered = candidate_orientations(hand, surface, pinch, config=TARGET,
+                                                    finger_config=FINGERS)
+    shifts = axial_shifts(surface, TARGET)
+    # 12 approach directions x 2 axis signs x 3 tilts x the grasp points along the handle.
+    assert considered == 12 * 2 * 3 * len(shifts)
+    assert shifts[0] == 0.0 and np.all(np.abs(shifts) <= handle.extent / 2 - TARGET.axial_margin)
+    assert {c.tilt for c in candidates} == {0.0, 0.5, 1.0}
+    axis = surface.axis
+    for c in candidates:
+        T = np.asarray(c.T_base_palm)
+        R = T[:3, :3]
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        # B lands on the handle's axis, at the centre moved along the axis by the shift.
+        np.testing.assert_allclose(c.grasp_point, handle.center + c.axial_shift * axis,
+                                   atol=1e-12)
+        np.testing.assert_allclose(R @ hand.B_palm + T[:3, 3], c.grasp_point, atol=1e-12)
+        if c.tilt == 1.0:
+            # The thumb-index line at S = d is perpendicular to the handle's axis ...
+            assert abs(float((R @ pinch.line_palm) @ axis)) < 1e-12
+        elif c.tilt == 0.0:
+            # ... or the fingers' flexion axis runs along it ...
+            assert abs(float((R @ hand.wrap_axis_palm) @ axis)) == pytest.approx(1.0)
+        else:
+            # ... or an axis half-way between them.
+            half_way = tilted_axis_palm(hand, pinch, 0.5)
+            assert abs(float((R @ half_way) @ axis)) == pytest.approx(1.0)
+        # The palm faces the handle, approaching perpendicular to the axis, not from below,
+        np.testing.assert_allclose(c.approach, R @ hand.approach_palm, atol=1e-12)
+        assert abs(float(c.approach @ axis)) < 1e-12
+        assert c.approach[2] <= TARGET.max_approach_up
+        # and the pre-grasp backs off along the approach.
+        np.testing.assert_allclose(T[:3, 3] - np.asarray(c.T_base_pregrasp)[:3, 3],
+                                   TARGET.pregrasp_distance * np.asarray(c.approach),
+                                   atol=1e-12)
+    assert [c.prior for c in candidates] == sorted((c.prior for c in candidates), reverse=True)
+
+
+def test_ladle_lying_is_approached_from_above(hand, q_home):
+    result = compute_hand_target(hand, LADLE, q_home, config=TARGET, finger_config=FINGERS)
+    assert result.best.approach[2] < -0.5
+    # The finger check ranked a force-closure grasp first, and says so on the candidate.
+    assert result.fingers is not None and result.fingers.force_closure
+    assert result.best.force_closure and result.best.epsilon == result.fingers.epsilon
+    unchecked = compute_hand_target(hand, LADLE, q_home, finger_config=FINGERS,
+                                    config=replace(TARGET, check_fingers=False))
+    assert unchecked.fingers is None and unchecked.best.force_closure is None
+    for c in result.candidates:
+        if c.reachable:
+            for q, T in ((c.q_target, c.T_base_palm), (c.q_pregrasp, c.T_base_pregrasp)):
+                assert hand.model.within_limits(q)
+                reached = hand.model.forward_kinematics(q)
+                assert np.linalg.norm(reached[:3, 3] - np.asarray(T)[:3, 3]) \
+                    <= TARGET.ik_position_tolerance
+    assert result.candidates == tuple(sorted(result.candidates,
+                                             key=lambda c: (not c.reachable, -c.score)))
+
+
+def test_upright_bottle_is_approached_from_the_side(hand, q_home):
+    result = compute_hand_target(hand, SHELF_BOTTLE, q_home, config=TARGET,
+                                 finger_config=FINGERS)
+    assert result.best.reachable
+    assert abs(result.best.approach[2]) < 1e-12
+    assert 0.0 <= result.best.joint_margin <= 0.5
+    assert hand.model.within_limits(result.best.q_target)
+
+
+def test_box_pinch_line_runs_across_its_width(hand):
+    surface = surface_from_handle(JUICE_BOX, taper_threshold=FINGERS.taper_threshold)
+    assert surface.pinch_diameter == pytest.approx(0.040)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    config = replace(TARGET, tilt_fractions=(1.0,))
+    candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
+                                                    finger_config=FINGERS)
+    assert considered == 4 * len(axial_shifts(surface, config)) and candidates
+    width = surface.pinch_direction
+    for c in candidates:
+        R = np.asarray(c.T_base_palm)[:3, :3]
+        assert abs(abs(float((R @ pinch.line_palm) @ width)) - 1.0) < 1e-12
+        assert abs(float((R @ grasp_axis_palm(hand, pinch)) @ JUICE_BOX.axis)) \
+            == pytest.approx(1.0)
+
+
+def test_pinch_tips_centring_puts_both_tips_on_the_surface(hand):
+    config = replace(TARGET, hand_centre='pinch_tips', tilt_fractions=(1.0,))
+    surface = surface_from_handle(SHELF_BOTTLE, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    candidates, _ = candidate_orientations(hand, surface, pinch, config=config,
+                                           finger_config=FINGERS)
+    T = np.asarray(candidates[0].T_base_palm)
+    tips = np.array([pinch.thumb_tip, pinch.index_tip]) @ T[:3, :3].T + T[:3, 3]
+    # Each tip is off by half of the pinch's own |S - d|, nothing more.
+    np.testing.assert_allclose(surface.query(tips).distance, 0.0, atol=pinch.error / 2 + 1e-12)
+
+
+def test_table_filter_keeps_the_hand_above_the_table(hand):
+    surface = surface_from_handle(LADLE, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    kept, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
+                                     finger_config=FINGERS)
+    free, _ = candidate_orientations(hand, surface, pinch,
+                                     config=replace(TARGET, table_height=-10.0),
+                                     finger_config=FINGERS)
+    assert len(kept) < len(free)  # the table removes some: it is tested, not ignored
+
+
+def test_handle_outside_the_workspace_is_a_clear_error(hand, q_home):
+    far = cylinder((1.5, -0.2, 0.0), (0, 0, 1), 0.065)
+    with pytest.raises(UnreachableError, match='outside the workspace'):
+        compute_hand_target(hand, far, q_home, config=TARGET, finger_config=FINGERS)
+    # Within the reach bound, but under the table top: every orientation is filtered out.
+    under = cylinder((0.3, -0.25, TABLE_Z - 0.05), (0, 0, 1), 0.065)
+    with pytest.raises(UnreachableError, match='into the table'):
+        compute_hand_target(hand, under, q_home, config=TARGET, finger_config=FINGERS)
+    # No IK solution: here because no pose may be tried (seed gate 0).
+    with pytest.raises(UnreachableError, match='no palm orientation reaches'):
+        compute_hand_target(hand, SHELF_BOTTLE, q_home, config=replace(TARGET, seed_gate=0.0),
+                            finger_config=FINGERS)
+
+
+@pytest.mark.parametrize('change, error, match', [
+    ({'radius': -0.01}, InvalidInputError, 'radius'),
+    ({'radius': float('nan')}, InvalidInputError, 'radius'),
+    ({'axis': np.zeros(3)}, InvalidInputError, 'axis'),
+    ({'radius': 0.07}, HandleTooLargeError, 'too large'),
+])
+def test_bad_handles_are_clear_errors(hand, q_home, change, error, match):
+    with pytest.raises(error, match=match):
+        compute_hand_target(hand, replace(SHELF_BOTTLE, **change), q_home, config=TARGET,
+                            finger_config=FINGERS)
+
+
+def test_bad_configuration_is_a_clear_error(hand):
+    with pytest.raises(InvalidInputError, match='q_current'):
+        compute_hand_target(hand, LADLE, np.zeros(3), config=TARGET, finger_config=FINGERS)
+
+
+def test_palm_target_formula(hand):
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=3)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    R *= np.linalg.det(R)
+    T = palm_target(A, R, hand.B_palm)
+    np.testing.assert_allclose(T[:3, :3] @ hand.B_palm + T[:3, 3], A, atol=1e-12)
