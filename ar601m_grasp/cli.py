@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
 DEFAULT_OUT = Path('out')
 
@@ -44,7 +45,7 @@ def _demo(args: argparse.Namespace) -> int:
     # Until the whole grasp exists, the demo runs what does: the reachable workspace.
     print('ar601m_grasp demo: reachable workspace of the right arm (the grasp demo is to come)')
     args.samples, args.seed, args.frame, args.urdf = 1_000_000, 0, None, None
-    args.table_height = -0.18
+    args.table_height = TABLE_TOP_Z_M
     return _workspace(args)
 
 
@@ -61,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.add_argument('--seed', type=int, default=0)
     workspace.add_argument('--frame', default=None, help='frame to sample [the palm]')
     workspace.add_argument('--urdf', default=None, help='robot URDF [the shipped AR-601M]')
-    workspace.add_argument('--table-height', type=float, default=-0.18,
+    workspace.add_argument('--table-height', type=float, default=TABLE_TOP_Z_M,
                            help='table top z in base_link, drawn in the plot [m]')
     workspace.add_argument('--out', default=str(DEFAULT_OUT), help='output folder [out]')
     workspace.set_defaults(run=_workspace)

@@ -18,7 +18,7 @@ arm_planner:
     scene:
       table:
         # height of the table top in base_link [m]; range [-2.0, 1.0]
-        top_z: -0.18
+        top_z: -0.13
         # near edge of the table along base_link x [m]; range [-2.0, 2.0]
         x_min: 0.15
         # far edge of the table along base_link x [m]; range [-2.0, 2.0]

@@ -53,7 +53,7 @@ hand_target:
       weight_margin: 0.5
       # table top height in the base frame; the approaching (pre-shaped) hand must stay above it
       # (-10 disables) [m]; range [-10, 10]
-      table_height: -0.18
+      table_height: -0.13
       # margin of the approaching hand above the table [m]; range [0, 0.5]
       table_clearance: 0.005
       # stop the IK checks after this many reachable candidates (0: no limit); range [0, 1000]

@@ -43,7 +43,7 @@ sim:
     home_arm_positions: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     scene:
       # base_link (torso bottom) above the floor [m] (range 0.1 .. 3.0)
-      base_height: 0.9
+      base_height: 0.85
       table:
         # near edge of the table top along base_link x [m] (range -3.0 .. 3.0)
         x_min: 0.15
@@ -54,7 +54,7 @@ sim:
         # left edge of the table top along base_link y [m] (range -3.0 .. 3.0)
         y_max: 0.3
         # height of the table top in base_link [m] (range -2.0 .. 1.0)
-        top_z: -0.18
+        top_z: -0.13
         # thickness of the table top [m] (range 0.005 .. 0.5)
         thickness: 0.04
         # give the table four legs down to the floor (else a slab only)

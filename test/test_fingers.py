@@ -1,6 +1,6 @@
 """The finger solver: hand kinematics, the thumb-index pinch, closing on handles, force closure.
 
-Scenes follow the lead's world: base_link 0.90 m above the floor, table top at z = -0.18.
+Scenes follow ar601m_grasp.scene: the table top at TABLE_TOP_Z_M in base_link.
 """
 
 from dataclasses import replace
@@ -26,8 +26,9 @@ from ar601m_grasp.paths import urdf_path
 from ar601m_grasp.perception.handles import Handle
 from ar601m_grasp.perception.shells import ShellArray
 from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
-TABLE_Z = -0.18
+TABLE_Z = TABLE_TOP_Z_M
 FINGERS = FingerSolverConfig()
 TARGET = HandTargetConfig()
 MAX_ERROR = 0.002  # the issue: |S - d| under 2 mm

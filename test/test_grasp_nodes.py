@@ -22,8 +22,9 @@ from ar601m_grasp.ros.conversions import pose_stamped_to_matrix, vector3_to_arra
 from ar601m_grasp.ros.finger_solver_node import FingerSolverNode
 from ar601m_grasp.ros.hand_target_node import HandTargetNode, handle_from_msg
 from ar601m_grasp.ros.parameter_schema import load_yaml_config
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
-TABLE_Z = -0.18
+TABLE_Z = TABLE_TOP_Z_M
 TIMEOUT = 10.0  # [s] for discovery and each call
 
 
@@ -37,7 +38,7 @@ def handle_msg(center, axis, radius, extent=0.14, *, kind=HandleMsg.KIND_CYLINDE
     return msg
 
 
-LADLE = ((0.30, -0.25, TABLE_Z + 0.04), (0.0, 1.0, 0.0), 0.009, 0.20)
+LADLE = ((0.40, -0.25, TABLE_Z + 0.04), (0.0, 1.0, 0.0), 0.009, 0.20)
 BOTTLE = ((0.30, -0.25, TABLE_Z + 0.075), (0.0, 0.0, 1.0), 0.0325, 0.14)
 
 

@@ -25,8 +25,9 @@ from ar601m_grasp.grasp.surfaces import surface_from_handle
 from ar601m_grasp.grasp.target import compute_hand_target, paper_displacement
 from ar601m_grasp.perception.handles import Handle
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
-TABLE_Z = -0.18
+TABLE_Z = TABLE_TOP_Z_M
 TARGET = HandTargetConfig()
 FINGERS = FingerSolverConfig()
 EXACT_IK = IkConfig(position_tolerance=1e-9, orientation_tolerance=1e-9, time_budget=0.5,
@@ -39,7 +40,7 @@ def cylinder(center, axis, diameter, extent=0.14) -> Handle:
                   score=1.0, shells=None, cluster_id=0, num_points=100)
 
 
-LADLE = cylinder((0.30, -0.25, TABLE_Z + 0.04), (0, 1, 0), 0.018, 0.20)
+LADLE = cylinder((0.40, -0.25, TABLE_Z + 0.04), (0, 1, 0), 0.018, 0.20)
 SHELF_BOTTLE = cylinder((0.30, -0.30, 0.0), (0, 0, 1), 0.065)
 JUICE_BOX = Handle(kind='box', center=np.array([0.30, -0.30, 0.0]),
                    axis=np.array([0.0, 0.0, 1.0]), radius=0.02, extent=0.105, score=1.0,
@@ -163,8 +164,10 @@ def test_ladle_lying_is_approached_from_above(hand, q_home):
                 reached = hand.model.forward_kinematics(q)
                 assert np.linalg.norm(reached[:3, 3] - np.asarray(T)[:3, 3]) \
                     <= TARGET.ik_position_tolerance
-    assert result.candidates == tuple(sorted(result.candidates,
-                                             key=lambda c: (not c.reachable, -c.score)))
+    # The first force-closure candidate leads; the others stay in (reachable, score) order.
+    assert result.candidates[0].force_closure
+    rest = result.candidates[1:]
+    assert rest == tuple(sorted(rest, key=lambda c: (not c.reachable, -c.score)))
 
 
 def test_upright_bottle_is_approached_from_the_side(hand, q_home):

@@ -18,13 +18,17 @@ from ar601m_grasp.planning import (
 from ar601m_grasp.robot.ik import IkSolver
 
 STEP, ROTATION_STEP = 0.01, 0.05
-# The arm reaching over the table, the palm 13 cm above its top: room for straight moves.
+# The arm reaching over a table whose top is at z = -0.18, the palm 13 cm above it: room for
+# straight moves. (The default table stands higher; this test keeps a scene of its own.)
 Q_OVER_TABLE = np.array([0.179, 0.554, 0.798, 1.311, 1.015, -0.43, -0.504])
+TABLE_TOP_Z = -0.18
 
 
 @pytest.fixture(scope='module')
 def scene(robot_model):
-    return PlanningScene(robot_model)
+    from ar601m_grasp.planning.config import SceneConfig, TableConfig
+
+    return PlanningScene(robot_model, SceneConfig(table=TableConfig(top_z=TABLE_TOP_Z)))
 
 
 @pytest.fixture(scope='module')

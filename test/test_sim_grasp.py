@@ -12,6 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 from ar601m_grasp.sim.execution import Trajectory, execute
 from ar601m_grasp.sim.hand_frame import measure_hand_frame
 from ar601m_grasp.sim.lift import ground_truth, lift_check
@@ -53,7 +54,7 @@ def _side_grasp(robot_model, back: float = 0.0, up: float = 0.0) -> np.ndarray:
     x_axis = np.cross(y_axis, z_axis)  # fingers forward
     T_grasp = np.eye(4)
     T_grasp[:3, :3] = np.column_stack([x_axis, y_axis, z_axis])
-    T_grasp[:3, 3] = [BOTTLE_POSE.x, BOTTLE_POSE.y, -0.18 + GRASP_HEIGHT]
+    T_grasp[:3, 3] = [BOTTLE_POSE.x, BOTTLE_POSE.y, TABLE_TOP_Z_M + GRASP_HEIGHT]
     T_grasp[:3, 3] += -back * x_axis + [0.0, 0.0, up]
     return palm_target(measure_hand_frame(robot_model), T_grasp)
 

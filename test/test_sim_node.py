@@ -24,6 +24,7 @@ from ar601m_grasp.ros.conversions import (  # noqa: E402
     seconds_to_duration,
 )
 from ar601m_grasp.ros.sim_node import SimNode  # noqa: E402
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
 pytestmark = pytest.mark.slow
 
@@ -102,7 +103,7 @@ def test_reset_scene_and_ground_truth(graph):
         object='juice_box', use_pose=True, x=0.35, y=-0.25, yaw=0.4))
     assert response.success, response.message
     T_base_object = pose_stamped_to_matrix(response.object_pose, expected_frame='base_link')
-    np.testing.assert_allclose(T_base_object[:3, 3], [0.35, -0.25, -0.18], atol=0.01)
+    np.testing.assert_allclose(T_base_object[:3, 3], [0.35, -0.25, TABLE_TOP_Z_M], atol=0.01)
     yaw = np.arctan2(T_base_object[1, 0], T_base_object[0, 0])
     assert yaw == pytest.approx(0.4, abs=0.02)
     truth = _call(executor, client, GetGroundTruth, 'get_ground_truth',

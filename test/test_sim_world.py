@@ -8,6 +8,7 @@ import pybullet as pb
 import pytest
 
 from ar601m_grasp.errors import InvalidInputError, SimulationError, UnreachableError
+from ar601m_grasp.scene import BASE_HEIGHT_M
 from ar601m_grasp.sim.config import ExecutionConfig, RegionConfig, SceneConfig, TableConfig
 from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, execute, start_following
 from ar601m_grasp.sim.hand_frame import measure_hand_frame
@@ -50,7 +51,7 @@ def fresh(world):
 
 def test_scene_config_is_the_leads_placement():
     scene = SceneConfig()
-    assert scene.base_height == pytest.approx(0.90)
+    assert scene.base_height == pytest.approx(BASE_HEIGHT_M)
     assert scene.table_top_above_floor == pytest.approx(0.72)
     assert (scene.table.x_min, scene.table.x_max) == (0.15, 0.75)
     with pytest.raises(InvalidInputError, match='x_min < x_max'):

@@ -14,11 +14,12 @@ from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.grasp.force_closure import DEFAULT_MU, DEFAULT_NUM_EDGES
 from ar601m_grasp.robot.ik import IkConfig
 from ar601m_grasp.robot.model import AR601M_PALM_FRAME, AR601M_TIP_FRAMES
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
 _IK = IkConfig()  # the IK module's defaults
 
-TABLE_HEIGHT_BASE = -0.18
-"""Table top in base_link [m]: 0.72 m above the floor, base_link 0.90 m (the lead's scene)."""
+TABLE_HEIGHT_BASE = TABLE_TOP_Z_M
+"""Table top in base_link [m] (ar601m_grasp.scene: where the robot stands)."""
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.scene import (
+    TABLE_THICKNESS_M,
+    TABLE_TOP_Z_M,
+    TABLE_X_MAX_M,
+    TABLE_X_MIN_M,
+    TABLE_Y_MAX_M,
+    TABLE_Y_MIN_M,
+)
 
-# The lead's world placement (brief robot_api.md): base_link 0.90 m above the floor, the
-# table top 0.72 m above it, in front of the robot on the right arm's side.
-TABLE_TOP_Z = -0.18
+TABLE_TOP_Z = TABLE_TOP_Z_M  # ar601m_grasp.scene: the robot's stance and the table
 AR601M_PALM_HULL_FINGERS = ('index', 'middle', 'ring', 'pinky')
 # Half-widths of the AR-601M's joint accelerations: none are in the URDF; 4 rad/s^2 brings each
 # joint from rest to its URDF velocity limit (2-3 rad/s) in about half a second.
@@ -26,15 +32,15 @@ class TableConfig:
 
     top_z: float = field(default=TABLE_TOP_Z, metadata={
         'description': 'height of the table top in base_link [m]', 'range': (-2.0, 1.0)})
-    x_min: float = field(default=0.15, metadata={
+    x_min: float = field(default=TABLE_X_MIN_M, metadata={
         'description': 'near edge of the table along base_link x [m]', 'range': (-2.0, 2.0)})
-    x_max: float = field(default=0.75, metadata={
+    x_max: float = field(default=TABLE_X_MAX_M, metadata={
         'description': 'far edge of the table along base_link x [m]', 'range': (-2.0, 2.0)})
-    y_min: float = field(default=-0.6, metadata={
+    y_min: float = field(default=TABLE_Y_MIN_M, metadata={
         'description': 'right edge of the table along base_link y [m]', 'range': (-2.0, 2.0)})
-    y_max: float = field(default=0.3, metadata={
+    y_max: float = field(default=TABLE_Y_MAX_M, metadata={
         'description': 'left edge of the table along base_link y [m]', 'range': (-2.0, 2.0)})
-    thickness: float = field(default=0.04, metadata={
+    thickness: float = field(default=TABLE_THICKNESS_M, metadata={
         'description': 'thickness of the table top [m]', 'range': (0.001, 1.0)})
     enabled: bool = field(default=True, metadata={
         'description': 'whether the table is part of the collision scene'})

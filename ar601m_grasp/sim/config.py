@@ -18,12 +18,17 @@ from typing import Any
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.scene import (
+    BASE_HEIGHT_M,
+    TABLE_THICKNESS_M,
+    TABLE_TOP_Z_M,
+    TABLE_X_MAX_M,
+    TABLE_X_MIN_M,
+    TABLE_Y_MAX_M,
+    TABLE_Y_MIN_M,
+)
 from ar601m_grasp.sim.kinect import KinectConfig
 
-# The lead's world placement (robot_api.md): base_link 0.90 m above the floor, table top
-# 0.72 m above the floor (z = -0.18 in base_link), table in front on the right arm's side.
-BASE_HEIGHT_M = 0.90
-TABLE_TOP_Z_M = -0.18
 # OBJECTS.md: lift by at least 0.10 m, hold 2 s, slip under 0.02 m relative to the palm.
 LIFT_HEIGHT_M = 0.10
 LIFT_HOLD_S = 2.0
@@ -61,12 +66,16 @@ def check_ranges(config: Any) -> None:
 class TableConfig:
     """The table in front of the robot: an axis-aligned slab in base_link, on four legs."""
 
-    x_min: float = _param(0.15, 'near edge of the table top along base_link x [m]', -3.0, 3.0)
-    x_max: float = _param(0.75, 'far edge of the table top along base_link x [m]', -3.0, 3.0)
-    y_min: float = _param(-0.6, 'right edge of the table top along base_link y [m]', -3.0, 3.0)
-    y_max: float = _param(0.3, 'left edge of the table top along base_link y [m]', -3.0, 3.0)
+    x_min: float = _param(TABLE_X_MIN_M, 'near edge of the table top along base_link x [m]',
+                          -3.0, 3.0)
+    x_max: float = _param(TABLE_X_MAX_M, 'far edge of the table top along base_link x [m]',
+                          -3.0, 3.0)
+    y_min: float = _param(TABLE_Y_MIN_M, 'right edge of the table top along base_link y [m]',
+                          -3.0, 3.0)
+    y_max: float = _param(TABLE_Y_MAX_M, 'left edge of the table top along base_link y [m]',
+                          -3.0, 3.0)
     top_z: float = _param(TABLE_TOP_Z_M, 'height of the table top in base_link [m]', -2.0, 1.0)
-    thickness: float = _param(0.04, 'thickness of the table top [m]', 0.005, 0.5)
+    thickness: float = _param(TABLE_THICKNESS_M, 'thickness of the table top [m]', 0.005, 0.5)
     legs: bool = _param(True, 'give the table four legs down to the floor (else a slab only)')
     leg_width: float = _param(0.04, 'side of the square legs [m]', 0.01, 0.2)
     lateral_friction: float = _param(

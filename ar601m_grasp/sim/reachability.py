@@ -21,9 +21,11 @@ random configurations give hand poses; a grasp pose with a sample within ``match
 and ``match_angle_deg`` is solved from that sample's configuration, one without is taken as
 out of reach. That keeps a grid of hundreds of cells to a second or two of IK.
 
-Measured on the shipped arm and the default table (top at z = -0.18 in base_link): no side
-grasp exists with B lower than about 0.10 m above the top (the hand cannot be horizontal that
-low: the wrist's range runs out), so side grasps put B high on the handle (_SHIPPED_SPECS).
+Measured on the shipped arm: with the table top at z = -0.18 in base_link no side grasp
+existed with B lower than about 0.10 m above the top (the wrist's range runs out) and the cup
+had no reachable cell at all; hence the robot stands lower (ar601m_grasp.scene: top at -0.13),
+where the region counts are bottle 210, vitamin box 390, juice box 367, ladle 503 (cell, yaw),
+cup 152 cells. Side grasps still put B high on the handle (_SHIPPED_SPECS).
 
 The grid of one object kind is built on first use and kept for the process, keyed by what it
 depends on (model file, table, region config, grasp spec, footprint). Collisions are not
