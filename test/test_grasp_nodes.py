@@ -20,7 +20,8 @@ from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.paths import config_path, urdf_path
 from ar601m_grasp.ros.conversions import pose_stamped_to_matrix, vector3_to_array
 from ar601m_grasp.ros.finger_solver_node import FingerSolverNode
-from ar601m_grasp.ros.hand_target_node import HandTargetNode, handle_from_msg
+from ar601m_grasp.ros.hand_target_node import HandTargetNode
+from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameter_schema import load_yaml_config
 from ar601m_grasp.scene import TABLE_TOP_Z_M
 

@@ -25,7 +25,8 @@ from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, solve_fingers
 from ar601m_grasp.grasp.target import default_palm_pose
 from ar601m_grasp.ros.conversions import array_to_point, arrays_to_joint_state
-from ar601m_grasp.ros.hand_target_node import handle_from_msg, load_hand
+from ar601m_grasp.ros.hand_target_node import load_hand
+from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 
 NODE_NAME = 'finger_solver'

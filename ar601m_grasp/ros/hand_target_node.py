@@ -11,7 +11,6 @@ false and the reason.
 
 from __future__ import annotations
 
-import numpy as np
 import rclpy
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
@@ -19,56 +18,23 @@ from ar601m_grasp_interfaces.srv import ComputeHandTarget
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from ar601m_grasp.errors import GraspError, InvalidInputError
+from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import HandTargetNodeConfig, RobotConfig
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import HandTarget, compute_hand_target, seed_table
-from ar601m_grasp.perception.handles import Handle, HandleKind
-from ar601m_grasp.perception.shells import ShellArray
+from ar601m_grasp.perception.handles import HandleKind
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     array_to_vector3,
     matrix_to_pose_stamped,
     pick_joint_positions,
-    point_to_array,
-    quaternion_to_matrix,
-    vector3_to_array,
 )
+from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 
 NODE_NAME = 'hand_target'
 SERVICE_NAME = 'compute_hand_target'
 _KINDS: dict[int, HandleKind] = {HandleMsg.KIND_CYLINDER: 'cylinder', HandleMsg.KIND_BOX: 'box'}
-
-
-def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
-    """The core Handle of a Handle message; its frame must be ``base_frame`` (or empty).
-
-    Raises:
-        InvalidInputError: an unknown kind, another frame, or NaN/inf values.
-    """
-    if msg.header.frame_id not in ('', base_frame):
-        raise InvalidInputError(f"handle is in frame '{msg.header.frame_id}'; this node needs "
-                                f"handles in '{base_frame}' (the robot's base frame)")
-    if msg.kind not in _KINDS:
-        raise InvalidInputError(
-            f'handle kind {msg.kind} is unknown; valid: {HandleMsg.KIND_CYLINDER} (cylinder), '
-            f'{HandleMsg.KIND_BOX} (box)')
-    kind = _KINDS[msg.kind]
-    count = len(msg.cylinders)
-    shells = ShellArray(
-        center=np.array([point_to_array(c.center) for c in msg.cylinders]).reshape(count, 3),
-        axis=np.array([vector3_to_array(c.axis) for c in msg.cylinders]).reshape(count, 3),
-        radius=np.array([c.radius for c in msg.cylinders], dtype=float),
-        half_length=np.array([c.extent / 2.0 for c in msg.cylinders], dtype=float),
-        rms=np.zeros(count), num_points=np.ones(count, dtype=int),
-        cluster=np.full(count, msg.cluster_id))
-    box = kind == 'box'
-    return Handle(kind=kind, center=point_to_array(msg.center), axis=vector3_to_array(msg.axis),
-                  radius=float(msg.radius), extent=float(msg.extent), score=float(msg.score),
-                  shells=shells, cluster_id=int(msg.cluster_id), num_points=int(msg.num_points),
-                  box_size=vector3_to_array(msg.box_size) if box else None,
-                  box_rotation=quaternion_to_matrix(msg.box_orientation) if box else None)
 
 
 def load_hand(config: RobotConfig) -> HandKinematics:

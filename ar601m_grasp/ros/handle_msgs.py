@@ -12,14 +12,20 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.perception.handles import Handle
+from ar601m_grasp.perception.shells import ShellArray
 from ar601m_grasp.ros.conversions import (
     array_to_point,
     array_to_vector3,
     matrix_to_quaternion,
+    point_to_array,
+    quaternion_to_matrix,
+    vector3_to_array,
 )
 
 KIND_TO_MSG = {'cylinder': HandleMsg.KIND_CYLINDER, 'box': HandleMsg.KIND_BOX}
+_KINDS = {value: key for key, value in KIND_TO_MSG.items()}
 MARKER_NAMESPACE = 'handles'
 HANDLE_COLOUR = (0.1, 0.8, 0.2, 0.6)   # the handle's cylinder or box: translucent green
 SHELL_COLOUR = (0.9, 0.6, 0.1, 0.8)    # its aligned shells: orange
@@ -100,3 +106,33 @@ def _frame_with_z(axis: np.ndarray) -> np.ndarray:
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
+
+
+def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
+    """The core Handle of a Handle message; its frame must be ``base_frame`` (or empty).
+
+    Raises:
+        InvalidInputError: an unknown kind, another frame, or NaN/inf values.
+    """
+    if msg.header.frame_id not in ('', base_frame):
+        raise InvalidInputError(f"handle is in frame '{msg.header.frame_id}'; this node needs "
+                                f"handles in '{base_frame}' (the robot's base frame)")
+    if msg.kind not in _KINDS:
+        raise InvalidInputError(
+            f'handle kind {msg.kind} is unknown; valid: {HandleMsg.KIND_CYLINDER} (cylinder), '
+            f'{HandleMsg.KIND_BOX} (box)')
+    kind = _KINDS[msg.kind]
+    count = len(msg.cylinders)
+    shells = ShellArray(
+        center=np.array([point_to_array(c.center) for c in msg.cylinders]).reshape(count, 3),
+        axis=np.array([vector3_to_array(c.axis) for c in msg.cylinders]).reshape(count, 3),
+        radius=np.array([c.radius for c in msg.cylinders], dtype=float),
+        half_length=np.array([c.extent / 2.0 for c in msg.cylinders], dtype=float),
+        rms=np.zeros(count), num_points=np.ones(count, dtype=int),
+        cluster=np.full(count, msg.cluster_id))
+    box = kind == 'box'
+    return Handle(kind=kind, center=point_to_array(msg.center), axis=vector3_to_array(msg.axis),
+                  radius=float(msg.radius), extent=float(msg.extent), score=float(msg.score),
+                  shells=shells, cluster_id=int(msg.cluster_id), num_points=int(msg.num_points),
+                  box_size=vector3_to_array(msg.box_size) if box else None,
+                  box_rotation=quaternion_to_matrix(msg.box_orientation) if box else None)
