@@ -12,7 +12,6 @@ false and the reason.
 from __future__ import annotations
 
 import rclpy
-from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget
 from rclpy.executors import ExternalShutdownException
@@ -22,7 +21,6 @@ from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import HandTargetNodeConfig, RobotConfig
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import HandTarget, compute_hand_target, seed_table
-from ar601m_grasp.perception.handles import HandleKind
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     array_to_vector3,
@@ -34,7 +32,6 @@ from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 
 NODE_NAME = 'hand_target'
 SERVICE_NAME = 'compute_hand_target'
-_KINDS: dict[int, HandleKind] = {HandleMsg.KIND_CYLINDER: 'cylinder', HandleMsg.KIND_BOX: 'box'}
 
 
 def load_hand(config: RobotConfig) -> HandKinematics:
