@@ -35,8 +35,10 @@ fi
 key=$(digest requirements.txt constraints.txt)
 if ! stamp_ok requirements "$key"; then
   say 'installing pinned Python packages (first time: a few minutes)'
-  "$VENV/bin/python" -m pip install -q --upgrade 'pip==26.3'
-  "$VENV/bin/python" -m pip install -q -r requirements.txt -c constraints.txt
+  log="$VENV/pip-install.log"
+  { "$VENV/bin/python" -m pip install -q --upgrade 'pip==26.3' &&
+    "$VENV/bin/python" -m pip install -q -r requirements.txt -c constraints.txt; } >"$log" 2>&1 \
+    || { cat "$log"; say "pip install failed (log: $log)"; exit 1; }
   stamp_set requirements "$key"
 fi
 
