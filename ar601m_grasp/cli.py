@@ -41,6 +41,70 @@ def _workspace(args: argparse.Namespace) -> int:
     return 0
 
 
+def load_cloud_file(path: Path) -> np.ndarray:
+    """Points (N, 3) [m] from a PCD or PLY file (open3d) or a .npy array (N, 3) or (H, W, 3).
+
+    Raises:
+        InvalidInputError: the file is missing, of another kind, or not a cloud of x, y, z.
+    """
+    if not path.is_file():
+        raise InvalidInputError(f'cloud file not found: {path}')
+    suffix = path.suffix.lower()
+    if suffix == '.npy':
+        try:
+            points = np.load(path, allow_pickle=False)
+        except (ValueError, OSError) as exc:
+            raise InvalidInputError(f'{path}: not a numpy array file ({exc})') from exc
+        if points.ndim not in (2, 3) or points.shape[-1] != 3 or \
+                not np.issubdtype(points.dtype, np.number):
+            raise InvalidInputError(f'{path}: need an (N, 3) or (H, W, 3) array of x, y, z in '
+                                    f'metres, got shape {points.shape} of {points.dtype}')
+        return points.reshape(-1, 3).astype(np.float64)
+    if suffix in ('.pcd', '.ply'):
+        import open3d as o3d
+
+        cloud = o3d.io.read_point_cloud(str(path), format='auto', remove_nan_points=False,
+                                        remove_infinite_points=False)
+        points = np.asarray(cloud.points, dtype=np.float64)
+        if len(points) == 0:
+            raise InvalidInputError(f'{path}: no points could be read (a {suffix} point cloud '
+                                    'with x, y, z fields is needed)')
+        return points
+    raise InvalidInputError(f'{path}: unknown cloud format {suffix!r}; valid: .pcd, .ply, .npy')
+
+
+def _detect(args: argparse.Namespace) -> int:
+    import json
+
+    from ar601m_grasp.errors import PerceptionError
+    from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
+    from ar601m_grasp.ros.parameter_schema import load_yaml_config
+
+    config = (load_yaml_config(Path(args.config), 'handle_detector', HandleDetectorConfig)
+              if args.config else HandleDetectorConfig())
+    points = load_cloud_file(Path(args.cloud))
+    timings: dict = {}
+    try:
+        handles = detect_handles(points, config, timings=timings)
+    except PerceptionError as exc:
+        raise InvalidInputError(f'{args.cloud}: {exc}') from exc
+    rows = [{'kind': h.kind, 'center': np.round(h.center, 5).tolist(),
+             'axis': np.round(h.axis, 5).tolist(), 'radius': round(float(h.radius), 5),
+             'extent': round(float(h.extent), 5), 'score': round(float(h.score), 4)}
+            for h in handles]
+    if args.json:
+        print(json.dumps({'cloud': args.cloud, 'points': len(points), 'handles': rows,
+                          'seconds': round(timings.get('total_s', 0.0), 4)}))
+    else:
+        print(f'{len(handles)} handle(s) in {args.cloud} ({len(points):,} points, '
+              f'{timings.get("total_s", 0.0) * 1e3:.0f} ms), base_link frame:')
+        for i, row in enumerate(rows):
+            print(f'  {i}: {row["kind"]:8s} centre {row["center"]} axis {row["axis"]} '
+                  f'radius {row["radius"] * 1e3:.1f} mm extent {row["extent"] * 1e3:.0f} mm '
+                  f'score {row["score"]:.2f}')
+    return 0 if handles else 1
+
+
 def _demo(args: argparse.Namespace) -> int:
     # Until the whole grasp exists, the demo runs what does: the reachable workspace.
     print('ar601m_grasp demo: reachable workspace of the right arm (the grasp demo is to come)')
@@ -56,6 +120,13 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser('demo', help='run the demo and write its pictures under --out')
     demo.add_argument('--out', default=str(DEFAULT_OUT), help='output folder [out]')
     demo.set_defaults(run=_demo)
+
+    detect = sub.add_parser('detect', help='find handles in a point cloud file (base_link, m)')
+    detect.add_argument('cloud', help='a .pcd, .ply or .npy (N x 3) cloud in base_link [m]')
+    detect.add_argument('--json', action='store_true', help='machine-readable output')
+    detect.add_argument('--config', default=None,
+                        help='a handle_detector parameter file [the defaults]')
+    detect.set_defaults(run=_detect)
 
     workspace = sub.add_parser('workspace', help="sample the arm's reachable workspace")
     workspace.add_argument('--samples', type=int, default=1_000_000)
