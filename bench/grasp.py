@@ -35,8 +35,9 @@ from ar601m_grasp.grasp.target import compute_hand_target, seed_table  # noqa: E
 from ar601m_grasp.perception.handles import Handle  # noqa: E402
 from ar601m_grasp.perception.shells import ShellArray  # noqa: E402
 from ar601m_grasp.robot.model import RobotModel  # noqa: E402
+from ar601m_grasp.scene import TABLE_TOP_Z_M  # noqa: E402
 
-TABLE_Z = -0.18  # base_link; the lead's scene
+TABLE_Z = TABLE_TOP_Z_M  # base_link (ar601m_grasp.scene)
 TARGET_BUDGET_MS = 20.0  # the issue: target + fingers + force closure under 20 ms
 NO_SHELLS = ShellArray(center=np.zeros((0, 3)), axis=np.zeros((0, 3)), radius=np.zeros(0),
                        half_length=np.zeros(0), rms=np.zeros(0), num_points=np.zeros(0, int),

@@ -4,6 +4,7 @@ import numpy as np
 
 from ar601m_grasp.cli import main
 from ar601m_grasp.robot.workspace import BatchedForwardKinematics, sample_workspace, summarise
+from ar601m_grasp.scene import TABLE_TOP_Z_M
 
 
 def test_batched_fk_matches_pinocchio(robot_model):
@@ -23,7 +24,7 @@ def test_workspace_is_an_arm_sized_region_beside_the_shoulder(robot_model):
     shoulder = robot_model.forward_kinematics(np.zeros(7), 'r_shoulder_pitch')[:3, 3]
     reach = np.linalg.norm(points - shoulder, axis=1)
     assert 0.55 < reach.max() < 0.65  # 0.51 m shoulder-wrist + 0.06 m to the palm centre
-    assert summary.maximum[0] > 0.4 and summary.minimum[2] < -0.18  # ahead, down to the table
+    assert summary.maximum[0] > 0.4 and summary.minimum[2] < TABLE_TOP_Z_M  # down to the table
     assert 0.1 < summary.volume < 1.0
 
 
