@@ -63,7 +63,7 @@ def load_cloud_file(path: Path) -> np.ndarray:
     if suffix in ('.pcd', '.ply'):
         import open3d as o3d
 
-        cloud = o3d.io.read_point_cloud(str(path), format='auto', remove_nan_points=False,
+        cloud = o3d.io.read_point_cloud(path, format='auto', remove_nan_points=False,
                                         remove_infinite_points=False)
         points = np.asarray(cloud.points, dtype=np.float64)
         if len(points) == 0:

@@ -12,3 +12,9 @@ def test_ruff_is_clean():
         [sys.executable, '-m', 'ruff', 'check', '--no-cache', 'ar601m_grasp', 'test', 'bench',
          'urdf', 'nodes'], cwd=REPO, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_mypy_is_clean():
+    result = subprocess.run([sys.executable, '-m', 'mypy', '--no-incremental', 'ar601m_grasp'],
+                            cwd=REPO, capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr

@@ -13,7 +13,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.perception.handles import Handle
+from ar601m_grasp.perception.handles import Handle, HandleKind
 from ar601m_grasp.perception.shells import ShellArray
 from ar601m_grasp.ros.conversions import (
     array_to_point,
@@ -24,8 +24,9 @@ from ar601m_grasp.ros.conversions import (
     vector3_to_array,
 )
 
-KIND_TO_MSG = {'cylinder': HandleMsg.KIND_CYLINDER, 'box': HandleMsg.KIND_BOX}
-_KINDS = {value: key for key, value in KIND_TO_MSG.items()}
+KIND_TO_MSG: dict[HandleKind, int] = {'cylinder': HandleMsg.KIND_CYLINDER,
+                                      'box': HandleMsg.KIND_BOX}
+_KINDS: dict[int, HandleKind] = {value: key for key, value in KIND_TO_MSG.items()}
 MARKER_NAMESPACE = 'handles'
 HANDLE_COLOUR = (0.1, 0.8, 0.2, 0.6)   # the handle's cylinder or box: translucent green
 SHELL_COLOUR = (0.9, 0.6, 0.1, 0.8)    # its aligned shells: orange
