@@ -64,3 +64,28 @@ def test_command_line_entry_point_runs(prefix):
 def test_the_interfaces_are_installed(prefix):
     share = Path(get_package_share_directory('ar601m_grasp_interfaces'))
     assert (share / 'action' / 'Grasp.action').is_file()
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_each_node_runs_as_its_own_process_and_stops_on_ctrl_c(prefix, node, tmp_path):
+    import signal
+    import time
+
+    executable = prefix / 'lib' / 'ar601m_grasp' / node
+    env = dict(os.environ, PATH=f'{Path(sys.executable).parent}:{os.environ.get("PATH", "")}',
+               ROS_DOMAIN_ID=str(100 + os.getpid() % 100), PYTHONUNBUFFERED='1')
+    log = tmp_path / f'{node}.log'
+    with open(log, 'w') as output:
+        process = subprocess.Popen([str(executable)], stdout=output, stderr=subprocess.STDOUT,
+                                   env=env, cwd=tmp_path)
+        try:
+            deadline = time.monotonic() + 60.0
+            while 'ready' not in log.read_text() and time.monotonic() < deadline:
+                assert process.poll() is None, log.read_text()
+                time.sleep(0.2)
+            assert 'ready' in log.read_text(), log.read_text()
+            process.send_signal(signal.SIGINT)
+            assert process.wait(timeout=20.0) == 0, log.read_text()
+        finally:
+            if process.poll() is None:
+                process.kill()

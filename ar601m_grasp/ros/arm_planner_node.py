@@ -22,11 +22,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import rclpy
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from ar601m_grasp_interfaces.msg import HandleArray
 from ar601m_grasp_interfaces.srv import PlanArm
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -44,6 +42,7 @@ from ar601m_grasp.ros.conversions import (
     vector3_to_array,
 )
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'arm_planner'
 
@@ -178,19 +177,8 @@ class ArmPlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ArmPlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """``ros2 run ar601m_grasp arm_planner``: spin the node until Ctrl-C."""
+    run_node(ArmPlannerNode, args)
 
 
 if __name__ == '__main__':

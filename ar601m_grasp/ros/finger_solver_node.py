@@ -14,10 +14,8 @@ force_closure and the message); false, with the reason, when it could not.
 
 from __future__ import annotations
 
-import rclpy
 from ar601m_grasp_interfaces.msg import FingerSolution as FingerSolutionMsg
 from ar601m_grasp_interfaces.srv import SolveFingers
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ar601m_grasp.errors import GraspError
@@ -28,6 +26,7 @@ from ar601m_grasp.ros.conversions import array_to_point, arrays_to_joint_state
 from ar601m_grasp.ros.hand_target_node import load_hand
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'finger_solver'
 SERVICE_NAME = 'solve_fingers'
@@ -79,19 +78,8 @@ class FingerSolverNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FingerSolverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """``ros2 run ar601m_grasp finger_solver``: spin the node until Ctrl-C."""
+    run_node(FingerSolverNode, args)
 
 
 if __name__ == '__main__':

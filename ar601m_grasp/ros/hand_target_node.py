@@ -11,10 +11,8 @@ false and the reason.
 
 from __future__ import annotations
 
-import rclpy
 from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ar601m_grasp.errors import GraspError
@@ -29,6 +27,7 @@ from ar601m_grasp.ros.conversions import (
 )
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'hand_target'
 SERVICE_NAME = 'compute_hand_target'
@@ -90,19 +89,8 @@ class HandTargetNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = HandTargetNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """``ros2 run ar601m_grasp hand_target``: spin the node until Ctrl-C."""
+    run_node(HandTargetNode, args)
 
 
 if __name__ == '__main__':

@@ -16,11 +16,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import rclpy
 from ar601m_grasp_interfaces.msg import HandleArray
 from ar601m_grasp_interfaces.srv import DetectHandles
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
@@ -33,6 +31,7 @@ from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import msg_to_cloud
 from ar601m_grasp.ros.handle_msgs import handles_to_markers, handles_to_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'handle_detector'
 
@@ -156,15 +155,5 @@ class HandleDetectorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """ros2 run ar601m_grasp handle_detector [--ros-args --params-file ...]."""
-    rclpy.init(args=args)
-    node = HandleDetectorNode()
-    executor = MultiThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    """``ros2 run ar601m_grasp handle_detector``: spin the node until Ctrl-C."""
+    run_node(HandleDetectorNode, args)

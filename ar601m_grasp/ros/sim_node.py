@@ -17,12 +17,10 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from ar601m_grasp_interfaces.action import ExecuteTrajectory
 from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
@@ -35,6 +33,7 @@ from ar601m_grasp.ros.conversions import (
     msg_to_trajectory,
 )
 from ar601m_grasp.ros.parameters import declare_from_dataclass
+from ar601m_grasp.ros.spin import run_node
 from ar601m_grasp.sim.config import SimNodeConfig
 from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, start_following
 from ar601m_grasp.sim.kinect import SimulatedKinect
@@ -98,6 +97,8 @@ class SimNode(Node):
         self._stepper = threading.Thread(target=self._step_loop, name='sim-stepping',
                                          daemon=True)
         self._stepper.start()
+        self.get_logger().info(f'ready: {config.cloud_topic}, {config.joint_states_topic}, '
+                               f'action {config.execute_action}')
 
     # --- lifetime -------------------------------------------------------------------------
     def destroy_node(self) -> None:
@@ -269,19 +270,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run ar601m_grasp sim``: spin the node until Ctrl-C."""
-    rclpy.init(args=args)
-    node = SimNode()
-    executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    run_node(SimNode, args, threads=EXECUTOR_THREADS)
 
 
 if __name__ == '__main__':
