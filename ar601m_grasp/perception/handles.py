@@ -5,6 +5,10 @@ parallel to its own, whose centres lie near its axis line and whose radii are si
 largest set is a handle, its shells are removed, and the search repeats. What we add: the
 set's axis, centre and radius are refined by a least-squares cylinder fit (Gauss-Newton) to
 all the object's points near the set's surface, and the handle gets an extent and a score.
+The refinement also fits a taper (the radius changing linearly along the axis): a tapered
+handle such as the cup's cone (half-angle 7.5 deg) seen from one side, plus its far inner
+wall seen over the rim, otherwise pulls a plain cylinder's axis 2-3.5 deg off (measured in
+test_perception_sim); the handle's radius is the taper's radius at the handle's centre.
 """
 
 from __future__ import annotations
@@ -138,37 +142,46 @@ def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class CylinderFit:
-    """A least-squares cylinder: point (3,) on the axis [m], unit axis (3,), radius [m],
-    rms residual [m], and the mask (N,) of the points that were fitted."""
+    """A least-squares cylinder: point (3,) on the axis [m], unit axis (3,), radius [m] at
+    point, rms residual [m], the mask (N,) of the points that were fitted, and the taper
+    [m/m]: the radius at s [m] along axis from point is radius + taper s (0 unless fitted)."""
 
     point: np.ndarray
     axis: np.ndarray
     radius: float
     rms: float
     inliers: np.ndarray
+    taper: float = 0.0
+
+    def radius_at(self, along: float) -> float:
+        """The radius [m] at a coordinate along axis from point [m]."""
+        return self.radius + self.taper * along
 
 
-def _cylinder_residuals(points, point, axis, radius):
+def _cylinder_residuals(points, point, axis, radius, taper=0.0):
     d = points - point
     along = d @ axis
     radial_vec = d - along[:, None] * axis
     dist = np.linalg.norm(radial_vec, axis=1)
-    return d, along, radial_vec, dist, dist - radius
+    return d, along, radial_vec, dist, dist - (radius + taper * along)
 
 
 def fit_cylinder(points: np.ndarray, point: np.ndarray, axis: np.ndarray, radius: float, *,
-                 band: float, axial_range: tuple[float, float],
-                 iterations: int) -> CylinderFit | None:
+                 band: float, axial_range: tuple[float, float], iterations: int,
+                 fit_taper: bool = False) -> CylinderFit | None:
     """Refine a cylinder to points (N, 3) [m] by Gauss-Newton on the radial residuals.
 
     The points within band [m] of the surface and within axial_range [m] (along axis from
-    point) take part; the selection is redone after each iteration. None if too few points.
+    point) take part; the selection is redone after each iteration. With fit_taper the
+    radius may change linearly along the axis (a cone's frustum). None if too few points.
     """
     point, axis = np.asarray(point, float), np.asarray(axis, float) / np.linalg.norm(axis)
     lo, hi = axial_range
+    taper = 0.0
     inliers = np.zeros(len(points), dtype=bool)
     for iteration in range(iterations + 1):
-        _, along, radial_vec, dist, residual = _cylinder_residuals(points, point, axis, radius)
+        _, along, radial_vec, dist, residual = _cylinder_residuals(points, point, axis, radius,
+                                                                   taper)
         inliers = (np.abs(residual) <= band) & (along >= lo) & (along <= hi)
         if np.count_nonzero(inliers) < _FIT_MIN_POINTS:
             return None
@@ -178,19 +191,24 @@ def fit_cylinder(points: np.ndarray, point: np.ndarray, axis: np.ndarray, radius
         u = radial_vec[inliers] / np.maximum(dist[inliers], 1e-12)[:, None]
         s = along[inliers]
         # d(dist)/d(point shift e_k) = -u.e_k; d(dist)/d(axis tilt e_k) = -s u.e_k.
-        J = np.column_stack([-u @ e1, -u @ e2, -s * (u @ e1), -s * (u @ e2),
-                             -np.ones(len(s))])
-        step, *_ = np.linalg.lstsq(J, -residual[inliers], rcond=None)
+        # d(residual)/d(radius) = -1; d(residual)/d(taper) = -s.
+        columns = [-u @ e1, -u @ e2, -s * (u @ e1), -s * (u @ e2), -np.ones(len(s))]
+        if fit_taper:
+            columns.append(-s)
+        step, *_ = np.linalg.lstsq(np.column_stack(columns), -residual[inliers], rcond=None)
         point = point + step[0] * e1 + step[1] * e2
         axis = axis + step[2] * e1 + step[3] * e2
         axis /= np.linalg.norm(axis)
         radius = float(radius + step[4])
+        if fit_taper:
+            taper = float(taper + step[5])
         # Keep the reference point level with the inliers' middle so that tilts stay small.
         middle = float(np.mean(s))
         point = point + axis * middle
+        radius += taper * middle
         lo, hi = lo - middle, hi - middle
     rms = float(np.sqrt(np.mean(residual[inliers] ** 2)))
-    return CylinderFit(point, axis, radius, rms, inliers)
+    return CylinderFit(point, axis, radius, rms, inliers, taper)
 
 
 def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, band: float,
@@ -206,10 +224,11 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     along = (shells.center - point) @ axis
     axial_range = (float(along.min()), float(along.max()))
     fit = fit_cylinder(points, point, axis, radius, band=band, axial_range=axial_range,
-                       iterations=iterations)
+                       iterations=iterations, fit_taper=True)
     if fit is None or not fit.radius > 0:
         return None
     axis = canonical_axis(fit.axis)
+    flipped = float(axis @ fit.axis) < 0.0  # the taper runs along fit.axis
     along_points = (points[fit.inliers] - fit.point) @ axis
     p_lo, p_hi = np.percentile(along_points, _EXTENT_PERCENTILES)
     along_shells = (shells.center - fit.point) @ axis
@@ -217,12 +236,16 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     hi = min(float(p_hi), float((along_shells + shells.half_length).max()))
     if hi <= lo:
         return None
-    center = fit.point + axis * (lo + hi) / 2
+    middle = (lo + hi) / 2
+    center = fit.point + axis * middle
+    radius = fit.radius_at(-middle if flipped else middle)
+    if not radius > 0:
+        return None
     support = len(shells) / (len(shells) + min_shells)
     quality = max(0.0, 1.0 - fit.rms / band)
     signed = shells.axis * np.where(shells.axis @ axis < 0, -1.0, 1.0)[:, None]
     shells = dataclasses.replace(shells, axis=signed)
-    return Handle('cylinder', frozen_array(center), frozen_array(axis), float(fit.radius), hi - lo,
+    return Handle('cylinder', frozen_array(center), frozen_array(axis), radius, hi - lo,
                   float(support * quality), shells, cluster_id,
                   int(np.count_nonzero(fit.inliers)))
 
