@@ -57,3 +57,15 @@ def test_non_rigid_or_nan_target_is_rejected(solver):
         solver.solve(bad)
     with pytest.raises(InvalidInputError, match='shape'):
         solver.solve(np.eye(3))
+
+
+def test_descend_is_one_repeatable_attempt(robot_model, solver):
+    rng = np.random.default_rng(8)
+    q_true = robot_model.random_arm_configuration(rng)
+    target = robot_model.forward_kinematics(q_true)
+    near = np.clip(q_true + 0.05, robot_model.arm_lower, robot_model.arm_upper)
+    first, again = solver.descend(target, near), solver.descend(target, near)
+    assert first.success and first.attempts == 1
+    np.testing.assert_array_equal(first.q, again.q)
+    far = solver.descend(target, robot_model.arm_lower)  # from a corner: may not get there
+    assert far.attempts == 1 and far.iterations <= solver.config.max_iterations

@@ -15,11 +15,9 @@ the issue's "ranked by reachability and by expected quality".
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pinocchio as pin
 
 from ar601m_grasp.errors import UnreachableError, check_finite
 from ar601m_grasp.grasp.candidates import (
@@ -231,16 +229,11 @@ def _descend(ik: IkSolver, T: np.ndarray, seeds: tuple[np.ndarray, ...]) -> np.n
     machine made reachable poses fail there. From the seed table's nearest sample or the
     current configuration, one descent each found every pose that 50 ms of restarts found
     (86 of 86 on 30 random handles, measured), at ~0.3 ms (success) to ~0.7 ms (failure).
-    This uses IkSolver's single-descent step; see the report to the lead.
     """
-    goal = pin.SE3(T[:3, :3], T[:3, 3])
-    model, config = ik.model, ik.config
     for seed in seeds:
-        start = np.clip(seed, model.arm_lower, model.arm_upper)
-        q, position_error, orientation_error, _ = ik._attempt(start, goal, math.inf)
-        if position_error <= config.position_tolerance and \
-                orientation_error <= config.orientation_tolerance:
-            return q
+        result = ik.descend(T, seed)
+        if result.success:
+            return result.q
     return None
 
 

@@ -9,6 +9,7 @@ far from the goal and turns into Gauss-Newton close to it.
 
 from __future__ import annotations
 
+import math
 import time
 import zlib
 from dataclasses import dataclass, field
@@ -124,6 +125,23 @@ class IkSolver:
         return IkResult(q=q_best, success=bool(done), position_error=float(pos_err),
                         orientation_error=float(rot_err), iterations=iterations,
                         attempts=attempts, seconds=time.perf_counter() - start)
+
+    def descend(self, T_target: np.ndarray, seed: np.ndarray) -> IkResult:
+        """One descent from ``seed`` (n_arm,) [rad], no restarts and no time budget.
+
+        Bounded by ``max_iterations`` (and the stall test), so the answer does not depend on
+        the machine's load: for callers that seed well and need repeatable answers.
+        """
+        target = check_finite('T_target', T_target, shape=(4, 4))
+        start = np.clip(check_finite('seed', seed, shape=(self.model.n_arm,)),
+                        self.model.arm_lower, self.model.arm_upper)
+        started = time.perf_counter()
+        q, pos_err, rot_err, used = self._attempt(
+            start, pin.SE3(target[:3, :3], target[:3, 3]), math.inf)
+        return IkResult(q=q, success=bool(pos_err <= self.config.position_tolerance
+                                          and rot_err <= self.config.orientation_tolerance),
+                        position_error=float(pos_err), orientation_error=float(rot_err),
+                        iterations=used, attempts=1, seconds=time.perf_counter() - started)
 
     def solve_or_raise(self, T_target: np.ndarray, **kwargs) -> np.ndarray:
         """Like ``solve`` but returns only q, raising UnreachableError when it fails."""
