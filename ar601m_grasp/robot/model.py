@@ -88,9 +88,10 @@ class RobotModel:
         self.finger_joint_upper = np.array([upper[j] for j in self.finger_joint_names])
 
         # Where each of our joints sits in Pinocchio's configuration vector.
-        self._arm_q_index = np.array([self._q_index(j) for j in arm])
-        self._finger_q_index = np.array([self._q_index(j) for j in active])
-        self._arm_v_index = np.array([self._v_index(j) for j in arm])
+        # dtype=int: an empty list (a hand without an arm) must still index.
+        self._arm_q_index = np.array([self._q_index(j) for j in arm], dtype=int)
+        self._finger_q_index = np.array([self._q_index(j) for j in active], dtype=int)
+        self._arm_v_index = np.array([self._v_index(j) for j in arm], dtype=int)
         # Expansion from active angles to all finger joints: positions = E @ active + o.
         self._expand_matrix = np.zeros((len(self.finger_joint_names), len(active)))
         self._expand_offset = np.zeros(len(self.finger_joint_names))
