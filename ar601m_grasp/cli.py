@@ -105,6 +105,34 @@ def _detect(args: argparse.Namespace) -> int:
     return 0 if handles else 1
 
 
+def _trial(args: argparse.Namespace) -> int:
+    import json
+
+    from ar601m_grasp.pipeline import run_trial
+    from ar601m_grasp.sim.objects import ObjectUrdfError
+    from ar601m_grasp.sim.placement import TablePose
+
+    given = [name for name in ('x', 'y', 'yaw') if getattr(args, name) is not None]
+    if given and args.seed is not None:
+        raise InvalidInputError('give either a pose (--x --y [--yaw]) or --seed, not both')
+    if given and (args.x is None or args.y is None):
+        raise InvalidInputError('a pose needs both --x and --y [m] (--yaw is optional, 0 rad)')
+    pose = TablePose(args.x, args.y, args.yaw or 0.0) if given else None
+    try:
+        result = run_trial(args.object, pose=pose, seed=args.seed, noise_seed=args.noise_seed)
+    except ObjectUrdfError as exc:
+        raise InvalidInputError(str(exc)) from exc
+    if args.json:
+        print(json.dumps(result.to_dict()))
+    else:
+        verdict = 'SUCCESS' if result.success else f'FAILED at {result.failed_stage}'
+        print(f'{verdict}: {result.object_source} at {result.to_dict()["pose"]}: '
+              f'{result.message}')
+        print('  stage times: ' + ', '.join(f'{k} {v * 1e3:.0f} ms'
+                                            for k, v in result.stage_times.items()))
+    return 0 if result.success else 1
+
+
 def _demo(args: argparse.Namespace) -> int:
     # Until the whole grasp exists, the demo runs what does: the reachable workspace.
     print('ar601m_grasp demo: reachable workspace of the right arm (the grasp demo is to come)')
@@ -127,6 +155,19 @@ def build_parser() -> argparse.ArgumentParser:
     detect.add_argument('--config', default=None,
                         help='a handle_detector parameter file [the defaults]')
     detect.set_defaults(run=_detect)
+
+    trial = sub.add_parser('trial', help='one grasp in simulation: detect, plan, close, lift')
+    trial.add_argument('--object', required=True,
+                       help='a shipped object name (bottle, vitamin_box, juice_box, cup, ladle) '
+                            'or the path of an object URDF')
+    trial.add_argument('--x', type=float, default=None, help='object x in base_link [m]')
+    trial.add_argument('--y', type=float, default=None, help='object y in base_link [m]')
+    trial.add_argument('--yaw', type=float, default=None, help='object yaw about z [rad]')
+    trial.add_argument('--seed', type=int, default=None,
+                       help='a random reachable pose from this seed [the default pose]')
+    trial.add_argument('--noise-seed', type=int, default=0, help="the Kinect noise's seed")
+    trial.add_argument('--json', action='store_true', help='machine-readable output')
+    trial.set_defaults(run=_trial)
 
     workspace = sub.add_parser('workspace', help="sample the arm's reachable workspace")
     workspace.add_argument('--samples', type=int, default=1_000_000)

@@ -1,0 +1,82 @@
+"""The pipeline's own parameters, and the settings it gives the hand target."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ar601m_grasp.grasp.config import HandTargetConfig
+
+# The pre-grasp back-off the pipeline uses (HandTargetConfig's default is 0.08 m): the planner
+# checks the pre-grasp with the hand open, and at 0.08 m the open thumb's hull touched the
+# bottle's padding at every IK solution (measured: 'pre-grasp in collision of
+# thumb_hull-object'); at 0.12 m the bottle plans and lifts.
+PREGRASP_DISTANCE_M = 0.12
+# The hand target's IK does not check collisions, so its best candidates can put the arm
+# through the torso or the palm into the table's padding (measured on the boxes and the cup at
+# their default pose): the pipeline IK-checks every candidate (HandTargetConfig's defaults
+# stop at 8 checks, 3 reachable) and plans them in turn (PipelineConfig.max_plan_candidates).
+TARGET_MAX_REACHABLE = 0  # no limit
+TARGET_MAX_IK_CHECKS = 0  # no limit
+# The target's table check uses the planner's table padding (planning SceneConfig.padding,
+# 0.01 m) plus 5 mm, so that it drops the palm poses the planner would reject; the grasp
+# point may come closer to the handle's ends (the cup's handle is 46 mm long: at the default
+# 15 mm margin its grasp point could move only 8 mm up, and every pose stayed in the table's
+# padding). Measured at the default poses: cup and ladle fail with HandTargetConfig's values
+# (plan: palm_hull-table; lift: the ladle turned in the pinch), succeed with these.
+TARGET_TABLE_CLEARANCE_M = 0.015
+TARGET_AXIAL_MARGIN_M = 0.005
+
+
+# The thumb and index approach pre-closed to S = d + clearance. At HandTargetConfig's 0.03 m
+# the thumb's tip touched the bottle on the approach and pushed it 20-28 mm at two of six
+# seeded poses (seeds 1 and 4); at 0.06 m seed 1 and the cup held, but the wider hand found no
+# pose above the table for the ladle's low handle. So 0.06 m first, 0.03 m when the hand
+# target finds nothing with it.
+PRESHAPE_CLEARANCES_M = (0.06, 0.03)
+
+
+def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
+                           ) -> HandTargetConfig:
+    """HandTargetConfig with the pipeline's choices (the module constants above)."""
+    return HandTargetConfig(pregrasp_distance=PREGRASP_DISTANCE_M,
+                            max_reachable=TARGET_MAX_REACHABLE,
+                            max_ik_checks=TARGET_MAX_IK_CHECKS,
+                            table_clearance=TARGET_TABLE_CLEARANCE_M,
+                            axial_margin=TARGET_AXIAL_MARGIN_M,
+                            preshape_clearance=preshape_clearance)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """What the composition itself decides (the stages' own parameters are theirs)."""
+
+    lift_height: float = field(default=0.13, metadata={
+        'description': "how far the palm rises after the grasp; above OBJECTS.md's 0.10 m so "
+                       'that a little sag in the hand still passes [m]', 'range': (0.0, 0.5)})
+    plan_timeout: float = field(default=2.0, metadata={
+        'description': 'planning budget per palm candidate [s]', 'range': (0.01, 60.0)})
+    max_plan_candidates: int = field(default=16, metadata={
+        'description': 'reachable palm candidates tried, best first, until one plans',
+        'range': (1, 100)})
+    squeeze: float = field(default=0.3, metadata={
+        'description': "added to the thumb's and index's commanded angles beyond the finger "
+                       "solver's: a position servo presses only as hard as its target lies "
+                       'past the contact. Measured (default poses, bottle seeds 1-6): 0.2 and '
+                       '0.25 let the ladle slip, 0.35 let the cup and two bottles slip, 0.3 '
+                       'held all of them [rad]', 'range': (0.0, 1.5)})
+    preshape_time: float = field(default=0.5, metadata={
+        'description': 'time to move the fingers to their preshape [s]', 'range': (0.01, 10.0)})
+    close_time: float = field(default=1.0, metadata={
+        'description': 'time to close the fingers on the handle [s]', 'range': (0.01, 10.0)})
+    max_trajectory_duration: float = field(default=20.0, metadata={
+        'description': 'an arm plan that lasts longer is rejected and the next candidate '
+                       'planned (measured: TOPP-RA timed one bottle plan at 149 s, the usual '
+                       'being 3-6 s) [s]', 'range': (0.1, 3600.0)})
+    motion_wall_timeout: float = field(default=30.0, metadata={
+        'description': 'wall time after which a simulated motion is cancelled and its stage '
+                       'fails [s]', 'range': (0.1, 3600.0)})
+    push_tolerance: float = field(default=0.01, metadata={
+        'description': 'a failed grasp whose object had moved more than this when the hand '
+                       'arrived is blamed on the approach [m]', 'range': (0.0, 1.0)})
+    require_force_closure: bool = field(default=False, metadata={
+        'description': 'fail at the fingers stage unless the solver predicts force closure'})
