@@ -134,11 +134,9 @@ def _trial(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    # Until the whole grasp exists, the demo runs what does: the reachable workspace.
-    print('ar601m_grasp demo: reachable workspace of the right arm (the grasp demo is to come)')
-    args.samples, args.seed, args.frame, args.urdf = 1_000_000, 0, None, None
-    args.table_height = TABLE_TOP_Z_M
-    return _workspace(args)
+    from ar601m_grasp.demo import run_demo
+
+    return run_demo(object_name=args.object, out=Path(args.out), gui=args.gui)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -147,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser('demo', help='run the demo and write its pictures under --out')
     demo.add_argument('--out', default=str(DEFAULT_OUT), help='output folder [out]')
+    demo.add_argument('--object', default='bottle',
+                      help='one of the five objects, or an object URDF [bottle]')
+    demo.add_argument('--gui', action='store_true', help='open the PyBullet window (not yet)')
     demo.set_defaults(run=_demo)
 
     detect = sub.add_parser('detect', help='find handles in a point cloud file (base_link, m)')

@@ -67,7 +67,8 @@ class TrialResult:
 
 def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = None,
               pipeline: GraspPipeline | None = None,
-              selection: HandleSelection | None = None, noise_seed: int = 0) -> TrialResult:
+              selection: HandleSelection | None = None, noise_seed: int = 0,
+              record: dict | None = None) -> TrialResult:
     """One grasp in simulation of ``source`` (a shipped name or an object URDF).
 
     Args:
@@ -75,6 +76,8 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
             else the object's default pose.
         pipeline: the pipeline (default: a new one on the shipped robot).
         noise_seed: seed of the Kinect's noise.
+        record: if given, filled for pictures: 'depth_before' and 'depth_after' (H, W) [m],
+            'points_base' (N, 3) [m], and 'plan' (the GraspPlan, when one was made).
     Raises:
         InvalidInputError / ObjectUrdfError: a bad object or pose (nothing was tried).
     """
@@ -89,13 +92,20 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
         begin = time.perf_counter()
         points_base = capture_cloud_base(world, np.random.default_rng(noise_seed))
         times['capture'] = time.perf_counter() - begin
+        if record is not None:
+            record['points_base'] = points_base
+            record['depth_before'] = _depth(world)
         handle: Handle | None = None
         fingers: FingerSolution | None = None
         try:
             plan = pipeline.plan(points_base, world.arm_positions(), selection,
                                  stage_times=times)
             handle, fingers = plan.handle, plan.fingers
+            if record is not None:
+                record['plan'] = plan
             outcome = pipeline.execute_in_sim(world, plan, stage_times=times)
+            if record is not None:
+                record['depth_after'] = _depth(world)
         except StageError as exc:
             handle = exc.handle or handle
             fingers = exc.fingers or fingers
@@ -113,6 +123,13 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
             handle=handle, lift_height=check.min_lift_height, slip=check.max_slip,
             force_closure=plan.fingers.force_closure, epsilon=plan.fingers.epsilon,
             stage_times=MappingProxyType(times), object_source=source, pose=placed.pose)
+
+def _depth(world: SimWorld) -> np.ndarray:
+    """A noise-free depth image [m] of the head camera, for pictures."""
+    from ar601m_grasp.sim.kinect import KinectConfig, render_depth
+
+    return render_depth(world.client, world.camera_pose_world(), KinectConfig(noise=False))
+
 
 def capture_cloud_base(world: SimWorld, rng: np.random.Generator | None,
                        kinect: SimulatedKinect | None = None) -> np.ndarray:
