@@ -40,6 +40,8 @@ NODES: tuple[NodeSpec, ...] = (
              'finger_solver.yaml'),
     NodeSpec('arm_planner', 'ar601m_grasp.ros.arm_planner_node', 'ArmPlannerNode',
              'arm_planner.yaml'),
+    NodeSpec('grasp_server', 'ar601m_grasp.ros.grasp_server_node', 'GraspServerNode',
+             'grasp_server.yaml'),
 )
 
 
