@@ -18,17 +18,11 @@ from ar601m_grasp.pipeline.config import (
     PipelineConfig,
     pipeline_target_config,
 )
-from ar601m_grasp.pipeline.core import (
-    GraspPipeline,
-    GraspPlan,
-    SimExecution,
-    scene_object_from_handle,
-)
+from ar601m_grasp.pipeline.core import GraspPipeline, GraspPlan, SimExecution
 from ar601m_grasp.pipeline.selection import PLAN_STAGES, STAGES, HandleSelection, StageError
 from ar601m_grasp.pipeline.trial import TrialResult, capture_cloud_base, run_trial
 
 __all__ = ['PLAN_STAGES', 'PREGRASP_DISTANCE_M', 'PRESHAPE_CLEARANCES_M',
            'STAGES', 'GraspPipeline', 'GraspPlan',
            'HandleSelection', 'PipelineConfig', 'SimExecution', 'StageError', 'TrialResult',
-           'capture_cloud_base', 'pipeline_target_config', 'run_trial',
-           'scene_object_from_handle']
+           'capture_cloud_base', 'pipeline_target_config', 'run_trial']

@@ -29,7 +29,7 @@ from ar601m_grasp.pipeline.selection import HandleSelection, StageError
 from ar601m_grasp.planning import ArmPlanner
 from ar601m_grasp.planning.config import PlannerConfig
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
-from ar601m_grasp.planning.geometry import SceneObject
+from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.planning.planner import PlanResult
 from ar601m_grasp.robot.model import RobotModel
 
@@ -57,14 +57,6 @@ class GraspPlan:
     close_active: np.ndarray
     arm: PlanResult
     stage_times: Mapping[str, float]
-
-
-def scene_object_from_handle(handle: Handle) -> SceneObject:
-    """The collision shape of a detected handle: its cylinder or its box (base_link)."""
-    if handle.kind == 'box' and handle.box_size is not None and handle.box_rotation is not None:
-        return SceneObject.box(handle.center, handle.box_rotation, handle.box_size)
-    return SceneObject.cylinder(handle.center, handle.axis, float(handle.radius),
-                                float(handle.extent))
 
 
 class _Stopwatch:

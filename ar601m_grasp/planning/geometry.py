@@ -93,6 +93,14 @@ class SceneObject:
         return coal.Box(*(float(s) for s in self.size))
 
 
+def scene_object_from_handle(handle) -> SceneObject:
+    """The collision shape of a detected handle (perception's Handle): its cylinder or box."""
+    if handle.kind == 'box' and handle.box_size is not None and handle.box_rotation is not None:
+        return SceneObject.box(handle.center, handle.box_rotation, handle.box_size)
+    return SceneObject.cylinder(handle.center, handle.axis, float(handle.radius),
+                                float(handle.extent))
+
+
 def table_shape(table: TableConfig) -> tuple[coal.Box, pin.SE3]:
     """The table top as a coal Box and its placement T_base_table."""
     size = (table.x_max - table.x_min, table.y_max - table.y_min, table.thickness)

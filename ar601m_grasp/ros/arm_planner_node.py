@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from ar601m_grasp_interfaces.msg import HandleArray
 from ar601m_grasp_interfaces.srv import PlanArm
 from rclpy.node import Node
@@ -30,17 +29,16 @@ from sensor_msgs.msg import JointState
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
+from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     JointTrajectoryArrays,
     arrays_to_joint_state,
     joint_state_to_arrays,
-    point_to_array,
     pose_stamped_to_matrix,
-    quaternion_to_matrix,
     trajectory_to_msg,
-    vector3_to_array,
 )
+from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 from ar601m_grasp.ros.spin import run_node
 
@@ -67,20 +65,6 @@ class ArmPlannerNodeConfig:
                        'the object being grasped [m]', 'range': (0.0, 1.0)})
     scene: SceneConfig = field(default_factory=SceneConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
-
-
-def scene_object_from_handle(msg: HandleMsg) -> SceneObject:
-    """The collision shape of a detected handle: its cylinder (radius, extent along the axis)
-    or its box (box_size along box_orientation, x, y, z, w)."""
-    center = point_to_array(msg.center)
-    if msg.kind == HandleMsg.KIND_CYLINDER:
-        return SceneObject.cylinder(center, vector3_to_array(msg.axis), float(msg.radius),
-                                    float(msg.extent))
-    if msg.kind == HandleMsg.KIND_BOX:
-        return SceneObject.box(center, quaternion_to_matrix(msg.box_orientation),
-                               vector3_to_array(msg.box_size))
-    raise InvalidInputError(f'handle kind {msg.kind} is unknown; valid: '
-                            f'{HandleMsg.KIND_CYLINDER} (cylinder), {HandleMsg.KIND_BOX} (box)')
 
 
 class ArmPlannerNode(Node):
@@ -112,7 +96,8 @@ class ArmPlannerNode(Node):
         objects = []
         for handle in msg.handles:
             try:
-                objects.append(scene_object_from_handle(handle))
+                objects.append(scene_object_from_handle(
+                    handle_from_msg(handle, base_frame=self.config.planning_frame)))
             except GraspError as exc:
                 self.get_logger().warning(f'handle ignored: {exc}')
         self._objects = objects
