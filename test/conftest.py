@@ -19,6 +19,21 @@ def robot_model():
     return RobotModel()
 
 
+@pytest.fixture(scope='session')
+def generator():
+    """urdf/objects/generate.py as a module: the objects' dimensions, from their one source."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / 'urdf' / 'objects' / 'generate.py'
+    spec = importlib.util.spec_from_file_location('object_generator', path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture
 def ros_context():
     """An rclpy Context of the test's own, shut down afterwards."""

@@ -1,8 +1,6 @@
 """The five object URDFs, their generator, the loader's validation and resting in PyBullet."""
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,19 +35,6 @@ SPEC = {
 }
 SIZE_TOLERANCE = 0.001  # [m]: polygonal walls circumscribe the true circle
 PRINTED = 1e-6  # [m]: the URDFs print six significant digits
-
-
-def _load_generator():
-    spec = importlib.util.spec_from_file_location('object_generator', OBJECTS_DIR / 'generate.py')
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-@pytest.fixture(scope='module')
-def generator():
-    return _load_generator()
 
 
 @pytest.fixture

@@ -14,11 +14,8 @@ the box's smaller horizontal side within 3 mm, with a vertical axis.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,8 +27,6 @@ from ar601m_grasp.sim.kinect import SimulatedKinect, project
 from ar601m_grasp.sim.objects import OBJECT_NAMES, ObjectInfo, object_info
 from ar601m_grasp.sim.placement import TablePose, check_on_table, default_pose
 from ar601m_grasp.sim.world import SimWorld
-
-GENERATOR_PATH = Path(__file__).resolve().parent.parent / 'urdf' / 'objects' / 'generate.py'
 
 # Issue 4's accuracy bounds.
 RADIUS_TOLERANCE = 0.002  # [m]
@@ -62,19 +57,6 @@ MIN_TABLE_POINTS = 10_000
 _Z = np.array([0.0, 0.0, 1.0])
 
 pytestmark = pytest.mark.slow
-
-
-def _load_generator():
-    spec = importlib.util.spec_from_file_location('object_generator', GENERATOR_PATH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-@pytest.fixture(scope='module')
-def generator():
-    return _load_generator()
 
 
 @pytest.fixture(scope='module')
