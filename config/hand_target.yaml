@@ -72,6 +72,10 @@ hand_target:
       # IK checks go in the order of (distance to the nearest sampled arm pose - this x prior): how
       # much prior buys of distance [m]; range [0, 10]
       seed_prior_weight: 0.02
+      # IK descents from this many nearest samples of the seed table (then one from the
+      # current configuration) before a candidate counts as unreachable; more find a
+      # collision-free solution more often; range [1, 64]
+      seed_neighbours: 1
       # candidates whose nearest sampled pose is farther than this are taken as unreachable without
       # IK [m]; range [0, 10]
       seed_gate: 0.15

@@ -14,12 +14,11 @@ from ar601m_grasp.errors import InvalidInputError, UnreachableError
 from ar601m_grasp.grasp.candidates import (
     axial_shifts,
     candidate_orientations,
-    grasp_axis_palm,
     palm_target,
     tilted_axis_palm,
 )
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
-from ar601m_grasp.grasp.fingers import HandleTooLargeError, solve_pinch
+from ar601m_grasp.grasp.fingers import HandleTooLargeError, preshape, solve_pinch
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import surface_from_handle
 from ar601m_grasp.grasp.target import compute_hand_target, paper_displacement
@@ -112,7 +111,7 @@ def test_candidate_orientations_follow_the_rules(hand, handle):
     pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
     candidates, considered = candidate_orientations(hand, surface, pinch, config=TARGET,
                                                     finger_config=FINGERS)
-    shifts = axial_shifts(surface, TARGET)
+    shifts = axial_shifts(surface.extent, TARGET)
     # 12 approach directions x 2 axis signs x 3 tilts x the grasp points along the handle.
     assert considered == 12 * 2 * 3 * len(shifts)
     assert shifts[0] == 0.0 and np.all(np.abs(shifts) <= handle.extent / 2 - TARGET.axial_margin)
@@ -179,20 +178,44 @@ def test_upright_bottle_is_approached_from_the_side(hand, q_home):
     assert hand.model.within_limits(result.best.q_target)
 
 
-def test_box_pinch_line_runs_across_its_width(hand):
+def _box_distance(box, points):
+    """Signed distance [m] of points (N, 3) from the box (negative inside)."""
+    local = np.abs((points - box.center) @ box.R_base_box) - box.half
+    return np.linalg.norm(np.maximum(local, 0.0), axis=1) + np.minimum(local.max(axis=1), 0.0)
+
+
+def test_box_candidates_pinch_across_the_width_or_face_it_and_clear_it(hand):
     surface = surface_from_handle(JUICE_BOX, taper_threshold=FINGERS.taper_threshold)
     assert surface.pinch_diameter == pytest.approx(0.040)
     pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
-    config = replace(TARGET, tilt_fractions=(1.0,))
+    config = replace(TARGET, tilt_fractions=(1.0,), table_height=-10.0)
     candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
                                                     finger_config=FINGERS)
-    assert considered == 4 * len(axial_shifts(surface, config)) and candidates
+    assert considered >= len(candidates) > 0
     width = surface.pinch_direction
+    shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
+                     config=FINGERS)
+    points, radii = hand.hull(shape)
+    rigid = len(hand.rigid_hull_radii)
+    families = set()
     for c in candidates:
-        R = np.asarray(c.T_base_palm)[:3, :3]
-        assert abs(abs(float((R @ pinch.line_palm) @ width)) - 1.0) < 1e-12
-        assert abs(float((R @ grasp_axis_palm(hand, pinch)) @ JUICE_BOX.axis)) \
-            == pytest.approx(1.0)
+        T = np.asarray(c.T_base_palm)
+        R = T[:3, :3]
+        across = abs(abs(float((R @ pinch.line_palm) @ width)) - 1.0) < 1e-9
+        facing = np.max(np.abs(surface.R_base_box.T @ (R @ hand.approach_palm))) > 1 - 1e-9
+        assert across or facing
+        families.add('across' if across else 'facing')
+        if across:  # it slides in along the faces of the width
+            assert abs(float(np.asarray(c.approach) @ width)) < 1e-9
+        # The approaching hand clears the box: the palm by the table clearance, the fingers
+        # by a little less; and B lies inside the box.
+        spheres = points @ R.T + T[:3, 3]
+        gap = _box_distance(surface, spheres) - radii
+        assert gap[:rigid].min() >= config.table_clearance - 1e-9
+        assert gap.min() >= 0.0
+        B = R @ hand.B_palm + T[:3, 3]
+        assert _box_distance(surface, B[None])[0] <= -config.axial_margin + 1e-12
+    assert families == {'across', 'facing'}
 
 
 def test_pinch_tips_centring_puts_both_tips_on_the_surface(hand):

@@ -46,6 +46,11 @@ from ar601m_grasp.grasp.surfaces import BoxSurface, Surface
 _UP = np.array([0.0, 0.0, 1.0])
 _FORWARD = np.array([1.0, 0.0, 0.0])  # REP-103: x forward, the fallback outward direction
 _ZERO_NORM = 1e-9
+# The approaching fingers' clearance from a box: the preshape already keeps the thumb and
+# index off its faces, so only little more than contact [m].
+_FINGER_CLEARANCE = 0.003
+# B at least this far inside a box's face nearest the hand: the fingers' pads (~17 mm) on it.
+_MIN_BOX_GRASP_DEPTH = 0.015
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,11 +132,11 @@ def hand_point(hand: HandKinematics, pinch: Pinch, config: HandTargetConfig) -> 
     return np.asarray(hand.B_palm)
 
 
-def axial_shifts(surface: Surface, config: HandTargetConfig) -> np.ndarray:
-    """Offsets s [m] along the handle axis at which B may land (A + s axis): 0 first, then
-    +/- config.axial_step, ..., and +/- the largest that keeps B config.axial_margin inside
-    the handle's ends."""
-    half = 0.5 * _extent(surface) - config.axial_margin
+def axial_shifts(extent: float, config: HandTargetConfig) -> np.ndarray:
+    """Offsets s [m] along a handle of length ``extent`` [m] at which B may land (A + s axis):
+    0 first, then +/- config.axial_step, ..., and +/- the largest that keeps B
+    config.axial_margin inside the handle's ends."""
+    half = 0.5 * extent - config.axial_margin
     if half <= 0.0:
         return np.zeros(1)
     steps = np.arange(config.axial_step, half, config.axial_step)
@@ -149,35 +154,51 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     config.preshape_clearance)."""
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
-    rotations, tilts = [], []
+    box = surface if isinstance(surface, BoxSurface) else None
+    rotations, tilts, square = [], [], []
     for tilt in config.tilt_fractions:
         axis_palm = tilted_axis_palm(hand, pinch, tilt)
-        made = (_box_rotations(hand, surface, pinch, axis_palm)
-                if isinstance(surface, BoxSurface)
-                else _revolution_rotations(hand, axis, axis_palm, outward, config.approach_step))
-        rotations += made
+        if box is None:
+            made = _revolution_rotations(hand, axis, axis_palm, outward, config.approach_step)
+        else:
+            made = _box_rotations(box, pinch, axis_palm, config.approach_step)
+            facing = _box_face_rotations(hand, box, axis_palm)
+            square += [False] * len(made) + [True] * len(facing)
+            made += facing
+        rotations += [(R, sign, axis_palm) for R, sign in made]
         tilts += [tilt] * len(made)
-    R = np.array([r for r, _ in rotations])                               # (K, 3, 3)
-    signs = [sign for _, sign in rotations]
-    tilt_penalty = config.weight_untilted * (1.0 - np.array(tilts))
-    shifts = axial_shifts(surface, config)                                # (S,)
+    R = np.array([r for r, _, _ in rotations])                            # (K, 3, 3)
+    signs = [sign for _, sign, _ in rotations]
+    v = R @ hand.approach_palm                                            # (K, 3)
     shape = approach_shape if approach_shape is not None else preshape(
         hand, surface.pinch_diameter, clearance=config.preshape_clearance, config=finger_config)
     hull_points, hull_radii = hand.hull(shape)
-    v = R @ hand.approach_palm                                            # (K, 3)
-    # Palm positions p = A + s axis - R B (K, S, 3); the hand's lowest point, at the target
+    tilt_penalty = config.weight_untilted * (1.0 - np.array(tilts))
+    # Where B lands, per rotation and axial shift (K, S, 3), NaN where a rotation has fewer
+    # shifts; a cylinder's handle axis is the same for every rotation, a box's grasp axis
+    # (the hand's, in the base frame) and depth are the rotation's.
+    if box is None:
+        assert not isinstance(surface, BoxSurface)  # for the type checker
+        shifts = axial_shifts(surface.extent, config)[None, :]           # (1, S)
+        halves = np.full(len(R), max(0.5 * surface.extent, _ZERO_NORM))
+        grasp_points = np.broadcast_to(A + shifts[0][:, None] * axis, (len(R), shifts.size, 3))
+    else:
+        v, shifts, halves, grasp_points = _box_grasp_points(
+            hand, box, R, v, np.array([r @ a for r, _, a in rotations]), np.array(square),
+            hull_points, hull_radii, config)
+    shifts = np.broadcast_to(shifts, grasp_points.shape[:2])
+    # Palm positions p = grasp point - R B (K, S, 3); the hand's lowest point, at the target
     # and at the pre-grasp, from its bounding spheres.
-    grasp_points = A + shifts[:, None] * axis                             # (S, 3)
-    positions = grasp_points[None, :, :] - (R @ hand_point(hand, pinch, config))[:, None, :]
+    positions = grasp_points - (R @ hand_point(hand, pinch, config))[:, None, :]
     hull_low = np.min(hull_points @ R[:, 2, :].T - hull_radii[:, None], axis=0)   # (K,)
     lowest = hull_low[:, None] + positions[..., 2] \
         - np.maximum(0.0, config.pregrasp_distance * v[:, 2])[:, None]
     direction_ok = (v @ _UP <= config.max_approach_up) & \
         (v @ outward >= config.min_approach_outward)
-    ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
-    half = max(0.5 * _extent(surface), _ZERO_NORM)
+    with np.errstate(invalid='ignore'):
+        ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
-             - tilt_penalty)[:, None] - config.weight_axial * np.abs(shifts)[None, :] / half
+             - tilt_penalty)[:, None] - config.weight_axial * np.abs(shifts) / halves[:, None]
     k, j = np.nonzero(ok)
     order = np.argsort(-prior[k, j], kind='stable')
     k, j = k[order], j[order]
@@ -185,10 +206,11 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     T[:, :3, :3] = R[k]
     T[:, :3, 3] = positions[k, j]
     T[:, 3, 3] = 1.0
+    generated = int(np.count_nonzero(np.isfinite(shifts)))
     return CandidateSet(T_base_palm=T, approach=v[k], axis_sign=np.asarray(signs)[k],
-                        tilt=np.asarray(tilts, dtype=float)[k], grasp_point=grasp_points[j],
-                        axial_shift=shifts[j], prior=prior[k, j],
-                        pregrasp_distance=config.pregrasp_distance), R.shape[0] * len(shifts)
+                        tilt=np.asarray(tilts, dtype=float)[k], grasp_point=grasp_points[k, j],
+                        axial_shift=shifts[k, j], prior=prior[k, j],
+                        pregrasp_distance=config.pregrasp_distance), generated
 
 
 class CandidateSet(Sequence[TargetCandidate]):
@@ -230,13 +252,6 @@ class CandidateSet(Sequence[TargetCandidate]):
                                score=prior)
 
 
-def _extent(surface: Surface) -> float:
-    """The handle's length along its axis [m]."""
-    if isinstance(surface, BoxSurface):
-        return float(2.0 * np.abs(surface.R_base_box.T @ surface.axis) @ surface.half)
-    return surface.extent
-
-
 def _outward(hand: HandKinematics, A: np.ndarray) -> np.ndarray:
     """Horizontal unit direction from the shoulder to A (forward if A is above it)."""
     horizontal = A - hand.shoulder_base
@@ -268,23 +283,121 @@ def _revolution_rotations(hand: HandKinematics, axis: np.ndarray, axis_palm: np.
     return result
 
 
-def _box_rotations(hand: HandKinematics, box: BoxSurface, pinch: Pinch, axis_palm: np.ndarray
+def _box_rotations(box: BoxSurface, pinch: Pinch, axis_palm: np.ndarray, step: float
                    ) -> list[tuple[np.ndarray, int]]:
-    """The four rotations putting the thumb-index line (at S = d) across the box's width and
-    the hand's grasp axis along the box's axis."""
+    """Rotations putting the thumb-index line (at S = d) across the box's width, both ways,
+    with the hand turned about that line every ``step``: the hand's grasp axis then sweeps
+    the plane across the width, from along the box's axis (a side grasp of an upright box)
+    to across it (from above). A sign of -1 marks the grasp axis running against the box's
+    axis."""
     line = pinch.line_palm - axis_palm * float(pinch.line_palm @ axis_palm)
     line /= np.linalg.norm(line)
     basis_palm = np.column_stack([line, axis_palm, _cross(line, axis_palm)])
     width = box.pinch_direction
     axis = box.axis - width * float(box.axis @ width)
     axis /= np.linalg.norm(axis)
+    count = max(int(np.floor(2.0 * np.pi / step + 1e-9)), 1)
     result = []
-    for sign in (1, -1):
-        for flip in (1.0, -1.0):
-            basis_base = np.column_stack([flip * width, sign * axis,
-                                          _cross(flip * width, sign * axis)])
-            result.append((basis_base @ basis_palm.T, sign))
+    for flip in (1.0, -1.0):
+        across = flip * width
+        for angle in np.arange(count) * (2.0 * np.pi / count):
+            grasp_axis = np.cos(angle) * axis + np.sin(angle) * _cross(width, axis)
+            basis_base = np.column_stack([across, grasp_axis, _cross(across, grasp_axis)])
+            result.append((basis_base @ basis_palm.T, 1 if grasp_axis @ box.axis >= 0 else -1))
     return result
+
+
+def _box_face_rotations(hand: HandKinematics, box: BoxSurface, axis_palm: np.ndarray
+                        ) -> list[tuple[np.ndarray, int]]:
+    """Rotations square to a face: the palm facing it (the approach along a box axis), the
+    hand's grasp axis along another box axis, both ways; the fingers then wrap the box and
+    the thumb-index line crosses it obliquely (the palm's facing direction is not across
+    the thumb-index line). A sign of -1 marks the grasp axis running against the box's
+    axis, 0 a grasp axis across it."""
+    n = hand.approach_palm
+    basis_palm = np.column_stack([_cross(axis_palm, n), axis_palm, n])
+    result = []
+    for g in range(3):
+        for a in range(3):
+            if a == g:
+                continue
+            for approach_sign in (1.0, -1.0):
+                for grasp_sign in (1.0, -1.0):
+                    v = approach_sign * box.R_base_box[:, a]
+                    grasp_axis = grasp_sign * box.R_base_box[:, g]
+                    basis_base = np.column_stack([_cross(grasp_axis, v), grasp_axis, v])
+                    sign = int(np.sign(np.round(float(grasp_axis @ box.axis), 6)))
+                    result.append((basis_base @ basis_palm.T, sign))
+    return result
+
+
+def _box_grasp_points(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: np.ndarray,
+                      grasp_axes: np.ndarray, square: np.ndarray, hull_points: np.ndarray,
+                      hull_radii: np.ndarray, config: HandTargetConfig
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For rotations R (K, 3, 3) with palm normals v (K, 3), grasp axes (K, 3) and family
+    ``square`` (K,): the approach directions (K, 3), axial shifts (K, S) [m] (NaN: none or
+    dropped), half extents along the grasp axes (K,) [m] and where B lands (K, S, 3) [m]."""
+    A = box.center
+    extents = 2.0 * _ray_exit(box, grasp_axes)                             # (K,)
+    made = [axial_shifts(e, config) for e in extents]
+    shifts = np.full((len(R), max(len(m) for m in made)), np.nan)
+    for k, m in enumerate(made):
+        shifts[k, :len(m)] = m
+    # A pinch across the width slides in along the faces of the width (the palm's facing
+    # direction crosses them at ~45 deg, and moving along it swept the thumb over the box's
+    # top: measured, the approach was blocked); a hand square to a face moves along its
+    # facing direction.
+    width = box.pinch_direction
+    along_faces = v - np.outer(v @ width, width)
+    along_faces /= np.maximum(np.linalg.norm(along_faces, axis=1, keepdims=True), _ZERO_NORM)
+    v = np.where(square[:, None], v, along_faces)
+    along = np.nan_to_num(shifts)[..., None] * grasp_axes[:, None, :]      # (K, S, 3)
+    depth = _box_depth_offsets(hand, box, R, v, along, hull_points, hull_radii, config)
+    grasp_points = A + along - depth[..., None] * v[:, None, :]
+    # Dropped: a hand that clears the box only with B less than _MIN_BOX_GRASP_DEPTH inside
+    # its near face (the box does not fit between the approaching fingers), and B less than
+    # axial_margin inside any face.
+    local = np.abs((grasp_points - A) @ box.R_base_box) - box.half         # (K, S, 3)
+    with np.errstate(invalid='ignore'):
+        shifts[(depth > (_ray_exit(box, v) - _MIN_BOX_GRASP_DEPTH)[:, None])
+               | (np.max(local, axis=-1) > -config.axial_margin)] = np.nan
+    grasp_points[np.isnan(shifts)] = np.nan
+    return v, shifts, np.maximum(0.5 * extents, _ZERO_NORM), grasp_points
+
+
+def _ray_exit(box: BoxSurface, directions: np.ndarray) -> np.ndarray:
+    """(K,) [m] how far from the box's centre a ray along each of directions (K, 3) (unit)
+    leaves the box."""
+    local = np.abs(directions @ box.R_base_box)
+    with np.errstate(divide='ignore'):
+        return np.min(np.where(local > _ZERO_NORM, box.half / local, np.inf), axis=1)
+
+
+def _box_depth_offsets(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: np.ndarray,
+                       along: np.ndarray, hull_points: np.ndarray, hull_radii: np.ndarray,
+                       config: HandTargetConfig) -> np.ndarray:
+    """(K, S) [m] how far to move B back, against the approach v (K, 3), from the box's centre
+    moved by along (K, S, 3) [m], per rotation R (K, 3, 3), so that the approaching hand,
+    spheres (M, 3) in the palm frame with radii (M,) [m], stays clear of the box: its palm
+    by ``table_clearance``, its fingers by _FINGER_CLEARANCE. A box longer along the
+    approach than the hand is deep is so taken by its near end."""
+    # The spheres with B at the moved centre (K, S, M, 3) and their motion as B moves back
+    # (K, 3), in the box frame; each sphere must leave the box grown by its radius and
+    # clearance (a box, not a rounded one: a little conservative at the edges). Moving back,
+    # a sphere leaves through the first face its ray meets, at the smallest slab exit.
+    spheres = np.einsum('kij,mj->kmi', R, hull_points - np.asarray(hand.B_palm))
+    spheres = (spheres[:, None, :, :] + along[:, :, None, :]) @ box.R_base_box
+    motion = (-v @ box.R_base_box)[:, None, None, :]                       # (K, 1, 1, 3)
+    clearance = np.full(len(hull_radii), _FINGER_CLEARANCE)
+    clearance[:len(hand.rigid_hull_radii)] = config.table_clearance
+    grown = box.half + (hull_radii + clearance)[:, None]                   # (M, 3)
+    inside = np.all(np.abs(spheres) < grown, axis=-1)                      # (K, S, M)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        exits = (np.sign(motion) * grown - spheres) / motion
+    exits = np.where(np.abs(motion) > _ZERO_NORM, exits, np.inf)
+    needed = np.where(inside, np.min(exits, axis=-1), 0.0)                 # (K, S, M)
+    return np.max(needed, axis=-1)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

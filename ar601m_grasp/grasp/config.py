@@ -153,6 +153,11 @@ class HandTargetConfig:
         'description': 'IK checks go in the order of (distance to the nearest sampled arm '
                        'pose - this x prior): how much prior buys of distance [m]',
         'range': (0.0, 10.0)})
+    seed_neighbours: int = field(default=1, metadata={
+        'description': 'IK descents from this many nearest samples of the seed table (then '
+                       'one from the current configuration) before a candidate counts as '
+                       'unreachable; more find a collision-free solution more often',
+        'range': (1, 64)})
     seed_gate: float = field(default=0.15, metadata={
         'description': 'candidates whose nearest sampled pose is farther than this are '
                        'taken as unreachable without IK [m]', 'range': (0.0, 10.0)})

@@ -25,9 +25,10 @@ from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.grasp.config import FingerSolverConfig
 from ar601m_grasp.grasp.force_closure import Contact, GraspQuality, evaluate_grasp
 from ar601m_grasp.grasp.hand import FingerChain, HandKinematics
-from ar601m_grasp.grasp.surfaces import HandleLike, Surface, surface_from_handle
+from ar601m_grasp.grasp.surfaces import BoxSurface, HandleLike, Surface, surface_from_handle
 
 _RIGID_ATOL = 1e-6
+_END_FACE_COSINE = 0.5  # a box contact normal this close to the box's axis is on an end
 _MIN_SLOPE = 1e-6  # m/rad: a finger touching this slowly is taken to press no further
 MM = 1e3  # metres to millimetres, for messages
 
@@ -257,7 +258,8 @@ def solve_fingers(hand: HandKinematics, handle: HandleLike | Surface, T_base_pal
         if opened_inside:
             warnings.append(f'{finger.name} is inside the handle already when open '
                             f'({-contact.gap * MM:.1f} mm deep)')
-    quality = evaluate_grasp([Contact(c.point, c.normal, surface.axis) for c in contacts],
+    quality = evaluate_grasp([Contact(c.point, c.normal, _cone_tangent(c.normal, surface))
+                              for c in contacts],
                              mu=mu, num_edges=config.num_edges, center=surface.center)
     return FingerSolution(
         finger_names=hand.model.finger_names, joint_names=hand.model.finger_joint_names,
@@ -437,3 +439,12 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     out = np.array(array, dtype=np.float64)
     out.setflags(write=False)
     return out
+
+
+def _cone_tangent(normal: np.ndarray, surface: Surface) -> np.ndarray:
+    """The first friction-cone edge's direction at a contact: the handle's axis, or, on a
+    box's end face (touched in a grasp from above), the box's width."""
+    axis = np.asarray(surface.axis)
+    if isinstance(surface, BoxSurface) and abs(float(axis @ normal)) > _END_FACE_COSINE:
+        return np.asarray(surface.pinch_direction)
+    return axis

@@ -58,11 +58,13 @@ class SeedTable:
         distance, index = self.tree.query(features[0])
         return float(distance), self.q[int(index)].copy()
 
-    def nearest_many(self, T_base_palm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Approximately nearest samples of poses (N, 4, 4) in one query: distances (N,) [m]
-        and configurations (N, n_arm). Within a factor 1 + APPROXIMATION of the nearest
-        distance (hundreds of candidates: a third of the exact query's time)."""
+    def nearest_many(self, T_base_palm: np.ndarray, *, k: int = 1
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Approximately nearest ``k`` samples of poses (N, 4, 4) in one query: the nearest's
+        distance (N,) [m] and the configurations (N, k, n_arm), nearest first. Within a factor
+        1 + APPROXIMATION of the exact distances (hundreds of candidates: a third of the exact
+        query's time)."""
         T = np.asarray(T_base_palm).reshape(-1, 4, 4)
         features = pose_features(T[:, :3, 3], T[:, :3, :3], self.rotation_scale)
-        distance, index = self.tree.query(features, eps=APPROXIMATION)
-        return distance, self.q[index]
+        distance, index = self.tree.query(features, k=[*range(1, k + 1)], eps=APPROXIMATION)
+        return distance[:, 0], self.q[index]

@@ -15,6 +15,7 @@ the issue's "ranked by reachability and by expected quality".
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -33,6 +34,16 @@ from ar601m_grasp.robot.ik import IkSolver
 from ar601m_grasp.robot.model import RobotModel
 
 _MAX_MARGIN = 0.5  # a joint in the middle of its range is half its range from either limit
+
+
+@dataclass(frozen=True)
+class ArmValidity:
+    """Collision tests of arm configurations (n_arm,) [rad] for the target's IK checks (from
+    the planning scene; grasp knows no geometry of its own): ``grasp`` at the palm target
+    (the fingers may touch the object) and ``pregrasp`` at the pre-grasp (nothing may)."""
+
+    grasp: Callable[[Sequence[float]], bool]
+    pregrasp: Callable[[Sequence[float]], bool]
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,8 +92,8 @@ def paper_displacement(hand: HandKinematics, q_arm: np.ndarray, A: np.ndarray
 
 def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.ndarray, *,
                         config: HandTargetConfig, finger_config: FingerSolverConfig,
-                        ik: IkSolver | None = None, seeds: SeedTable | None = None
-                        ) -> HandTarget:
+                        ik: IkSolver | None = None, seeds: SeedTable | None = None,
+                        validity: ArmValidity | None = None) -> HandTarget:
     """Candidate palm poses for a handle, IK-checked and ranked; the best one first.
 
     Args:
@@ -92,6 +103,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
         config, finger_config: parameters (the pinch at S = d sets the orientation).
         ik: an IK solver for the palm frame (default: one with config.ik_config()).
         seeds: the IK seed table (default: ``seed_table(hand, config)``, cached on the hand).
+        validity: if given, a candidate is reachable only with collision-free IK solutions
+            of its target and pre-grasp (each seed is tried until one is); else IK alone.
     Raises:
         InvalidInputError: a bad handle or configuration (HandleTooLargeError /
             HandleTooSmallError if the pinch cannot take the diameter).
@@ -122,7 +135,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             f'(table top z = {config.table_height} m)')
     ik = ik or IkSolver(model, config=config.ik_config())
     table = seeds or seed_table(hand, config)
-    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm)
+    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm,
+                                                k=config.seed_neighbours)
     near = np.flatnonzero(seed_distance <= config.seed_gate)
     order = near[np.argsort(seed_distance[near]
                             - config.seed_prior_weight * candidates.prior[near], kind='stable')]
@@ -131,7 +145,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
     for i in order:
         if config.max_ik_checks and len(checked) >= config.max_ik_checks:
             break
-        checked.append(_check_ik(candidates[int(i)], ik, (seeds_q[i], q), config, model))
+        checked.append(_check_ik(candidates[int(i)], ik, (*seeds_q[i], q), config, model,
+                                 validity))
         reachable += checked[-1].reachable
         if config.max_reachable and reachable >= config.max_reachable:
             break
@@ -205,24 +220,11 @@ def seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
 
 
 def _check_ik(candidate: TargetCandidate, ik: IkSolver, seeds: tuple[np.ndarray, ...],
-              config: HandTargetConfig, model: RobotModel) -> TargetCandidate:
-    q_target = _descend(ik, np.asarray(candidate.T_base_palm), seeds)
-    if q_target is None:
-        return replace(candidate, ik_checked=True)
-    q_pregrasp = _descend(ik, np.asarray(candidate.T_base_pregrasp), (q_target, *seeds[1:]))
-    if q_pregrasp is None:
-        return replace(candidate, ik_checked=True)
-    span = model.arm_upper - model.arm_lower
-    margin = min(float(np.min(np.minimum(q - model.arm_lower, model.arm_upper - q) / span))
-                 for q in (q_target, q_pregrasp))
-    return replace(candidate, ik_checked=True, reachable=True, q_target=_frozen(q_target),
-                   q_pregrasp=_frozen(q_pregrasp), joint_margin=margin,
-                   score=candidate.prior + config.weight_margin * margin / _MAX_MARGIN)
-
-
-def _descend(ik: IkSolver, T: np.ndarray, seeds: tuple[np.ndarray, ...]) -> np.ndarray | None:
-    """Arm configuration reaching T within the IK tolerances, or None: one Levenberg-Marquardt
-    descent (ik.config.max_iterations) from each seed in turn.
+              config: HandTargetConfig, model: RobotModel,
+              validity: ArmValidity | None) -> TargetCandidate:
+    """The candidate with its IK verdict: one bounded descent to the target from each seed in
+    turn, then one to the pre-grasp from the target's solution, until both solve (and, with
+    ``validity``, are collision-free).
 
     Bounded by iterations, not by time, so the answer does not depend on the machine's load:
     IkSolver.solve restarts from random seeds until a time budget runs out, and a loaded
@@ -230,11 +232,24 @@ def _descend(ik: IkSolver, T: np.ndarray, seeds: tuple[np.ndarray, ...]) -> np.n
     current configuration, one descent each found every pose that 50 ms of restarts found
     (86 of 86 on 30 random handles, measured), at ~0.3 ms (success) to ~0.7 ms (failure).
     """
+    T_target = np.asarray(candidate.T_base_palm)
+    T_pregrasp = np.asarray(candidate.T_base_pregrasp)
     for seed in seeds:
-        result = ik.descend(T, seed)
-        if result.success:
-            return result.q
-    return None
+        target = ik.descend(T_target, seed)
+        if not target.success or (validity is not None and not validity.grasp(target.q.tolist())):
+            continue
+        pregrasp = ik.descend(T_pregrasp, target.q)
+        if not pregrasp.success or (validity is not None
+                                    and not validity.pregrasp(pregrasp.q.tolist())):
+            continue
+        q_target, q_pregrasp = target.q, pregrasp.q
+        span = model.arm_upper - model.arm_lower
+        margin = min(float(np.min(np.minimum(q - model.arm_lower, model.arm_upper - q) / span))
+                     for q in (q_target, q_pregrasp))
+        return replace(candidate, ik_checked=True, reachable=True, q_target=_frozen(q_target),
+                       q_pregrasp=_frozen(q_pregrasp), joint_margin=margin,
+                       score=candidate.prior + config.weight_margin * margin / _MAX_MARGIN)
+    return replace(candidate, ik_checked=True)
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:

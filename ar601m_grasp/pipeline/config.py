@@ -11,12 +11,13 @@ from ar601m_grasp.grasp.config import HandTargetConfig
 # bottle's padding at every IK solution (measured: 'pre-grasp in collision of
 # thumb_hull-object'); at 0.12 m the bottle plans and lifts.
 PREGRASP_DISTANCE_M = 0.12
-# The hand target's IK does not check collisions, so its best candidates can put the arm
-# through the torso or the palm into the table's padding (measured on the boxes and the cup at
-# their default pose): the pipeline IK-checks every candidate (HandTargetConfig's defaults
-# stop at 8 checks, 3 reachable) and plans them in turn (PipelineConfig.max_plan_candidates).
-TARGET_MAX_REACHABLE = 0  # no limit
+# The pipeline checks the hand target's IK solutions for collisions in the planner's scene
+# (an IK solution through the torso is no grasp: measured on the boxes and the cup), so the
+# first few reachable candidates are worth planning; the IK descends from several seed-table
+# samples, since the nearest one's solution may be the colliding one.
+TARGET_MAX_REACHABLE = 4
 TARGET_MAX_IK_CHECKS = 0  # no limit
+TARGET_SEED_NEIGHBOURS = 4
 # The target's table check uses the planner's table padding (planning SceneConfig.padding,
 # 0.01 m) plus 5 mm, so that it drops the palm poses the planner would reject; the grasp
 # point may come closer to the handle's ends (the cup's handle is 46 mm long: at the default
@@ -41,6 +42,7 @@ def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
     return HandTargetConfig(pregrasp_distance=PREGRASP_DISTANCE_M,
                             max_reachable=TARGET_MAX_REACHABLE,
                             max_ik_checks=TARGET_MAX_IK_CHECKS,
+                            seed_neighbours=TARGET_SEED_NEIGHBOURS,
                             table_clearance=TARGET_TABLE_CLEARANCE_M,
                             axial_margin=TARGET_AXIAL_MARGIN_M,
                             preshape_clearance=preshape_clearance)

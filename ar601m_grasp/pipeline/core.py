@@ -15,10 +15,10 @@ import numpy as np
 from ar601m_grasp.errors import GraspError, InvalidInputError, UnreachableError, check_finite
 from ar601m_grasp.grasp.candidates import TargetCandidate
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
-from ar601m_grasp.grasp.fingers import FingerSolution, solve_fingers
+from ar601m_grasp.grasp.fingers import FingerSolution, preshape, solve_fingers
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import surface_from_handle
-from ar601m_grasp.grasp.target import HandTarget, compute_hand_target
+from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
 from ar601m_grasp.perception import Handle, HandleDetectorConfig, detect_handles
 from ar601m_grasp.pipeline.config import (
     PRESHAPE_CLEARANCES_M,
@@ -29,8 +29,9 @@ from ar601m_grasp.pipeline.selection import HandleSelection, StageError
 from ar601m_grasp.planning import ArmPlanner
 from ar601m_grasp.planning.config import PlannerConfig
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
-from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.geometry import SceneObject, scene_object_from_handle
 from ar601m_grasp.planning.planner import PlanResult
+from ar601m_grasp.planning.scene import CollisionMode
 from ar601m_grasp.robot.model import RobotModel
 
 if TYPE_CHECKING:  # the simulator is imported only where a plan is executed
@@ -164,7 +165,7 @@ class GraspPipeline:
             handle = selection.choose(handles)
         progress['handle'] = handle
         with clock('target'):
-            target = self._hand_target(handle, q_arm)
+            target = self._hand_target(handle, q_arm, scene_object_from_handle(handle))
         reachable = [c for c in target.candidates if c.reachable]
         with clock('fingers'):
             fingers = target.fingers if target.fingers is not None else self._fingers(
@@ -187,13 +188,22 @@ class GraspPipeline:
                          close_active=close_active, arm=arm,
                          stage_times=MappingProxyType(dict(times)))
 
-    def _hand_target(self, handle: Handle, q_arm: np.ndarray) -> HandTarget:
-        """compute_hand_target with the first of target_configs that finds a pose."""
+    def _hand_target(self, handle: Handle, q_arm: np.ndarray, obstacle: SceneObject
+                     ) -> HandTarget:
+        """compute_hand_target with the first of target_configs that finds a pose, its IK
+        solutions checked in the planner's scene (the hand in that config's preshape)."""
         failures = []
+        surface = surface_from_handle(handle, taper_threshold=self.finger_config.taper_threshold)
         for config in self.target_configs:
+            shape = preshape(self.hand, surface.pinch_diameter,
+                             clearance=config.preshape_clearance, config=self.finger_config)
+            scene = self.planner_for(shape).scene.with_object(obstacle)
+            validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
+                                   pregrasp=scene.state_checker(CollisionMode.TRANSIT))
             try:
                 return compute_hand_target(self.hand, handle, q_arm, config=config,
-                                           finger_config=self.finger_config)
+                                           finger_config=self.finger_config,
+                                           validity=validity)
             except UnreachableError as exc:
                 failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
         raise UnreachableError('; '.join(failures))
@@ -222,7 +232,8 @@ class GraspPipeline:
                 q_arm, np.asarray(candidate.T_base_palm),
                 T_pregrasp=np.asarray(candidate.T_base_pregrasp),
                 lift_height=self.config.lift_height, timeout=self.config.plan_timeout,
-                target_object=obstacle)
+                target_object=obstacle,
+                ik_seeds=() if candidate.q_target is None else (candidate.q_target,))
             if result.success and result.trajectory is not None and \
                     result.trajectory.duration > self.config.max_trajectory_duration:
                 reasons.append(f'the timed trajectory lasts {result.trajectory.duration:.1f} s '

@@ -128,7 +128,8 @@ class ArmPlanner:
     def plan_to_pose(self, start_q: np.ndarray, T_target: np.ndarray, *,
                      T_pregrasp: np.ndarray | None = None, lift_height: float = 0.0,
                      timeout: float | None = None,
-                     target_object: SceneObject | None = None) -> PlanResult:
+                     target_object: SceneObject | None = None,
+                     ik_seeds: Sequence[np.ndarray] = ()) -> PlanResult:
         """Plan from ``start_q`` to the palm at ``T_target`` (4x4, base_link), then lift.
 
         Args:
@@ -142,6 +143,8 @@ class ArmPlanner:
             timeout: budget of the whole call [s] (default: the configured one). The search
                 stops by it; smoothing a found path (a few ms) completes after it.
             target_object: the object to be grasped, as seen (padded in transit).
+            ik_seeds: arm configurations (n_arm,) [rad] near a solution of the grasp pose
+                (e.g. the hand target's collision-free one): the IK starts from them first.
         Returns:
             A PlanResult; success False with a message when no plan was found.
         Raises:
@@ -178,8 +181,9 @@ class ArmPlanner:
             return failure('start state in collision: '
                            f'{scene.describe_collision(start_q, CollisionMode.TRANSIT)}')
         try:
+            seeds = [check_finite('ik_seeds', q, shape=(self.model.n_arm,)) for q in ik_seeds]
             candidates = self._candidates(scene, start_q, T_target, T_pregrasp, lift_height,
-                                          deadline, timings)
+                                          deadline, timings, seeds)
             planner = JointSpacePlanner(
                 self.model.arm_lower, self.model.arm_upper,
                 scene.state_checker(CollisionMode.TRANSIT),
@@ -230,14 +234,16 @@ class ArmPlanner:
     # --- stages --------------------------------------------------------------------------
     def _candidates(self, scene: PlanningScene, start_q: np.ndarray, T_target: np.ndarray,
                     T_pregrasp: np.ndarray, lift_height: float, deadline: float,
-                    timings: dict[str, float]) -> list[_Candidate]:
+                    timings: dict[str, float], ik_seeds: Sequence[np.ndarray] = ()
+                    ) -> list[_Candidate]:
         """Feasible goals, nearest to the start first; raises when there are none.
 
         IK of the grasp pose (the tightest spot: hand at the object, near the table) from the
-        start, then from random seeds. Each batch of ``ik_candidates`` distinct solutions valid
-        for the approach is tried nearest to the start first: the approach traced backwards
-        from the grasp to the pre-grasp (which must be valid in transit), then the lift. The
-        search stops when ``goal_candidates`` are feasible or ``ik_attempts`` solves are spent.
+        given seeds, the start, then random seeds. Each batch of ``ik_candidates`` distinct
+        solutions valid for the approach is tried nearest to the start first: the approach
+        traced backwards from the grasp to the pre-grasp (which must be valid in transit),
+        then the lift. The search stops when ``goal_candidates`` are feasible or
+        ``ik_attempts`` (plus one per given seed) solves are spent.
         """
         config = self.config
         rng = np.random.default_rng(config.seed)
@@ -249,13 +255,15 @@ class ArmPlanner:
         T_lift = T_target.copy()
         T_lift[2, 3] += lift_height
         attempts = 0
-        for attempt in range(config.ik_attempts):
+        first_seeds = [*ik_seeds, start_q]
+        for attempt in range(config.ik_attempts + len(ik_seeds)):
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 break
             attempts += 1
             stage = time.perf_counter()
-            seed = start_q if attempt == 0 else self.model.random_arm_configuration(rng)
+            seed = first_seeds[attempt] if attempt < len(first_seeds) \
+                else self.model.random_arm_configuration(rng)
             result = self.ik.solve(T_target, seed=seed, rng=rng,
                                    time_budget=min(remaining, self.ik.config.time_budget))
             best_error = min(best_error, result.position_error)
@@ -268,7 +276,8 @@ class ArmPlanner:
                     reasons.append('grasp in ' + scene.describe_collision(
                         result.q, CollisionMode.APPROACH))
             timings['ik'] += time.perf_counter() - stage
-            if len(batch) < config.ik_candidates and attempt < config.ik_attempts - 1:
+            if len(batch) < config.ik_candidates and \
+                    attempt < config.ik_attempts + len(ik_seeds) - 1:
                 continue
             stage = time.perf_counter()
             for q in sorted(batch, key=lambda q: float(np.linalg.norm(q - start_q))):

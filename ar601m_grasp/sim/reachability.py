@@ -28,8 +28,10 @@ where the region counts are bottle 210, vitamin box 390, juice box 367, ladle 50
 cup 152 cells. Side grasps still put B high on the handle (_SHIPPED_SPECS).
 
 The grid of one object kind is built on first use and kept for the process, keyed by what it
-depends on (model file, table, region config, grasp spec, footprint). Collisions are not
-checked: the region says where a grasp pose exists; the planner finds the way there.
+depends on (model file, table, region config, grasp spec, footprint). The grasp pose's
+IK solution (and the lifted one) must keep the arm off the torso and head (the planner's
+collision model); the object itself is not checked: the region says where a grasp
+pose exists, the planner finds the way there.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ar601m_grasp.errors import UnreachableError
-from ar601m_grasp.robot.ik import IkConfig, IkSolver
+from ar601m_grasp.robot.ik import IkConfig, IkResult, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.workspace import BatchedForwardKinematics
 from ar601m_grasp.sim.config import LIFT_HEIGHT_M, RegionConfig, TableConfig
@@ -56,6 +58,8 @@ SIDE, TOP = 'side', 'top'
 SIDE_GRASP_TOP_CLEARANCE = 0.015  # [m]
 # Side approaches are tried within this angle of the natural one [rad].
 MAX_APPROACH_DEVIATION = math.pi / 2
+# IK descents per grasp pose, from the nearest matching workspace samples.
+_MAX_SEEDS = 3
 
 
 @dataclass(frozen=True)
@@ -264,6 +268,7 @@ class GraspFinder:
         self.workspace, self.hand = _workspace_sample(str(model.path), config.workspace_samples,
                                                       config.seed)
         self.solver = IkSolver(model, config=IkConfig(time_budget=config.ik_time_budget))
+        self.collision_free = _collision_checker(model)
         self.shoulder = _shoulder(model)
         self.lift_height = lift_height
         self.solves = 0
@@ -273,29 +278,53 @@ class GraspFinder:
     def find(self, x: float, y: float, yaw: float) -> GraspPose | None:
         """The first allowed grasp at object pose (x [m], y [m], yaw [rad]) that IK reaches."""
         config = self.config
-        rng = np.random.default_rng(config.seed)  # per call: a pose's answer is its own
         for T_grasp in grasp_frames(self.spec, x, y, yaw, top_z=self.table.top_z,
                                     yaw_step=self._yaw_step, shoulder=self.shoulder):
             seeds = self.workspace.seeds(T_grasp, config.match_distance, self._angle)
             if len(seeds) == 0:
                 continue
             target = palm_target(self.hand, T_grasp)
-            self.solves += 1
-            result = self.solver.solve(target, seed=seeds[0], rng=rng)
-            if not result.success:
+            result = self._descend(target, seeds[:_MAX_SEEDS])
+            if result is None or not self.collision_free(result.q):
                 continue
             lifted = None
             if config.lift_check:
                 raised = target.copy()
                 raised[2, 3] += self.lift_height
-                self.solves += 1
-                lifted_result = self.solver.solve(raised, seed=result.q, rng=rng)
-                if not lifted_result.success:
+                lifted_result = self._descend(raised, [result.q])
+                if lifted_result is None or not self.collision_free(lifted_result.q):
                     continue
                 lifted = lifted_result.q
             return GraspPose(T_base_grasp=T_grasp, T_base_palm=target, q=result.q,
                              q_lifted=lifted)
         return None
+
+    def _descend(self, target: np.ndarray, seeds) -> IkResult | None:
+        """The first successful bounded IK descent to ``target`` from ``seeds``, or None.
+
+        Bounded by iterations, not by a time budget: the region, and with it every seeded
+        placement, must not depend on how loaded the machine is (with a 4 ms budget the same
+        seed gave different poses on a busy machine)."""
+        for seed in seeds:
+            self.solves += 1
+            result = self.solver.descend(target, seed)
+            if result.success:
+                return result
+        return None
+
+
+def _collision_checker(model: RobotModel):
+    """A test of arm configurations (n_arm,) [rad] against the robot's own torso and head,
+    with the planner's geometry and paddings (the open hand, no object): an IK solution
+    through the torso is no grasp (measured: the cup at y > 0 had only such solutions, and
+    every trial there failed at 'target'). The table is left out: the region's single hand
+    pose per approach touches it where the grasp's other orientations do not (with the
+    table, the ladle's and the cup's regions were empty)."""
+    from ar601m_grasp.planning.config import SceneConfig, TableConfig
+    from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+
+    scene = PlanningScene(model, SceneConfig(table=TableConfig(enabled=False)))
+    return scene.state_checker(CollisionMode.TRANSIT)
 
 
 def build_region(model: RobotModel, spec: GraspSpec, table: TableConfig, config: RegionConfig,
