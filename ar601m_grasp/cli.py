@@ -14,6 +14,7 @@ import numpy as np
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.scene import TABLE_TOP_Z_M
+from ar601m_grasp.sim.objects import OBJECT_NAMES
 
 DEFAULT_OUT = Path('out')
 
@@ -133,6 +134,31 @@ def _trial(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
+def _bench(args: argparse.Namespace) -> int:
+    import json
+
+    from ar601m_grasp.pipeline.bench import BenchRecord, progress_line, run_bench
+
+    if args.min_success is not None and not 0.0 <= args.min_success <= 1.0:
+        raise InvalidInputError(f'--min-success must be a fraction in [0, 1] (0.8 = 80 %), '
+                                f'got {args.min_success}')
+    objects = [name.strip() for name in args.objects.split(',') if name.strip()]
+
+    def progress(record: BenchRecord, done: int, total: int) -> None:
+        print(progress_line(record, done, total), file=sys.stderr, flush=True)
+
+    report = run_bench(objects, args.trials, args.jobs, first_seed=args.first_seed,
+                       progress=progress)
+    print(json.dumps(report.to_dict()) if args.json else report.markdown())
+    if args.min_success is None:
+        return 0
+    low = [row for row in report.rows()[:-1] if row.success_rate < args.min_success]
+    for row in low:
+        print(f'{row.object}: success {row.success_rate:.0%} < --min-success '
+              f'{args.min_success:.0%}', file=sys.stderr)
+    return 1 if low else 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from ar601m_grasp.demo import run_demo
 
@@ -169,6 +195,21 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument('--noise-seed', type=int, default=0, help="the Kinect noise's seed")
     trial.add_argument('--json', action='store_true', help='machine-readable output')
     trial.set_defaults(run=_trial)
+
+    bench = sub.add_parser('bench', help='seeded grasp trials of each object, in parallel: '
+                                         'success rates, failures and times per stage')
+    bench.add_argument('--trials', type=int, default=20, help='trials per object [20]')
+    bench.add_argument('--jobs', type=int, default=None,
+                       help='worker processes [the number of CPUs]')
+    bench.add_argument('--objects', default=','.join(OBJECT_NAMES),
+                       help='comma-separated object names or URDFs [all five]')
+    bench.add_argument('--first-seed', type=int, default=0,
+                       help='trial i uses pose and noise seed FIRST_SEED + i [0]')
+    bench.add_argument('--json', action='store_true', help='machine-readable output')
+    bench.add_argument('--min-success', type=float, default=None, metavar='RATE',
+                       help='exit 1 if an object succeeds in fewer than this fraction of '
+                            'its trials (e.g. 0.8)')
+    bench.set_defaults(run=_bench)
 
     workspace = sub.add_parser('workspace', help="sample the arm's reachable workspace")
     workspace.add_argument('--samples', type=int, default=1_000_000)
