@@ -3,6 +3,7 @@ consistency of positions, velocities and accelerations, near time-optimality."""
 
 import numpy as np
 import pytest
+import toppra.algorithm
 
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.planning import (
@@ -17,6 +18,18 @@ VMAX = np.array([2.0, 2.0, 2.5, 2.5, 3.0, 3.0, 3.0])  # the AR-601M URDF's arm l
 AMAX = np.full(7, 4.0)
 PERIOD = 0.01
 WIDE = np.full(7, 10.0)
+FINE_GRID = 400  # TOPP-RA grid points of the reference timings (~10x the default)
+# The arm's transit, start (hanging) to the bottle's pre-grasp, of a plan that lasted 657 s
+# (bottle at its default pose, ArmPlanner with the pipeline's settings; 5 decimals [rad]).
+# TOPP-RA on the default grid gave ds/dt = 3e-4 rad/s at its penultimate grid point: 565 s
+# for the last 0.08 rad of a 2 s motion (the clamped spline's zero end tangent; see timing.py).
+BOTTLE_TRANSIT = np.array([
+    [0.00000, 0.00000, 0.00000, 0.00000, 0.00000, 0.00000, 0.00000],
+    [-0.22321, 0.96096, -0.54456, 0.51614, 0.56979, -0.47498, -0.07177],
+    [-0.11088, 0.58009, -0.42953, 0.86875, 0.11857, -0.10057, -0.29088],
+    [-0.21653, 0.31552, -0.31937, 1.13982, -0.22943, 0.12547, -0.51368],
+    [-0.30736, 0.27015, -0.28851, 1.19666, -0.30279, 0.15076, -0.57985],
+])
 
 
 @pytest.fixture(scope='module')
@@ -96,6 +109,74 @@ def test_single_joint_line_is_near_time_optimal(timer):
         optimal = distance / v + v / a if distance > v * v / a else 2.0 * np.sqrt(distance / a)
         duration = timer.time(SmoothPath(waypoints, 'pchip')).duration
         assert optimal - 1e-6 <= duration <= 1.1 * optimal, (distance, duration, optimal)
+
+
+def assert_valid_rest_to_rest(trajectory, waypoints):
+    """Within the limits at every sample, on the end waypoints, and at rest at both ends: the
+    first and last steps change the velocity by no more than the acceleration limit allows."""
+    assert limit_violations(trajectory, lower=-WIDE * 9, upper=WIDE * 9, velocity_limits=VMAX,
+                            acceleration_limits=AMAX) == []
+    np.testing.assert_array_equal(trajectory.positions[[0, -1]], waypoints[[0, -1]])
+    steps = np.diff(trajectory.times)
+    assert np.all(np.abs(trajectory.velocities[1]) <= AMAX * steps[0] + 1e-9)
+    assert np.all(np.abs(trajectory.velocities[-2]) <= AMAX * steps[-1] + 1e-9)
+
+
+def rest_to_rest_lower_bound(waypoints):
+    """No motion from rest to rest within the limits is faster than its slowest joint's
+    bang-bang (or bang-coast-bang) over the joint's net displacement [s]."""
+    distance = np.abs(waypoints[-1] - waypoints[0])
+    return float(np.max(np.where(distance > VMAX ** 2 / AMAX, distance / VMAX + VMAX / AMAX,
+                                 2.0 * np.sqrt(distance / AMAX))))
+
+
+def test_bottle_transit_is_timed_near_optimally(timer):
+    """Regression: the recorded bottle transit took 655 s on the default grid; now within a
+    few per cent of a 10x finer grid's timing, and no faster than physically possible."""
+    path = SmoothPath(BOTTLE_TRANSIT, 'cubic')
+    trajectory = timer.time(path)
+    fine = timer.time(path, grid_points=FINE_GRID).duration
+    assert_valid_rest_to_rest(trajectory, BOTTLE_TRANSIT)
+    assert rest_to_rest_lower_bound(BOTTLE_TRANSIT) <= trajectory.duration <= 1.15 * fine
+    # Neighbouring grids too: the defect was not one unlucky grid.
+    for count in (30, 39, 41, 60):
+        assert timer.time(path, grid_points=count).duration <= 1.15 * fine, count
+
+
+@pytest.mark.parametrize('kind', ['cubic', 'pchip'])
+def test_coarse_grid_is_near_the_fine_grid(timer, kind):
+    """The default grid (plus knots, refined where samples exceed the limits) times random
+    paths within 10 % (cubic) or 40 % (PCHIP, whose d2q/ds2 steps at every knot) of a 10x
+    finer grid: no uniform stretch of the whole motion for a local excess."""
+    bound = 1.1 if kind == 'cubic' else 1.4
+    for waypoints in random_paths(5, seed=9 if kind == 'cubic' else 10):
+        path = SmoothPath(waypoints, kind)
+        trajectory = timer.time(path)
+        assert_valid_rest_to_rest(trajectory, waypoints)
+        assert trajectory.duration <= bound * timer.time(path, grid_points=FINE_GRID).duration
+
+
+@pytest.mark.parametrize('failure', ['no solution', 'stall', 'near stall'])
+def test_a_failed_or_stalled_toppra_profile_is_replaced(timer, monkeypatch, failure):
+    """When TOPP-RA finds nothing, or a profile with ds/dt = 0 (or ~0, as on the bottle
+    transit) inside the path, the conservative trapezoid times the path: valid, and a few
+    times the optimum at worst, never a crawl."""
+    path = SmoothPath(BOTTLE_TRANSIT, 'cubic')
+    optimal = timer.time(path, grid_points=FINE_GRID).duration
+    solve = toppra.algorithm.TOPPRA.compute_parameterization
+
+    def broken(self, sd_start, sd_end, return_data=False):
+        if failure == 'no solution':
+            return None, None, None
+        sdd, sd, v = solve(self, sd_start, sd_end)
+        sd = sd.copy()
+        sd[len(sd) // 2] = 0.0 if failure == 'stall' else 3e-4
+        return sdd, sd, v
+
+    monkeypatch.setattr(toppra.algorithm.TOPPRA, 'compute_parameterization', broken)
+    trajectory = timer.time(path)
+    assert_valid_rest_to_rest(trajectory, BOTTLE_TRANSIT)
+    assert 0.99 * optimal <= trajectory.duration <= 5.0 * optimal
 
 
 def test_a_point_stays_at_rest(timer):

@@ -333,14 +333,13 @@ class ArmPlanner:
         lower, upper = self.model.arm_lower, self.model.arm_upper
         for name, mode, waypoints in parts:
             smooth = self._verified_spline(scene, waypoints, mode, name)
-            timed = self.timer.time(smooth, grid_points=max(self.config.timing_grid_points,
-                                                            2 * len(smooth.waypoints)))
+            # The timer's grid: timing_grid_points uniform points and the spline's knots.
+            timed = self.timer.time(smooth)
             if np.any(timed.positions < lower) or np.any(timed.positions > upper):
                 # A cubic spline overshooting a limit between the verified samples (waypoints
                 # on a limit, e.g. a start at rest on one): PCHIP cannot overshoot.
                 smooth = self._verified_spline(scene, waypoints, mode, name, kind='pchip')
-                timed = self.timer.time(smooth, grid_points=max(
-                    self.config.timing_grid_points, 2 * len(smooth.waypoints)))
+                timed = self.timer.time(smooth)
             trajectories.append(timed)
             last = first + len(timed.times) - 1
             segments.append(Segment(name, mode, waypoints, first, last))

@@ -3,9 +3,22 @@ shape-preserving PCHIP), timed by TOPP-RA (the ``toppra`` library) within joint 
 acceleration limits.
 
 TOPP-RA enforces the limits at its grid points only; between them a spline's accelerations
-can exceed them by a few per cent. So where any returned sample exceeds a limit, time is
-stretched uniformly (velocities scale by 1/r, accelerations by 1/r^2) and the motion
-resampled, until every sample is within the limits: the limits hold at every returned sample.
+can exceed them (a PCHIP's d2q/ds2 steps at its knots). So its grid holds the knots, and is
+refined where a sample exceeds the limits by more than REFINE_TOLERANCE; where any sample
+still exceeds a limit, time is stretched uniformly (velocities scale by 1/r, accelerations by
+1/r^2) and the motion resampled, until every sample is within the limits: the limits hold at
+every returned sample.
+
+The cubic spline is clamped: its tangent dq/ds vanishes at both ends, so the joints are at
+rest there at any path speed ds/dt. Asking TOPP-RA for ds/dt = 0 at such an end as well made
+the problem degenerate: near the end dq/ds -> 0 while d2q/ds2 does not, and on a coarse grid
+(whose constraints hold at both ends of each interval, of one path acceleration) TOPP-RA's
+greedy forward pass could take a grid point near the end at the top of its controllable set,
+from where the next one was reachable only at ds/dt ~ 0 (one bottle transit: 3e-4 rad/s at
+the penultimate grid point, 565 s for the last grid interval of a 2 s motion). An end with
+zero tangent is therefore given the largest path speed the acceleration limits allow there.
+A profile that TOPP-RA fails to find, or that stalls, or is slower than a conservative
+trapezoidal time scaling of the path, is replaced by that trapezoid.
 """
 
 from __future__ import annotations
@@ -32,6 +45,27 @@ MAX_STRETCHES = 8
 # SmoothPath.sample evaluates the path this many times finer than the resolution asked.
 FINE_SAMPLING = 4
 DEFAULT_GRID_POINTS = 40
+# A path tangent |dq/ds| below this at an end counts as zero (the clamped cubic's is 0 to
+# rounding): the joints are at rest there at any path speed [rad/rad].
+REST_TANGENT = 1e-9
+# Fraction of the largest squared path speed the acceleration limits allow at a rest end that
+# TOPP-RA is given: exactly on that bound, its feasibility test fails by rounding (seen on
+# random paths).
+END_SPEED_FRACTION = 0.99
+# The fallback trapezoid gives this share of each joint's acceleration limit to the path's
+# curvature (d2q/ds2 (ds/dt)^2), the rest to the path acceleration (dq/ds d2s/dt2).
+FALLBACK_CURVATURE_SHARE = 0.5
+# The fallback bounds |dq/ds| and |d2q/ds2| from this many samples along the path (and its
+# knots); the stretch below catches what falls between them.
+FALLBACK_SAMPLES = 64
+# TOPP-RA's grid is refined where a sample exceeds the limits by more than this factor (of
+# time stretch), at most MAX_REFINEMENTS times (each one more TOPP-RA run, ~2 ms for 40 points).
+REFINE_TOLERANCE = 0.1
+MAX_REFINEMENTS = 1
+# PCHIP's d2q/ds2 steps at its knots: grid points go this fraction of a grid step either side.
+KNOT_OFFSET = 1e-3
+# Grid points closer than this fraction of a uniform step to a knot point are dropped.
+MIN_GRID_GAP = 0.05
 SplineKind = Literal['cubic', 'pchip']
 SPLINE_BOUNDARY = 'clamped'  # zero tangent at both ends: the motion starts and ends at rest
 
@@ -225,35 +259,31 @@ class TrajectoryTimer:
         """The time-optimal motion along ``path`` from rest to rest, sampled every
         ``sample_period`` (the last sample at the end), within the limits at every sample.
 
+        ``grid_points``: TOPP-RA's uniform grid (default: the timer's); the path's knots are
+        added to it, and it is refined where the sampled motion exceeds the limits. TOPP-RA's
+        profile is used unless it fails, stalls (ds/dt = 0 inside the path) or is slower than
+        the conservative trapezoid of ``_trapezoid_profile``, which then is used.
+
         Raises:
-            PlanningError: TOPP-RA finds no feasible parameterisation.
+            PlanningError: the sampled motion still exceeds the limits after ``MAX_STRETCHES``
+                stretches.
         """
-        vmax, amax, period = self.velocity_limits, self.acceleration_limits, self.sample_period
-        if path.waypoints.shape[1] != len(vmax):
+        if path.waypoints.shape[1] != len(self.velocity_limits):
             raise InvalidInputError(f'path has {path.waypoints.shape[1]} joints, the limits '
-                                    f'{len(vmax)}')
+                                    f'{len(self.velocity_limits)}')
         if path.is_point:
             return TimedTrajectory.at_rest(path.waypoints[0])
         count = self.grid_points if grid_points is None else max(2, int(grid_points))
         spline = path.spline()
-        grid = np.linspace(0.0, path.length, count)
-        algorithm = toppra.algorithm.TOPPRA(self._constraints, spline, gridpoints=grid)
-        _, sd, _ = algorithm.compute_parameterization(0.0, 0.0)
-        if sd is None or not np.all(np.isfinite(sd)):
-            raise PlanningError('TOPP-RA found no time parameterisation within the joint limits')
-        profile = _ConstantAcceleration(grid, np.maximum(sd, 0.0))
-        duration = profile.duration
+        fallback = self._trapezoid_profile(spline, path.length, path.s)
+        found = self._toppra_profile(path, count)
+        profile = fallback if found is None or fallback.duration < found[0] else found[1]
         stretch = 1.0
         for _ in range(MAX_STRETCHES):
-            times = _sample_times(stretch * duration, period)
-            s, s_dot, s_ddot = profile(np.minimum(times / stretch, duration))
-            tangent = spline(s, 1)
-            velocities = tangent * (s_dot / stretch)[:, None]
-            accelerations = (spline(s, 2) * (s_dot ** 2)[:, None]
-                             + tangent * s_ddot[:, None]) / stretch ** 2
+            times = _sample_times(stretch * profile.duration, self.sample_period)
+            s, velocities, accelerations = _evaluate(spline, profile, times, stretch)
             # The samples returned are the samples checked; stretch until all are inside.
-            ratio = max(float((np.abs(velocities) / vmax).max()),
-                        np.sqrt(float((np.abs(accelerations) / amax).max())))
+            ratio = float(self._excess(velocities, accelerations).max())
             if ratio <= 1.0:
                 break
             stretch *= ratio * (1.0 + STRETCH_MARGIN)
@@ -264,6 +294,126 @@ class TrajectoryTimer:
         positions[0], positions[-1] = path.waypoints[0], path.waypoints[-1]
         velocities[0] = velocities[-1] = 0.0
         return TimedTrajectory(times, positions, velocities, accelerations)
+
+    def _excess(self, velocities: np.ndarray, accelerations: np.ndarray) -> np.ndarray:
+        """Per sample (K,), the time stretch that would bring it within the limits (<= 1:
+        within them already): max(|v| / vmax, sqrt(|a| / amax)) over the joints."""
+        return np.maximum((np.abs(velocities) / self.velocity_limits).max(axis=1),
+                          np.sqrt((np.abs(accelerations) / self.acceleration_limits).max(axis=1)))
+
+    def _toppra_profile(self, path: SmoothPath,
+                        count: int) -> tuple[float, _ConstantAcceleration] | None:
+        """TOPP-RA's s(t) along ``path`` and its duration once stretched to the limits at its
+        samples [s], or None if TOPP-RA fails or stalls.
+
+        The grid: ``count`` uniform points, and the knots, where a cubic's |d2q/ds2| peaks
+        (either side of each for PCHIP, whose d2q/ds2 steps there). Where a sample between
+        grid points exceeds the limits by more than REFINE_TOLERANCE (which would stretch
+        the whole motion), the grid intervals holding such samples are halved and TOPP-RA run
+        again, up to MAX_REFINEMENTS times, keeping the fastest once stretched. At an end
+        where the tangent vanishes the path speed is left free up to what the acceleration
+        limits allow (see the module docstring); should TOPP-RA fail so, it is asked again
+        for rest in s.
+        """
+        spline, length = path.spline(), path.length
+        step = length / (count - 1)
+        knots = path.s[1:-1]
+        if path.kind == 'pchip':
+            offset = KNOT_OFFSET * min(step, float(np.diff(path.s).min()))
+            knots = np.concatenate([knots - offset, knots + offset])
+        uniform = np.linspace(0.0, length, count)
+        # Uniform points very near a knot point would make slivers of grid intervals.
+        near = np.abs(uniform[:, None] - knots[None, :]).min(axis=1, initial=np.inf)
+        keep = (near > MIN_GRID_GAP * step) | (uniform == 0.0) | (uniform == length)
+        grids = [np.union1d(uniform[keep], knots), uniform] if len(knots) else [uniform]
+        free_ends = (self._rest_end_speed(spline, 0.0), self._rest_end_speed(spline, length))
+        ends = [free_ends, (0.0, 0.0)] if any(free_ends) else [free_ends]
+        # toppra's LP solver now and then declares a path uncontrollable that a slightly
+        # different grid is not: rest in s, and the plain uniform grid, are tried next.
+        for grid, end_speeds in itertools.product(grids, ends):
+            found = self._refined(spline, grid, end_speeds)
+            if found is not None:
+                return found
+        return None
+
+    def _refined(self, spline: toppra.interpolator.AbstractGeometricPath, grid: np.ndarray,
+                 ends: tuple[float, float]) -> tuple[float, _ConstantAcceleration] | None:
+        """TOPP-RA's profile on ``grid`` from and to the path speeds ``ends`` [rad/s], refined,
+        and its stretched duration [s] (see _toppra_profile); None if TOPP-RA fails or stalls
+        on ``grid``."""
+        best: tuple[float, _ConstantAcceleration] | None = None
+        for _ in range(MAX_REFINEMENTS + 1):
+            algorithm = toppra.algorithm.TOPPRA(self._constraints, spline, gridpoints=grid)
+            _, sd, _ = algorithm.compute_parameterization(*ends)
+            # A stop inside the path (ds/dt = 0) is no optimum here but a failed solve.
+            if sd is None or not np.all(np.isfinite(sd)) or not np.all(sd[1:-1] > 0.0):
+                break
+            profile = _ConstantAcceleration(grid, np.maximum(sd, 0.0))
+            times = _sample_times(profile.duration, self.sample_period)
+            s, velocities, accelerations = _evaluate(spline, profile, times)
+            excess = self._excess(velocities, accelerations)
+            duration = profile.duration * max(1.0, float(excess.max()))
+            if best is None or duration < best[0]:
+                best = (duration, profile)
+            over = excess > 1.0 + REFINE_TOLERANCE
+            if not over.any():
+                break
+            pieces = np.unique(np.clip(np.searchsorted(grid, s[over], side='right') - 1,
+                                       0, len(grid) - 2))
+            grid = np.union1d(grid, 0.5 * (grid[pieces] + grid[pieces + 1]))
+        return best
+
+    def _rest_end_speed(self, spline: toppra.interpolator.AbstractGeometricPath,
+                        s: float) -> float:
+        """The path speed ds/dt [rad/s] allowed at the end ``s`` [rad]: 0 where the tangent
+        dq/ds is nonzero; where it vanishes, the largest speed with |d2q/ds2| (ds/dt)^2
+        within the acceleration limits (times END_SPEED_FRACTION)."""
+        if np.abs(spline(s, 1)).max() > REST_TANGENT:
+            return 0.0
+        curvature = np.abs(spline(s, 2))
+        curved = curvature > 0.0
+        if not curved.any():
+            return 0.0
+        x_max = float(np.min(self.acceleration_limits[curved] / curvature[curved]))
+        return float(np.sqrt(END_SPEED_FRACTION * x_max))
+
+    def _trapezoid_profile(self, spline: toppra.interpolator.AbstractGeometricPath,
+                           length: float, knots: np.ndarray) -> _ConstantAcceleration:
+        """A conservative s(t) from rest to rest: constant path acceleration up to a cruise
+        path speed, then constant deceleration, with bounds that hold along the whole path:
+        |dq/ds| ds/dt <= v and |d2q/ds2| (ds/dt)^2 + |dq/ds| |d2s/dt2| <= a per joint, from
+        the largest |dq/ds| and |d2q/ds2| of each joint along the path [rad/rad, rad/rad^2]
+        (sampled, with the knots ``knots``, where a cubic's |d2q/ds2| peaks)."""
+        s = np.union1d(np.linspace(0.0, length, FALLBACK_SAMPLES), knots)
+        tangent = np.abs(spline(s, 1)).max(axis=0)
+        curvature = np.abs(spline(s, 2)).max(axis=0)
+        vmax, amax = self.velocity_limits, self.acceleration_limits
+        moving, curved = tangent > 0.0, curvature > 0.0
+        speed = min(np.min(vmax[moving] / tangent[moving], initial=np.inf),
+                    np.sqrt(np.min(FALLBACK_CURVATURE_SHARE * amax[curved] / curvature[curved],
+                                   initial=np.inf)))
+        acceleration = float(np.min((amax[moving] - curvature[moving] * speed ** 2)
+                                    / tangent[moving]))
+        ramp = speed ** 2 / (2.0 * acceleration)  # path length to reach the cruise speed [rad]
+        if 2.0 * ramp >= length:
+            peak = np.sqrt(acceleration * length)
+            return _ConstantAcceleration(np.array([0.0, 0.5 * length, length]),
+                                         np.array([0.0, peak, 0.0]))
+        return _ConstantAcceleration(np.array([0.0, ramp, length - ramp, length]),
+                                     np.array([0.0, speed, speed, 0.0]))
+
+
+def _evaluate(spline: toppra.interpolator.AbstractGeometricPath,
+              profile: _ConstantAcceleration, times: np.ndarray, stretch: float = 1.0
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Path positions s (K,) [rad], joint velocities and accelerations (K, n) of ``profile``
+    slowed by ``stretch`` at ``times`` (K,) [s] within [0, stretch * duration]."""
+    s, s_dot, s_ddot = profile(np.minimum(times / stretch, profile.duration))
+    tangent = spline(s, 1)
+    velocities = tangent * (s_dot / stretch)[:, None]
+    accelerations = (spline(s, 2) * (s_dot ** 2)[:, None]
+                     + tangent * s_ddot[:, None]) / stretch ** 2
+    return s, velocities, accelerations
 
 
 class _ConstantAcceleration:
