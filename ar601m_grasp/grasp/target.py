@@ -234,7 +234,13 @@ def _check_ik(candidate: TargetCandidate, ik: IkSolver, seeds: tuple[np.ndarray,
     """
     T_target = np.asarray(candidate.T_base_palm)
     T_pregrasp = np.asarray(candidate.T_base_pregrasp)
-    for seed in seeds:
+    for index, seed in enumerate(seeds):
+        # A seed-table sample in collision mostly descends to a solution in collision: skip
+        # it (a check costs ~20 us, a descent ~1 ms); the last seed, the current
+        # configuration, is always tried.
+        if validity is not None and index < len(seeds) - 1 and \
+                not validity.pregrasp(seed.tolist()):
+            continue
         target = ik.descend(T_target, seed)
         if not target.success or (validity is not None and not validity.grasp(target.q.tolist())):
             continue
