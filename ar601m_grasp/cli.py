@@ -173,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--out', default=str(DEFAULT_OUT), help='output folder [out]')
     demo.add_argument('--object', default='bottle',
                       help='one of the five objects, or an object URDF [bottle]')
-    demo.add_argument('--gui', action='store_true', help='open the PyBullet window (not yet)')
+    demo.add_argument('--gui', action='store_true',
+                      help='open the PyBullet window and run in real time (needs a display)')
     demo.set_defaults(run=_demo)
 
     detect = sub.add_parser('detect', help='find handles in a point cloud file (base_link, m)')

@@ -5,6 +5,10 @@ sim:
   ros__parameters:
     # object placed at start-up: a shipped name or a URDF path, '' for an empty table
     object: 'bottle'
+    # open PyBullet's GUI window for a person to watch (needs a display; without one the node
+    # fails at start-up with the reason); set real_time_factor to 1 to watch in real time;
+    # read-only
+    gui: false
     # place the start-up object at a random reachable pose (from seed) instead of its default pose
     random_initial_pose: false
     # seed of the random start-up pose (range 0 .. 2147483647)

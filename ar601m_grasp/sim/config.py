@@ -236,6 +236,10 @@ class SimNodeConfig:
 
     object: str = _param('bottle', "object placed at start-up: a shipped name or a URDF path, '' "
                          'for an empty table')
+    gui: bool = field(default=False, metadata={
+        'description': "open PyBullet's GUI window for a person to watch (needs a display; "
+                       'without one the node fails at start-up with the reason); set '
+                       'real_time_factor to 1 to watch in real time', 'read_only': True})
     random_initial_pose: bool = _param(False, 'place the start-up object at a random reachable '
                                        'pose (from seed) instead of its default pose')
     seed: int = _param(0, 'seed of the random start-up pose', 0, 2**31 - 1)

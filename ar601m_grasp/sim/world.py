@@ -1,7 +1,8 @@
 """The PyBullet world: floor, table, the AR-601M right arm and one object to grasp.
 
-The world runs headless (DIRECT) and as fast as the CPU allows; whoever owns it decides how
-simulated time relates to wall time. Its world frame is base_link shifted up by
+The world runs headless (DIRECT) by default, or in PyBullet's GUI window for a person
+(``gui=True``, which needs a display); either way it steps as fast as it is stepped: whoever
+owns it decides how simulated time relates to wall time. Its world frame is base_link shifted up by
 ``SceneConfig.base_height`` (floor at world z = 0); every pose this class hands out or takes
 is in base_link, the world frame stays inside (camera_pose_world, for the renderer, is the
 one exception).
@@ -20,6 +21,7 @@ PyBullet is not thread-safe: a multi-threaded owner holds one lock around every 
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
@@ -37,6 +39,12 @@ from ar601m_grasp.sim.placement import TablePose, check_on_table
 # Colours (RGBA) of the scene's own bodies, for a GUI; the depth render sees only geometry.
 TABLE_RGBA = (0.55, 0.4, 0.25, 1.0)
 FLOOR_HALF_SIZE = 5.0  # [m] the floor's visual square; its collision plane is infinite
+# The GUI's view at start: looking at the table from behind the robot's right shoulder
+# (world frame: base_link raised by the base height). Distance [m], yaw and pitch [deg].
+GUI_CAMERA_DISTANCE = 1.4
+GUI_CAMERA_YAW_DEG = -60.0
+GUI_CAMERA_PITCH_DEG = -35.0
+GUI_CAMERA_TARGET_BASE = (0.4, -0.2, -0.1)  # [m] in base_link
 
 
 class StepHook(Protocol):
@@ -57,17 +65,44 @@ def pose_matrix(position: Sequence[float], quaternion_xyzw: Sequence[float]) -> 
     return transform
 
 
+def connect(gui: bool = False) -> int:
+    """A new PyBullet client: DIRECT (headless), or the GUI window when ``gui``.
+
+    Raises:
+        SimulationError: no display for the GUI (on Linux: DISPLAY unset), or PyBullet refused
+            the connection (it allows one GUI per process).
+    """
+    if not gui:
+        client = pb.connect(pb.DIRECT)
+        if client < 0:
+            raise SimulationError('could not start a PyBullet DIRECT client')
+        return client
+    # PyBullet's X11 window on a machine without a display fails deep inside OpenGL (or exits
+    # the process): check first, and say what to do.
+    if sys.platform.startswith('linux') and not os.environ.get('DISPLAY'):
+        raise SimulationError('the PyBullet GUI needs a display, but DISPLAY is not set (a '
+                              'headless machine or an ssh session without X forwarding): run '
+                              'without the GUI, or give it a display (e.g. xvfb-run)')
+    client = pb.connect(pb.GUI)
+    if client < 0:
+        raise SimulationError('PyBullet could not open its GUI window (it allows one GUI per '
+                              f"process; DISPLAY is {os.environ.get('DISPLAY')!r})")
+    return client
+
+
 class SimWorld:
-    """One PyBullet DIRECT client holding the scene; close() (or ``with``) releases it."""
+    """One PyBullet client (DIRECT, or GUI) holding the scene; close() (or ``with``) releases
+    it."""
 
     def __init__(self, model: RobotModel | None = None, *, scene: SceneConfig | None = None,
                  physics: PhysicsConfig | None = None,
-                 home_arm: np.ndarray | None = None) -> None:
+                 home_arm: np.ndarray | None = None, gui: bool = False) -> None:
         """
         Args:
             model: the robot (default: the shipped AR-601M right arm).
             home_arm: arm configuration (7,) [rad] after construction and reset_robot();
                 default: all zeros (hanging), clipped to the limits.
+            gui: open PyBullet's GUI window (needs a display; SimulationError without one).
         """
         self.model = model or RobotModel()
         self.scene = scene or SceneConfig()
@@ -77,10 +112,11 @@ class SimWorld:
             'home_arm', home_arm, shape=(model.n_arm,)), model.arm_lower, model.arm_upper)
         self.T_world_base = self.scene.base_in_world
         self.T_base_world = np.linalg.inv(self.T_world_base)
-        self.client = pb.connect(pb.DIRECT)
-        if self.client < 0:
-            raise SimulationError('could not start a PyBullet DIRECT client')
+        self.gui = gui
+        self.client = connect(gui)
         try:
+            if gui:
+                self._configure_gui()
             self._configure_physics()
             self.floor = self._build_floor()
             self.table = self._build_table()
@@ -108,6 +144,15 @@ class SimWorld:
         pb.setTimeStep(physics.time_step, physicsClientId=self.client)
         pb.setPhysicsEngineParameter(numSolverIterations=physics.solver_iterations,
                                      physicsClientId=self.client)
+
+    def _configure_gui(self) -> None:
+        """The GUI's window: no side panels, the camera on the table."""
+        pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=self.client)
+        target = self.T_world_base[:3, :3] @ np.array(GUI_CAMERA_TARGET_BASE) \
+            + self.T_world_base[:3, 3]
+        pb.resetDebugVisualizerCamera(GUI_CAMERA_DISTANCE, GUI_CAMERA_YAW_DEG,
+                                      GUI_CAMERA_PITCH_DEG, target.tolist(),
+                                      physicsClientId=self.client)
 
     def _build_floor(self) -> int:
         collision = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=self.client)
