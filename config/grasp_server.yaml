@@ -1,6 +1,8 @@
 # Parameters of the grasp_server node (ar601m_grasp/ros/grasp_server_node.py): the fields of
 # GraspServerConfig (ar601m_grasp/ros/grasp_goal.py), with their descriptions, units and
-# ranges there. Times are wall time.
+# ranges there; the grasp's execution parameters default to the pipeline's
+# (ar601m_grasp.pipeline.PipelineConfig). Waits are wall time; motions (hold_time too) are
+# the robot's time.
 grasp_server:
   ros__parameters:
     # name of the Grasp action served; read-only
@@ -29,19 +31,19 @@ grasp_server:
     target_timeout: 10.0
     # wait for the finger solver to answer [s]; range [0.1, 600.0]
     fingers_timeout: 10.0
-    # the planner's time budget (PlanArm.timeout) [s]; range [0.01, 600.0]
-    plan_budget: 5.0
-    # reachable palm candidates of the hand target planned in turn, best first, until one plans;
-    # range [1, 100]
-    max_plan_candidates: 6
+    # the planner's time budget per palm candidate (PlanArm.timeout; PipelineConfig.plan_timeout)
+    # [s]; range [0.01, 600.0]
+    plan_budget: 2.0
+    # reachable palm candidates of the hand target planned in turn, best first, until one plans
+    # (PipelineConfig.max_plan_candidates); range [1, 100]
+    max_plan_candidates: 16
     # the pre-grasp's back-offs from the palm target along the approach, tried in turn (each over
-    # all candidates); 0: the hand target's own. Measured on the bottle at its default pose (9
-    # Kinect frames x 3 candidates): 0.08 and 0.09 m never planned (the open thumb hits the
-    # bottle), 0.10 m planned 12 of 18, 0.12 m 4 of 9 plus 3 of ~270 s [m]; range [0.0, 0.5]
-    pregrasp_distances: [0.1, 0.11]
+    # all candidates); 0: the hand target's own (ar601m_grasp.pipeline.PREGRASP_DISTANCE_M, whose
+    # comment gives the measurement) [m]; range [0.0, 0.5]
+    pregrasp_distances: [0.12]
     # longest arm trajectory accepted from the planner; a longer one counts as a failed candidate
-    # (once 275 s came back under load) [s]; range [1.0, 3600.0]
-    max_motion_time: 60.0
+    # (PipelineConfig.max_trajectory_duration) [s]; range [1.0, 3600.0]
+    max_motion_time: 20.0
     # wait for the planner to answer [s]; range [0.1, 600.0]
     plan_timeout: 30.0
     # wall seconds allowed per second of a motion: the sim drops steps and runs slower than real
@@ -55,16 +57,27 @@ grasp_server:
     cancel_timeout: 3.0
     # the whole grasp's budget when the goal gives 0 [s]; range [1.0, 3600.0]
     default_timeout: 180.0
-    # palm rise after the grasp (PlanArm.lift_height) [m]; range [0.0, 0.5]
-    lift_height: 0.12
-    # time to open the hand before the approach [s]; range [0.01, 10.0]
+    # palm rise after the grasp (PlanArm.lift_height; PipelineConfig.lift_height) [m]; range [0.0,
+    # 0.5]
+    lift_height: 0.13
+    # time to shape the hand before the approach (PipelineConfig.preshape_time) [s]; range [0.01,
+    # 10.0]
     preshape_time: 0.5
-    # time to close the fingers on the handle [s]; range [0.01, 10.0]
+    # the hand approaches with the thumb and index pre-closed to S = d + this (open if wider). The
+    # pipeline approaches with the hand target's own shape, which the ComputeHandTarget answer does
+    # not carry; this is the narrowest the hand target checks
+    # (ar601m_grasp.pipeline.PRESHAPE_CLEARANCES_M). Measured at the default poses (2-3 Kinect
+    # frames each): the ladle slipped 4 of 4 with the open hand and 2 of 2 at 0.06 m, held 2 of 2
+    # at 0.03 m; the bottle and the boxes held either way [m]; range [0.0, 1.0]
+    preshape_clearance: 0.03
+    # time to close the fingers on the handle (PipelineConfig.close_time) [s]; range [0.01, 10.0]
     close_time: 1.0
     # added to the thumb's and index's solved angles: the sim's position servos press only as far
-    # as the target lies past the contact (the pipeline measured 0.35) [rad]; range [0.0, 1.5]
-    squeeze: 0.35
-    # wait after the lift before the verdict (OBJECTS.md) [s]; range [0.0, 60.0]
+    # as the target lies past the contact (PipelineConfig.squeeze, whose description gives the
+    # measurement) [rad]; range [0.0, 1.5]
+    squeeze: 0.3
+    # time the arm holds the lifted object still before the verdict (OBJECTS.md), in the robot's
+    # time (a trajectory: the sim's simulated time) [s]; range [0.0, 60.0]
     hold_time: 2.0
     # least object rise that counts as lifted (OBJECTS.md) [m]; range [0.0, 1.0]
     min_lift: 0.1

@@ -1,6 +1,7 @@
-# Parameters of the hand_target node (ROS 2 parameter file). Generated from the config
-# dataclasses of ar601m_grasp.grasp.config, then kept by hand; test_grasp_nodes checks
-# that they load and match the defaults.
+# Parameters of the hand_target node (ROS 2 parameter file): the fields of
+# ar601m_grasp.ros.hand_target_node.HandTargetParameters (target.*: the pipeline's
+# HandTargetConfig, ar601m_grasp.pipeline.pipeline_target_config), generated from the
+# dataclasses; test_graph checks that they load and match the defaults.
 hand_target:
   ros__parameters:
     robot:
@@ -28,17 +29,17 @@ hand_target:
       hand_centre: 'open_tips'
       # the hand approaches with the thumb and index pre-closed to S = d + this (open if wider);
       # the table check uses that shape [m]; range [0, 1]
-      preshape_clearance: 0.03
+      preshape_clearance: 0.06
       # spacing of the alternative grasp points along the handle axis, B at A + s axis (a low
       # handle centre can be out of the wrist's reach) [m]; range [0.001, 1]
       axial_step: 0.02
       # the grasp point stays this far inside the handle's ends (set it to half the extent or more
       # to grasp at the centre only) [m]; range [0, 1]
-      axial_margin: 0.015
+      axial_margin: 0.005
       # score penalty of moving the grasp point from the centre to an end [-]; range [0, 100]
       weight_axial: 0.3
       # back-off of the pre-grasp pose along the approach [m]; range [0, 0.5]
-      pregrasp_distance: 0.08
+      pregrasp_distance: 0.12
       # largest upward component of the approach direction (approaches from below the handle are
       # dropped) [-]; range [-1, 1]
       max_approach_up: 0.2
@@ -55,11 +56,11 @@ hand_target:
       # (-10 disables) [m]; range [-10, 10]
       table_height: -0.13
       # margin of the approaching hand above the table [m]; range [0, 0.5]
-      table_clearance: 0.005
+      table_clearance: 0.015
       # stop the IK checks after this many reachable candidates (0: no limit); range [0, 1000]
-      max_reachable: 3
+      max_reachable: 4
       # IK-check at most this many candidates (0: no limit); range [0, 1000]
-      max_ik_checks: 8
+      max_ik_checks: 0
       # close the fingers at the reachable candidates, best first, until one is force closure, and
       # put that one first
       check_fingers: true
@@ -72,10 +73,10 @@ hand_target:
       # IK checks go in the order of (distance to the nearest sampled arm pose - this x prior): how
       # much prior buys of distance [m]; range [0, 10]
       seed_prior_weight: 0.02
-      # IK descents from this many nearest samples of the seed table (then one from the
-      # current configuration) before a candidate counts as unreachable; more find a
-      # collision-free solution more often; range [1, 64]
-      seed_neighbours: 1
+      # IK descents from this many nearest samples of the seed table (then one from the current
+      # configuration) before a candidate counts as unreachable; more find a collision-free
+      # solution more often; range [1, 64]
+      seed_neighbours: 4
       # candidates whose nearest sampled pose is farther than this are taken as unreachable without
       # IK [m]; range [0, 10]
       seed_gate: 0.15
@@ -118,3 +119,37 @@ hand_target:
       taper_threshold: 0.003
       # fingers that never touch the handle close fully (else stay open)
       close_untouched: true
+    scene:
+      table:
+        # height of the table top in base_link [m]; range [-2, 1]
+        top_z: -0.13
+        # near edge of the table along base_link x [m]; range [-2, 2]
+        x_min: 0.15
+        # far edge of the table along base_link x [m]; range [-2, 2]
+        x_max: 0.75
+        # right edge of the table along base_link y [m]; range [-2, 2]
+        y_min: -0.6
+        # left edge of the table along base_link y [m]; range [-2, 2]
+        y_max: 0.3
+        # thickness of the table top [m]; range [0.001, 1]
+        thickness: 0.04
+        # whether the table is part of the collision scene
+        enabled: true
+      # clearance kept between the robot and the table [m]; range [0.0005, 0.2]
+      padding: 0.01
+      # clearance kept between non-adjacent links of the robot (arm, torso, head) [m]; range
+      # [0.0005, 0.2]
+      self_padding: 0.005
+      # clearance kept between the robot and the target object outside the final approach [m];
+      # range [0.0005, 0.2]
+      object_padding: 0.02
+      # clearance kept between the palm and the object on the final approach, where the fingers may
+      # touch it [m]; range [0.0005, 0.2]
+      contact_padding: 0.002
+      # fingers merged with the palm into one convex hull for planning; each other finger (the
+      # thumb) gets a hull of its own
+      palm_hull_fingers: ['index', 'middle', 'ring', 'pinky']
+    # target.preshape_clearance values tried in turn when no palm orientation reaches the handle
+    # with it (the pipeline does the same: a narrower hand fits above the ladle's low handle) [m];
+    # range [0, 1]
+    fallback_preshape_clearances: [0.03]

@@ -1,17 +1,28 @@
-"""The node graph: one list behind the launchers, the launch file and the in-process runner."""
+"""The node graph: one list behind the launchers, the launch file and the in-process runner;
+its parameter files hold the nodes' defaults; overrides reach the nodes in process and are
+on the command line of each node process."""
 
 import runpy
 import sys
+import time
 import types
 from pathlib import Path
 
 import pytest
 import yaml
-from conftest import spin_until
 
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.paths import config_path
-from ar601m_grasp.ros.graph import NODES, create_nodes, params_arguments, select
+from ar601m_grasp.pipeline import PREGRASP_DISTANCE_M, PipelineConfig, pipeline_target_config
+from ar601m_grasp.ros.graph import (
+    NODES,
+    UNWATCHED_PARAMETERS,
+    parameter_arguments,
+    process_command,
+    select,
+    start_in_process,
+)
+from ar601m_grasp.ros.parameters import load_yaml_config
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -28,6 +39,54 @@ def test_every_parameter_file_is_keyed_by_its_node():
         content = yaml.safe_load(config_path(spec.params_file).read_text())
         assert list(content) == [spec.name]
         assert 'ros__parameters' in content[spec.name]
+
+
+def test_every_parameter_file_holds_its_nodes_defaults():
+    for spec in NODES:
+        config_cls = spec.node_class().PARAMETERS
+        loaded = load_yaml_config(config_path(spec.params_file), spec.name, config_cls)
+        assert loaded == config_cls(), spec.params_file
+
+
+def test_grasp_execution_defaults_are_the_pipelines():
+    from ar601m_grasp.ros.grasp_goal import GraspServerConfig
+    from ar601m_grasp.ros.hand_target_node import HandTargetParameters
+
+    server, pipeline = GraspServerConfig(), PipelineConfig()
+    assert server.pregrasp_distances == (PREGRASP_DISTANCE_M,)
+    assert (server.squeeze, server.lift_height, server.preshape_time, server.close_time,
+            server.max_plan_candidates, server.plan_budget, server.max_motion_time) == (
+        pipeline.squeeze, pipeline.lift_height, pipeline.preshape_time, pipeline.close_time,
+        pipeline.max_plan_candidates, pipeline.plan_timeout, pipeline.max_trajectory_duration)
+    target = HandTargetParameters().target
+    assert target == pipeline_target_config()
+    assert target.pregrasp_distance == PREGRASP_DISTANCE_M
+
+
+def test_parameter_arguments_address_one_node_each_and_keep_their_types():
+    arguments = parameter_arguments({'sim': {'real_time_factor': 4.0, 'gui': False,
+                                             'seed': 3, 'object': "it's"},
+                                     'arm_planner': {'planner.acceleration_limits': [1.0, 2.5]}})
+    assert arguments == ['--ros-args', '-p', 'sim:real_time_factor:=4.0', '-p', 'sim:gui:=false',
+                         '-p', 'sim:seed:=3', '-p', "sim:object:='it''s'",
+                         '-p', 'arm_planner:planner.acceleration_limits:=[1.0, 2.5]']
+    assert parameter_arguments({}) == []
+    with pytest.raises(InvalidInputError, match="unknown node.*'gazebo'"):
+        parameter_arguments({'gazebo': {'x': 1.0}})
+    with pytest.raises(InvalidInputError, match='has no ROS type'):
+        parameter_arguments({'sim': {'x': None}})
+
+
+def test_process_command_is_the_launcher_with_its_file_and_only_its_overrides(tmp_path):
+    sim, detector = select(['sim', 'handle_detector'])
+    command = process_command(sim, tmp_path, UNWATCHED_PARAMETERS)
+    assert command[0] == str(tmp_path / 'sim')
+    assert command[1:4] == ['--ros-args', '--params-file', str(config_path('sim.yaml'))]
+    assert 'sim:real_time_factor:=100.0' in command
+    assert not any('handle_detector:' in part for part in command)
+    assert process_command(detector, tmp_path) == [
+        str(tmp_path / 'handle_detector'), '--ros-args', '--params-file',
+        str(config_path('handle_detector.yaml'))]
 
 
 def test_select_keeps_graph_order_and_names_unknown_nodes():
@@ -78,28 +137,26 @@ def test_the_launch_file_starts_the_graphs_nodes_with_their_parameters(monkeypat
 
 def test_all_nodes_run_in_one_process_and_offer_their_services():
     import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
 
-    context = Context()
-    rclpy.init(args=params_arguments(NODES), context=context)
-    executor = MultiThreadedExecutor(num_threads=4, context=context)
-    nodes = create_nodes(context, NODES)
-    try:
-        for node in nodes:
-            executor.add_node(node)
-        probe = nodes[0]
+    with start_in_process(parameters=UNWATCHED_PARAMETERS) as graph:
+        probe = rclpy.create_node('graph_probe', context=graph.context)
+        graph.add_node(probe)
         wanted = {'/reset_scene', '/get_ground_truth', '/detect_handles',
                   '/compute_hand_target', '/solve_fingers', '/plan_arm'}
 
         def offered() -> bool:
             return wanted <= {name for name, _ in probe.get_service_names_and_types()}
 
-        assert spin_until(executor, offered, 20.0), probe.get_service_names_and_types()
-        assert [n.get_name() for n in nodes] == [spec.name for spec in NODES]
-    finally:
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+        deadline = time.monotonic() + 20.0
+        while not offered() and time.monotonic() < deadline:
+            time.sleep(0.05)  # the graph's own thread spins
+        assert offered(), probe.get_service_names_and_types()
+        assert [n.get_name() for n in graph.nodes] == [spec.name for spec in NODES] + [
+            'graph_probe']
+        # The overrides come after the parameter files, so they win.
+        sim = graph.node('sim')
+        assert sim.config.real_time_factor == UNWATCHED_PARAMETERS['sim']['real_time_factor']
+        assert not graph.node('handle_detector').node_config.detect_on_receive
+        with pytest.raises(InvalidInputError, match="no node 'gazebo'"):
+            graph.node('gazebo')
+    assert not graph.context.ok()

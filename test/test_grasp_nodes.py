@@ -15,12 +15,12 @@ from geometry_msgs.msg import Point, Quaternion, Vector3
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from ar601m_grasp.grasp.config import FingerSolverNodeConfig, HandTargetNodeConfig
+from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.paths import config_path, urdf_path
 from ar601m_grasp.ros.conversions import pose_stamped_to_matrix, vector3_to_array
 from ar601m_grasp.ros.finger_solver_node import FingerSolverNode
-from ar601m_grasp.ros.hand_target_node import HandTargetNode
+from ar601m_grasp.ros.hand_target_node import HandTargetNode, HandTargetParameters
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameter_schema import load_yaml_config
 from ar601m_grasp.scene import TABLE_TOP_Z_M
@@ -39,7 +39,9 @@ def handle_msg(center, axis, radius, extent=0.14, *, kind=HandleMsg.KIND_CYLINDE
     return msg
 
 
-LADLE = ((0.40, -0.25, TABLE_Z + 0.04), (0.0, 1.0, 0.0), 0.009, 0.20)
+# A handle lying 6 cm above the table (with the pipeline's table clearance, 4 cm leaves no
+# palm orientation at this spot).
+LADLE = ((0.40, -0.25, TABLE_Z + 0.06), (0.0, 1.0, 0.0), 0.009, 0.20)
 BOTTLE = ((0.30, -0.25, TABLE_Z + 0.075), (0.0, 0.0, 1.0), 0.0325, 0.14)
 
 
@@ -63,7 +65,7 @@ def joint_state(model, q) -> JointState:
 
 def test_parameter_files_load_and_match_the_defaults():
     assert load_yaml_config(config_path('hand_target.yaml'), 'hand_target',
-                            HandTargetNodeConfig) == HandTargetNodeConfig()
+                            HandTargetParameters) == HandTargetParameters()
     assert load_yaml_config(config_path('finger_solver.yaml'), 'finger_solver',
                             FingerSolverNodeConfig) == FingerSolverNodeConfig()
 
@@ -145,13 +147,18 @@ def test_hand_target_node_answers_and_survives_bad_requests(ros_context, ros_exe
     assert good.best.palm_target.header.frame_id == 'base_link'
     T = pose_stamped_to_matrix(good.best.palm_target, expected_frame='base_link')
     hand = HandKinematics.from_model(model)
-    np.testing.assert_allclose(T[:3, :3] @ hand.B_palm + T[:3, 3], LADLE[0], atol=1e-9)
+    # B lands on the handle's axis (at its centre A or moved along it), inside its ends.
+    offset = T[:3, :3] @ hand.B_palm + T[:3, 3] - np.array(LADLE[0])
+    along = float(offset @ np.array(LADLE[1]))
+    np.testing.assert_allclose(offset - along * np.array(LADLE[1]), 0.0, atol=1e-9)
+    assert abs(along) <= LADLE[3] / 2
     T_now = model.forward_kinematics(q)
     B_now = T_now[:3, :3] @ hand.B_palm + T_now[:3, 3]
     np.testing.assert_allclose(vector3_to_array(good.best.displacement),
                                np.array(LADLE[0]) - B_now, atol=1e-9)
     pre = pose_stamped_to_matrix(good.best.palm_pregrasp)
-    assert np.linalg.norm(pre[:3, 3] - T[:3, 3]) == pytest.approx(0.08, abs=1e-9)
+    assert np.linalg.norm(pre[:3, 3] - T[:3, 3]) == pytest.approx(
+        HandTargetParameters().target.pregrasp_distance, abs=1e-9)
 
     bad = [
         (handle_msg(LADLE[0], LADLE[1], float('nan')), 'radius'),

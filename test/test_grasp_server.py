@@ -1,8 +1,10 @@
 """The grasp_server node: the Grasp action through the other nodes, and its faults.
 
-A node that is not running, a region with no handle, a cancel mid-motion and a real grasp of
-the bottle at its default pose, all nodes in this process (as ``graph.run_in_process`` runs
-them); every goal must end, with a clear message, within its timeouts.
+A node that is not running, a region with no handle, an object out of reach and a cancel
+mid-motion, all nodes in this process (``graph.start_in_process``, with the parameters of an
+unwatched run: the sim as fast as the CPU allows); every goal must end, with a clear message,
+within its timeouts. The grasps that succeed (the five objects, both run modes) are in
+test_grasp_end_to_end.
 """
 
 import time
@@ -10,6 +12,7 @@ import time
 import numpy as np
 import pytest
 from conftest import spin_until
+from test_grasp_end_to_end import check_ended_cleanly
 
 pytest.importorskip('ar601m_grasp_interfaces')
 
@@ -17,46 +20,39 @@ import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
 from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg  # noqa: E402
-from ar601m_grasp_interfaces.msg import HandleArray  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
-from geometry_msgs.msg import Point  # noqa: E402
+from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from ar601m_grasp.grasp.hand import HandKinematics  # noqa: E402
 from ar601m_grasp.paths import config_path  # noqa: E402
 from ar601m_grasp.ros.conversions import (  # noqa: E402
     JointTrajectoryArrays,
-    msg_to_trajectory,
     pick_joint_positions,
     point_to_array,
-    time_to_seconds,
 )
-from ar601m_grasp.ros.graph import NODES, NodeSpec, create_nodes, params_arguments  # noqa: E402
+from ar601m_grasp.ros.graph import UNWATCHED_PARAMETERS, start_in_process  # noqa: E402
+from ar601m_grasp.ros.grasp_client import GraspClient, GraspOutcome  # noqa: E402
 from ar601m_grasp.ros.grasp_goal import (  # noqa: E402
-    STAGES,
     GraspServerConfig,
     GraspStageError,
     choose_handle,
     split_at_goal,
 )
+from ar601m_grasp.ros.grasp_hand import approach_shape, close_angles, start_state  # noqa: E402
 from ar601m_grasp.ros.grasp_server_node import GraspServerNode  # noqa: E402
 from ar601m_grasp.ros.parameters import load_yaml_config  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-GRASP_SERVER = NodeSpec('grasp_server', 'ar601m_grasp.ros.grasp_server_node', 'GraspServerNode',
-                        'grasp_server.yaml')
-SPECS = (*[s for s in NODES if s.name != GRASP_SERVER.name], GRASP_SERVER)
 FAR = np.array([0.68, 0.25])  # a bottle position beyond the arm's reach, base_link [m]
 STARTUP = 30.0  # all nodes up and the first cloud detected [s]
-# Goals per test: the planner is randomised (a plan fails now and then, see the report), and
-# the physics lets the bottle slip past 0.02 m in about one grasp in eight.
+# Goals of the cancel test: one that ends before the arm moves (no plan) is sent again.
 CANCEL_TRIES = 3
-GRASP_TRIES = 2
 GRASP_TIMEOUT = 120.0  # one whole goal, a bound on hanging [s]
+HELD_STILL_WAIT = 1.0  # wall time the cancelled arm must stay where it stopped [s]
 
 
 # --- no ROS -----------------------------------------------------------------------------------
@@ -104,14 +100,57 @@ def test_split_at_goal_cuts_where_the_plan_rests_at_the_grasp():
         split_at_goal(trajectory, ['a', 'b'], positions[4] + 0.1)
 
 
+def _cylinder_handle(radius: float) -> HandleMsg:
+    """An upright cylinder handle on the table at (0.3, -0.2), in base_link."""
+    msg = HandleMsg(kind=HandleMsg.KIND_CYLINDER, center=Point(x=0.3, y=-0.2, z=-0.06),
+                    axis=Vector3(z=1.0), radius=radius, extent=0.1, score=1.0)
+    msg.header.frame_id = 'base_link'
+    return msg
+
+
+def test_the_hand_approaches_pre_closed_to_the_handle_and_presses_by_the_squeeze(robot_model):
+    hand = HandKinematics.from_model(robot_model)
+    thumb, index = (robot_model.finger_names.index(f) for f in ('thumb', 'index'))
+    thin, wide = _cylinder_handle(0.009), _cylinder_handle(0.0325)
+    narrow = approach_shape(hand, thin, 0.03, 'plan')
+    assert narrow[thumb] > 0.0 and narrow[index] > 0.0
+    np.testing.assert_allclose(np.delete(narrow, [thumb, index]), 0.0, atol=1e-9)
+    # Wider: less closed; d + clearance beyond the open hand (0.118 m): open.
+    assert approach_shape(hand, wide, 0.03, 'plan')[thumb] < narrow[thumb]
+    np.testing.assert_allclose(approach_shape(hand, wide, 0.06, 'plan'), robot_model.open_hand())
+    # The fingers at a palm pose close on the handle; the command presses the pinch further.
+    solved = np.array([0.2, 0.2, 0.3, 0.3, 0.3])
+    closed = close_angles(robot_model, solved, 0.3)
+    np.testing.assert_allclose(closed[[thumb, index]], solved[[thumb, index]] + 0.3)
+    np.testing.assert_allclose(np.delete(closed, [thumb, index]), np.delete(solved, [thumb,
+                                                                                   index]))
+    assert np.all(close_angles(robot_model, solved, 1.5) <= robot_model.finger_upper)
+    with pytest.raises(GraspStageError, match='3 active angles; 5 are needed'):
+        close_angles(robot_model, solved[:3], 0.3)
+    bad = _cylinder_handle(0.009)
+    bad.header.frame_id = 'base_link'
+    bad.kind = 7
+    with pytest.raises(GraspStageError, match='the handle is malformed') as caught:
+        approach_shape(hand, bad, 0.03, 'plan')
+    assert caught.value.stage == 'plan'
+
+
+def test_the_planner_gets_the_arm_measured_and_the_hand_as_it_will_move(robot_model):
+    measured = JointState(name=[*robot_model.finger_joint_names, *robot_model.arm_joint_names],
+                          position=[0.0] * 13 + [0.1 * k for k in range(7)])
+    shape = np.array([0.26, 0.26, 0.0, 0.0, 0.0])
+    state = start_state(robot_model, measured, shape)
+    np.testing.assert_allclose(pick_joint_positions(state, robot_model.arm_joint_names),
+                               0.1 * np.arange(7))
+    np.testing.assert_allclose(pick_joint_positions(state, robot_model.finger_active_names),
+                               shape)
+
+
 # --- ROS --------------------------------------------------------------------------------------
 
-def _send(executor, client_node, goal: Grasp.Goal, *, timeout: float = GRASP_TIMEOUT,
-          cancel_when=None):
-    """Send a goal; optionally cancel it when ``cancel_when(feedbacks)`` turns true.
-
-    Returns (status, result, feedbacks, seconds from sending to the result).
-    """
+def _send(executor, client_node, goal: Grasp.Goal, *, timeout: float = GRASP_TIMEOUT):
+    """Send a goal, spinning ``executor`` here; (status, result, feedbacks, seconds from
+    sending to the result)."""
     action = ActionClient(client_node, Grasp, 'grasp')
     handle = answer = None
     try:
@@ -124,11 +163,6 @@ def _send(executor, client_node, goal: Grasp.Goal, *, timeout: float = GRASP_TIM
         handle = sent.result()
         assert handle.accepted
         answer = handle.get_result_async()
-        if cancel_when is not None:
-            assert spin_until(executor, lambda: cancel_when(feedbacks) or answer.done(),
-                              timeout), [f.stage for f in feedbacks]
-            if not answer.done():
-                handle.cancel_goal_async()
         assert spin_until(executor, answer.done, timeout), 'the grasp did not end (hangs?)'
         seconds = time.monotonic() - started
         return answer.result().status, answer.result().result, feedbacks, seconds
@@ -162,53 +196,30 @@ def test_a_node_not_running_fails_the_goal_naming_the_missing_service(ros_contex
 
 @pytest.fixture(scope='module')
 def graph():
-    """(executor, client node) with every node of the graph and grasp_server in-process."""
-    context = Context()
-    rclpy.init(args=params_arguments(SPECS), context=context)
-    executor = MultiThreadedExecutor(num_threads=6, context=context)
-    nodes = create_nodes(context, SPECS)
-    client = rclpy.create_node('grasp_test_client', context=context)
-    state: dict = {}
-    client.create_subscription(JointState, 'joint_states',
-                               lambda m: state.__setitem__('joints', m), 10)
-    client.create_subscription(HandleArray, 'handles',
-                               lambda m: state.__setitem__('handles', m), 10)
-    try:
-        for node in [*nodes, client]:
-            executor.add_node(node)
-        yield executor, client, state
-    finally:
-        for node in [*nodes, client]:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+    """(client, state): every node of the graph in this process, and a client whose node
+    keeps the latest joint state in ``state['joints']``."""
+    with start_in_process(parameters=UNWATCHED_PARAMETERS) as running:
+        node = rclpy.create_node('grasp_test_client', context=running.context)
+        state: dict = {}
+        node.create_subscription(JointState, 'joint_states',
+                                 lambda m: state.__setitem__('joints', m), 10)
+        running.add_node(node)
+        client = GraspClient(node)
+        client.wait_for_servers(STARTUP)
+        yield client, state
+        client.destroy()
 
 
-def _reset(executor, client, state, request: ResetScene.Request | None = None) -> None:
-    """The bottle at its default pose (or ``request``'s), the arm home; then wait for a cloud
-    of that scene."""
-    reset = client.create_client(ResetScene, 'reset_scene')
-    try:
-        assert spin_until(executor, reset.service_is_ready, STARTUP)
-        future = reset.call_async(request or ResetScene.Request(object='bottle'))
-        assert spin_until(executor, future.done, STARTUP)
-        assert future.result().success, future.result().message
-    finally:
-        client.destroy_client(reset)
-    # The detector keeps the latest cloud: wait until it has detected one rendered after the
-    # reset (the handles carry their cloud's stamp).
-    after = client.get_clock().now().nanoseconds * 1e-9
-
-    def fresh() -> bool:
-        return 'handles' in state and time_to_seconds(state['handles'].header.stamp) > after
-
-    assert spin_until(executor, fresh, STARTUP), 'no cloud detected after the reset'
-    assert spin_until(executor, lambda: 'joints' in state, STARTUP)
+def _reset(client: GraspClient, request: ResetScene.Request | None = None) -> None:
+    """The bottle at its default pose (or ``request``'s), the arm home; then wait until the
+    detector has a cloud of that scene."""
+    reset = client.reset(request or ResetScene.Request(object='bottle'), timeout=STARTUP)
+    client.wait_for_view(reset, timeout=STARTUP)
 
 
-def _print_timings(what: str, result, seconds: float) -> None:
-    print(f'{what}: {result.message}; {seconds:.1f} s; ' + '; '.join(
+def _print_timings(what: str, outcome: GraspOutcome) -> None:
+    result = outcome.result
+    print(f'{what}: {result.message}; {outcome.seconds:.1f} s; ' + '; '.join(
         f'{t.stage} {t.seconds:.2f} s ({t.message})' for t in result.timings))
 
 
@@ -217,12 +228,13 @@ def _arm(state, names) -> np.ndarray:
 
 
 def test_a_region_with_no_handle_fails_at_select(graph):
-    executor, client, state = graph
-    _reset(executor, client, state)
+    client, _ = graph
+    _reset(client)
     goal = Grasp.Goal(mode=Grasp.Goal.MODE_REGION, region_center=Point(x=0.6, y=0.25, z=0.0),
                       region_radius=0.05)
-    status, result, _, _ = _send(executor, client, goal)
-    assert status == GoalStatus.STATUS_ABORTED
+    outcome = client.grasp(goal, timeout=GRASP_TIMEOUT)
+    result = outcome.result
+    assert outcome.status == GoalStatus.STATUS_ABORTED
     assert (result.success, result.failed_stage) == (False, 'select'), result.message
     assert 'no handle centre within 0.050 m' in result.message
     assert [t.stage for t in result.timings] == ['perceive', 'select']
@@ -230,33 +242,20 @@ def test_a_region_with_no_handle_fails_at_select(graph):
 
 
 def test_an_object_out_of_reach_fails_at_target_or_plan(graph):
-    executor, client, state = graph
+    client, _ = graph
     # The far left corner of the table: 0.6 m from the right shoulder, which reaches ~0.5 m.
-    _reset(executor, client, state, ResetScene.Request(object='bottle', use_pose=True,
-                                                       x=FAR[0], y=FAR[1]))
-    status, result, _, _ = _send(executor, client, Grasp.Goal(lift=True))
-    _print_timings('far', result, 0.0)
-    _check_ended_cleanly(status, result)
-    assert status == GoalStatus.STATUS_ABORTED
+    _reset(client, ResetScene.Request(object='bottle', use_pose=True, x=FAR[0], y=FAR[1]))
+    outcome = client.grasp(Grasp.Goal(lift=True), timeout=GRASP_TIMEOUT)
+    _print_timings('far', outcome)
+    check_ended_cleanly(outcome)
+    result = outcome.result
+    assert outcome.status == GoalStatus.STATUS_ABORTED
     assert result.failed_stage in ('target', 'plan'), result.message
     assert np.linalg.norm(point_to_array(result.handle.center)[:2] - FAR) < 0.05
 
 
-def _check_ended_cleanly(status, result) -> None:
-    """Every outcome: one stage failed (named), or all succeeded; timings in stage order."""
-    stages = [t.stage for t in result.timings]
-    assert stages == list(STAGES[:len(stages)]), stages
-    if result.success:
-        assert status == GoalStatus.STATUS_SUCCEEDED and result.failed_stage == ''
-        assert all(t.success for t in result.timings)
-    else:
-        assert result.failed_stage == stages[-1] and not result.timings[-1].success
-        assert result.message.startswith(f'{result.failed_stage}: ')
-        assert all(t.success for t in result.timings[:-1])
-
-
 def test_cancel_during_the_arm_motion_stops_the_arm(graph, robot_model):
-    executor, client, state = graph
+    client, state = graph
     arm = robot_model.arm_joint_names
 
     def moving(feedbacks) -> bool:
@@ -266,40 +265,18 @@ def test_cancel_during_the_arm_motion_stops_the_arm(graph, robot_model):
     # The arm must move to be stopped: a goal that ends before it does (the planner is
     # randomised and sometimes finds no plan) is sent again.
     for _ in range(CANCEL_TRIES):
-        _reset(executor, client, state)
-        status, result, _, seconds = _send(executor, client, Grasp.Goal(lift=True),
-                                           cancel_when=moving)
-        _print_timings('cancel', result, seconds)
-        _check_ended_cleanly(status, result)
-        if status == GoalStatus.STATUS_CANCELED:
+        _reset(client)
+        outcome = client.grasp(Grasp.Goal(lift=True), timeout=GRASP_TIMEOUT,
+                               cancel_when=moving)
+        _print_timings('cancel', outcome)
+        check_ended_cleanly(outcome)
+        if outcome.status == GoalStatus.STATUS_CANCELED:
             break
-    assert status == GoalStatus.STATUS_CANCELED, result.message
+    result = outcome.result
+    assert outcome.status == GoalStatus.STATUS_CANCELED, result.message
     assert (result.success, result.failed_stage) == (False, 'approach'), result.message
     assert 'canceled' in result.message
     before = _arm(state, arm)
-    spin_until(executor, lambda: False, 1.0)
+    time.sleep(HELD_STILL_WAIT)
     after = _arm(state, arm)
     assert np.abs(after - before).max() < 0.01, (before, after)
-
-
-def test_the_bottle_at_its_default_pose_is_grasped_through_all_nodes(graph):
-    executor, client, state = graph
-    outcomes = []
-    for _ in range(GRASP_TRIES):
-        _reset(executor, client, state)
-        status, result, feedbacks, seconds = _send(executor, client, Grasp.Goal(lift=True))
-        _print_timings('grasp', result, seconds)
-        _check_ended_cleanly(status, result)
-        outcomes.append(result.message)
-        if result.success:
-            break
-    assert result.success, outcomes
-    assert result.handle.kind == HandleMsg.KIND_CYLINDER
-    trajectory = msg_to_trajectory(result.arm_trajectory)
-    assert trajectory.times[-1] > 0.0 and len(result.fingers.active_angles) == 5
-    assert result.fingers.force_closure
-    assert result.lift_height >= 0.10 and result.slip < 0.02
-    assert [t.stage for t in result.timings] == list(STAGES)
-    assert list(dict.fromkeys(f.stage for f in feedbacks)) == list(STAGES)
-    progress = [f.progress for f in feedbacks]
-    assert progress == sorted(progress) and 0.0 <= progress[0] and progress[-1] < 1.0

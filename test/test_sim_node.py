@@ -1,5 +1,13 @@
-"""The ``sim`` node in-process: cloud, CameraInfo, joint states, reset, ground truth, the
-trajectory action, and bad input answered with failures while the node keeps running."""
+"""The ``sim`` node in-process: cloud, CameraInfo, joint states, /clock, reset (and the cloud
+it renders at once), ground truth, the trajectory action, and bad input answered with failures
+while the node keeps running; the GUI parameter reaching SimWorld, which without a display
+fails with the reason (in the node, and as a process that exits instead of hanging)."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,18 +21,23 @@ from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from ar601m_grasp.errors import SimulationError  # noqa: E402
 from ar601m_grasp.robot.model import RobotModel  # noqa: E402
 from ar601m_grasp.ros.conversions import (  # noqa: E402
     msg_to_cloud,
     pick_joint_positions,
     pose_stamped_to_matrix,
     seconds_to_duration,
+    time_to_seconds,
 )
+from ar601m_grasp.ros.graph import params_arguments, select  # noqa: E402
 from ar601m_grasp.ros.sim_node import SimNode  # noqa: E402
-from ar601m_grasp.scene import TABLE_TOP_Z_M
+from ar601m_grasp.scene import TABLE_TOP_Z_M  # noqa: E402
+from ar601m_grasp.sim.world import SimWorld  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -81,7 +94,11 @@ def test_publishes_an_organised_cloud_camera_info_and_joint_states(graph):
                                lambda m: received.setdefault('info', m), qos_profile_sensor_data)
     client.create_subscription(JointState, 'joint_states',
                                lambda m: received.setdefault('joints', m), 10)
-    assert spin_until(executor, lambda: len(received) == 3, TIMEOUT), sorted(received)
+    clocks: list[float] = []
+    client.create_subscription(Clock, '/clock', lambda m: clocks.append(
+        time_to_seconds(m.clock)), 10)
+    assert spin_until(executor, lambda: len(received) == 3 and len(clocks) > 5, TIMEOUT), \
+        sorted(received)
     cloud = received['cloud']
     assert (cloud.height, cloud.width) == (HEIGHT, WIDTH)
     assert cloud.header.frame_id == 'camera_depth_optical_frame'
@@ -95,6 +112,8 @@ def test_publishes_an_organised_cloud_camera_info_and_joint_states(graph):
     joints = received['joints']
     model = RobotModel()
     assert set(joints.name) == {*model.arm_joint_names, *model.finger_joint_names}
+    # /clock: the simulated time, which never goes back and has begun (0 means 'not set').
+    assert clocks[0] > 0.0 and clocks == sorted(clocks) and clocks[-1] > clocks[0]
 
 
 def test_reset_scene_and_ground_truth(graph):
@@ -174,3 +193,60 @@ def test_bad_input_fails_with_a_message_and_the_node_keeps_running(graph, tmp_pa
     # Still alive, and the scene is the start-up bottle.
     truth = _call(executor, client, GetGroundTruth, 'get_ground_truth', GetGroundTruth.Request())
     assert truth.success and truth.object == 'bottle'
+
+
+def test_a_reset_renders_a_cloud_of_the_new_scene_at_once(ros_context, ros_executor):
+    # A cloud period far longer than the test: only the reset can have rendered the cloud.
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('kinect.width', value=WIDTH), Parameter('kinect.height', value=HEIGHT),
+        Parameter('cloud_rate', value=0.01)])
+    client = rclpy.create_node('sim_reset_client', context=ros_context)
+    ros_executor.add_node(sim)
+    ros_executor.add_node(client)
+    clouds: list = []
+    client.create_subscription(PointCloud2, 'camera/depth/points', clouds.append,
+                               qos_profile_sensor_data)
+    response = _call(ros_executor, client, ResetScene, 'reset_scene',
+                     ResetScene.Request(object='cup'))
+    assert response.success, response.message
+    placed = time_to_seconds(response.object_pose.header.stamp)
+    assert spin_until(ros_executor, lambda: bool(clouds), TIMEOUT), 'no cloud after the reset'
+    assert time_to_seconds(clouds[0].header.stamp) >= placed
+    assert (clouds[0].height, clouds[0].width) == (HEIGHT, WIDTH)
+
+
+# --- the GUI ------------------------------------------------------------------------------------
+
+def test_the_gui_parameter_reaches_simworld_which_needs_a_display(ros_context, monkeypatch):
+    monkeypatch.delenv('DISPLAY', raising=False)
+    with pytest.raises(SimulationError, match='GUI needs a display, but DISPLAY is not set'):
+        SimWorld(gui=True)
+    with pytest.raises(SimulationError, match='DISPLAY is not set'):
+        SimNode(context=ros_context, parameter_overrides=[Parameter('gui', value=True)])
+    world = SimWorld(gui=False)  # the default: headless, whatever DISPLAY says
+    try:
+        assert not world.gui and world.client >= 0
+    finally:
+        world.close()
+
+
+def test_gui_is_read_only(graph):
+    _, sim, _ = graph
+    result = sim.set_parameters([Parameter('gui', value=True)])[0]
+    assert not result.successful and 'read-only' in result.reason.lower().replace('_', '-')
+    assert sim.get_parameter('gui').value is False
+
+
+def test_a_sim_process_asked_for_the_gui_without_a_display_exits_with_the_reason(tmp_path):
+    # The node as `ros2 run ar601m_grasp sim` runs it (the module's main, source tree).
+    env = {k: v for k, v in os.environ.items() if k != 'DISPLAY'}
+    command = [sys.executable, '-m', 'ar601m_grasp.ros.sim_node',
+               *params_arguments(select(['sim'])), '-p', 'sim:gui:=true']
+    started = time.monotonic()
+    done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=60,
+                          cwd=Path(__file__).resolve().parent.parent)
+    output = done.stdout + done.stderr
+    assert done.returncode == 1, output
+    assert 'cannot start: SimulationError' in output and 'DISPLAY is not set' in output
+    assert 'Traceback' not in output
+    assert time.monotonic() - started < 60

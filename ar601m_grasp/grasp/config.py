@@ -190,15 +190,6 @@ class HandTargetConfig:
 
 
 @dataclass(frozen=True)
-class HandTargetNodeConfig:
-    """All parameters of the hand_target node: robot.*, target.*, fingers.* (the pinch)."""
-
-    robot: RobotConfig = field(default_factory=RobotConfig)
-    target: HandTargetConfig = field(default_factory=HandTargetConfig)
-    fingers: FingerSolverConfig = field(default_factory=FingerSolverConfig)
-
-
-@dataclass(frozen=True)
 class FingerSolverNodeConfig:
     """All parameters of the finger_solver node: robot.*, fingers.*, target.* (the palm
     orientation rule, without IK)."""

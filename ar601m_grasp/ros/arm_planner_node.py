@@ -7,6 +7,9 @@ configured default) and a lift height -> a trajectory_msgs/JointTrajectory of th
 joints (positions, velocities, accelerations; stamp 0: start on receipt), the arm's state at
 the grasp, the planning time, success and a message. The trajectory comes to rest at the
 pre-grasp and at the grasp (the point equal to goal_state), where a caller closes the hand.
+The hand keeps its shape while the arm moves: the collision scene holds the hand as the start
+state's active finger joints give it (a caller that pre-shapes the hand for the approach puts
+that shape there), else as the latest ``joint_states`` has it, else open.
 
 The object to grasp is taken from the latest HandleArray on ``handles_topic`` (in
 ``planning_frame``; an empty frame_id is taken to mean it): the handle
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 from ar601m_grasp_interfaces.msg import HandleArray
 from ar601m_grasp_interfaces.srv import PlanArm
 from rclpy.node import Node
@@ -30,6 +34,7 @@ from sensor_msgs.msg import JointState
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
 from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.scene import PlanningScene
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     JointTrajectoryArrays,
@@ -43,6 +48,10 @@ from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'arm_planner'
+# Hand shapes are told apart to this many decimals of a radian (measured finger angles jitter
+# in the fourth); each shape has a planner of its own (~0.1 s to build), at most this many.
+HAND_SHAPE_DECIMALS = 2
+MAX_HAND_SHAPES = 8
 
 
 @dataclass(frozen=True)
@@ -70,11 +79,16 @@ class ArmPlannerNodeConfig:
 class ArmPlannerNode(Node):
     """Answers PlanArm with ar601m_grasp.planning.ArmPlanner.plan_to_pose."""
 
+    # The config dataclass its parameter file (graph.NodeSpec.params_file) mirrors.
+    PARAMETERS: type = ArmPlannerNodeConfig
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self.config = declare_from_dataclass(self, ArmPlannerNodeConfig)
         self.model = RobotModel()
         self.planner = ArmPlanner(self.model, self.config.scene, self.config.planner)
+        self._planners: dict[tuple[float, ...], ArmPlanner] = {
+            self._shape_key(self.model.open_hand()): self.planner}
         self._joint_state: JointState | None = None
         self._objects: list[SceneObject] = []
         self.create_subscription(JointState, self.config.joint_states_topic,
@@ -110,10 +124,11 @@ class ArmPlannerNode(Node):
             T_target = pose_stamped_to_matrix(request.target, expected_frame=frame)
             T_pregrasp = (None if not request.pregrasp.header.frame_id else
                           pose_stamped_to_matrix(request.pregrasp, expected_frame=frame))
-            start = self._start(request.start_state)
-            target_object = self.planner.nearest_object(
+            start, hand = self._start(request.start_state)
+            planner = self._planner_for(hand)
+            target_object = planner.nearest_object(
                 self._objects, T_target, max_distance=self.config.object_match_distance)
-            result = self.planner.plan_to_pose(
+            result = planner.plan_to_pose(
                 start, T_target, T_pregrasp=T_pregrasp, lift_height=request.lift_height,
                 timeout=None if request.timeout == 0.0 else request.timeout,
                 target_object=target_object)
@@ -143,28 +158,55 @@ class ArmPlannerNode(Node):
         config = read_config(self, ArmPlannerNodeConfig)
         if config != self.config:
             self.planner = ArmPlanner(self.model, config.scene, config.planner)
+            self._planners = {self._shape_key(self.model.open_hand()): self.planner}
             self.config = config
 
-    def _start(self, msg: JointState):
-        """The arm's start joints: the request's, completed from the latest joint_states."""
+    def _shape_key(self, finger_active: np.ndarray) -> tuple[float, ...]:
+        return tuple(np.round(np.asarray(finger_active, dtype=float),
+                              HAND_SHAPE_DECIMALS).tolist())
+
+    def _planner_for(self, finger_active: np.ndarray) -> ArmPlanner:
+        """The planner whose scene holds the hand shaped by ``finger_active`` (5,) [rad]."""
+        key = self._shape_key(finger_active)
+        planner = self._planners.get(key)
+        if planner is None:
+            if len(self._planners) >= MAX_HAND_SHAPES:
+                self._planners = {self._shape_key(self.model.open_hand()): self.planner}
+            planner = ArmPlanner(self.model, self.config.scene, self.config.planner)
+            # ArmPlanner has no argument for the hand's shape: its (open-hand) scene is
+            # replaced, as ar601m_grasp.pipeline's GraspPipeline.planner_for does.
+            planner.scene = PlanningScene(self.model, self.config.scene,
+                                          finger_active=np.array(key))
+            self._planners[key] = planner
+        return planner
+
+    def _start(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's start joints and the hand's active finger angles (5,) [rad]: the
+        request's, completed from the latest joint_states (the hand: else open)."""
         names = self.model.arm_joint_names
         given = dict(zip(*joint_state_to_arrays(msg))) if msg.name else {}
+        current = (dict(zip(*joint_state_to_arrays(self._joint_state)))
+                   if self._joint_state is not None else {})
         missing = [name for name in names if name not in given]
-        if missing and self._joint_state is not None:
-            current = dict(zip(*joint_state_to_arrays(self._joint_state)))
-            given.update({name: current[name] for name in missing if name in current})
-            missing = [name for name in names if name not in given]
+        given.update({name: current[name] for name in missing if name in current})
+        missing = [name for name in names if name not in given]
         if missing:
             raise InvalidInputError(
                 f'start_state lacks joints {missing} and no {self.config.joint_states_topic} '
                 'message has them; give them in start_state or publish the joint states')
-        return [given[name] for name in names]
+        fingers = self.model.finger_active_names
+        hand = self.model.open_hand()
+        for source in (current, given):  # the request's hand wins over the measured one
+            if all(name in source for name in fingers):
+                hand = np.array([source[name] for name in fingers], dtype=float)
+        hand = np.clip(hand, self.model.finger_lower, self.model.finger_upper)
+        return np.array([given[name] for name in names], dtype=float), hand
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp arm_planner``: spin the node until Ctrl-C."""
-    run_node(ArmPlannerNode, args)
+    return run_node(ArmPlannerNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -48,6 +48,9 @@ def solution_to_msg(solution: FingerSolution, *, stamp) -> FingerSolutionMsg:
 class FingerSolverNode(Node):
     """Answers SolveFingers with ar601m_grasp.grasp.fingers.solve_fingers."""
 
+    # The config dataclass its parameter file (graph.NodeSpec.params_file) mirrors.
+    PARAMETERS: type = FingerSolverNodeConfig
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         config = declare_from_dataclass(self, FingerSolverNodeConfig)
@@ -77,10 +80,10 @@ class FingerSolverNode(Node):
         return response
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp finger_solver``: spin the node until Ctrl-C."""
-    run_node(FingerSolverNode, args)
+    return run_node(FingerSolverNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

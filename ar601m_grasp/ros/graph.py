@@ -1,19 +1,53 @@
 """The node graph: which nodes make the pipeline, their classes and parameter files.
 
-One list serves every way of running them: ``run_in_process`` (all nodes in one process on a
-multi-threaded executor, the embedded default), the launchers in ``nodes/`` (one process
-per node, as ``ros2 run`` starts them), and ``launch/ar601m_grasp.launch.py`` (for a full
+One list serves every way of running them: ``run_in_process`` / ``start_in_process`` (all
+nodes in one process on a multi-threaded executor, the embedded default), the launchers in
+``nodes/`` (one process per node, as ``ros2 run`` starts them; ``process_command`` gives the
+command line with the parameter files), and ``launch/ar601m_grasp.launch.py`` (for a full
 ROS 2 install), which reads this list, so none of them can drift from the others.
+
+``UNWATCHED_PARAMETERS`` are the settings of a run nobody watches live (the tests, the
+headless demo): the simulation runs as fast as the CPU allows instead of in real time.
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Sequence
-from dataclasses import dataclass
+import threading
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.paths import config_path
+
+ParameterValues = Mapping[str, Mapping[str, Any]]
+"""Parameters of named nodes: {node name: {parameter name: value}}."""
+
+# A run nobody watches live. Measured here (2 cores, 640 x 480 Kinect): a physics step costs
+# ~0.9 ms against its 4.2 ms of simulated time, so the sim can run ~4x real time, but a cloud
+# render holds the simulation ~0.2 s and a detection on every cloud (2 Hz) kept a core busy,
+# so with the defaults a Grasp goal's motions ran at ~0.6x real time (a goal took 17 s).
+# Here the sim steps as fast as it can (the factor is a ceiling it does not reach), renders
+# every 2 s (and at every reset), and the detector detects when asked (the Grasp action asks;
+# its answer also goes out on the handles topic, where the arm_planner takes the object from).
+UNWATCHED_REAL_TIME_FACTOR = 100.0
+# Executor threads of start_in_process: callbacks that block while a grasp runs (the Grasp
+# goal, the sim's arm and hand trajectories, a service answer in progress) each hold one,
+# and the others (timers, subscriptions, the answers they wait for) need theirs.
+IN_PROCESS_THREADS = 8
+# The background spin looks for its stop request this often [s].
+SPIN_SLICE = 0.05
+# Wall time start_in_process waits for running callbacks before it destroys the nodes [s].
+SHUTDOWN_WAIT = 5.0
+UNWATCHED_CLOUD_RATE = 0.5  # [Hz]
+UNWATCHED_PARAMETERS: ParameterValues = {
+    'sim': {'real_time_factor': UNWATCHED_REAL_TIME_FACTOR,
+            'cloud_rate': UNWATCHED_CLOUD_RATE},
+    'handle_detector': {'detect_on_receive': False},
+}
 
 
 @dataclass(frozen=True)
@@ -64,21 +98,74 @@ def params_arguments(specs: Sequence[NodeSpec]) -> list[str]:
     return arguments
 
 
+def _parameter_text(value: Any) -> str:
+    """A value as a ROS command line reads it (YAML): floats keep their point."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    if isinstance(value, Sequence):
+        return '[' + ', '.join(_parameter_text(item) for item in value) + ']'
+    raise InvalidInputError(f'parameter value {value!r} ({type(value).__name__}) has no ROS '
+                            'type; valid: bool, int, float, str or a list of them')
+
+
+def parameter_arguments(parameters: ParameterValues) -> list[str]:
+    """ROS arguments that set parameters of named nodes (``-p node:name:=value``).
+
+    They must come after params_arguments: of two assignments ROS keeps the last.
+    """
+    known = {spec.name for spec in NODES}
+    unknown = sorted(set(parameters) - known)
+    if unknown:
+        raise InvalidInputError(f'parameters for unknown node(s) {unknown}; the graph has '
+                                f'{sorted(known)}')
+    arguments = ['--ros-args'] if parameters else []
+    for node, values in parameters.items():
+        for name, value in values.items():
+            arguments += ['-p', f'{node}:{name}:={_parameter_text(value)}']
+    return arguments
+
+
+def process_command(spec: NodeSpec, launcher_dir: str | Path,
+                    parameters: ParameterValues | None = None) -> list[str]:
+    """The command that runs one node as its own process, as ``ros2 run`` would, with its
+    parameter file and ``parameters`` (only those of this node are passed).
+
+    Args:
+        launcher_dir: where the launchers are installed (``<prefix>/lib/ar601m_grasp``).
+    """
+    own = {spec.name: dict((parameters or {}).get(spec.name, {}))}
+    return [str(Path(launcher_dir) / spec.name), *params_arguments([spec]),
+            *parameter_arguments(own if own[spec.name] else {})]
+
+
 def create_nodes(context, specs: Sequence[NodeSpec]) -> list:
     """The nodes of ``specs`` on ``context`` (whose arguments should carry params_arguments)."""
     return [spec.node_class()(context=context) for spec in specs]
 
 
 def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = None, *,
-                   threads: int | None = None) -> None:
-    """Run the graph's nodes (all, or ``names``) in this process until Ctrl-C."""
+                   threads: int | None = None,
+                   parameters: ParameterValues | None = None) -> None:
+    """Run the graph's nodes (all, or ``names``) in this process until Ctrl-C.
+
+    Args:
+        args: further ROS arguments (before the parameter files).
+        parameters: values that override the parameter files (see parameter_arguments).
+    """
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
+
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor
 
     specs = select(names)
     context = Context()
-    rclpy.init(args=[*(args or []), *params_arguments(specs)], context=context)
+    rclpy.init(args=[*(args or []), *params_arguments(specs),
+                     *parameter_arguments(parameters or {})], context=context)
     executor = MultiThreadedExecutor(num_threads=threads, context=context)
     nodes = []
     try:
@@ -94,3 +181,84 @@ def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = 
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
+
+
+@dataclass
+class InProcessGraph:
+    """Nodes on one rclpy context, spun by a multi-threaded executor in a background thread.
+
+    Add a node of your own (a client) with ``add_node``; wait on its futures with events
+    (never spin: the background thread does).
+    """
+
+    context: Any
+    executor: Any
+    nodes: list = field(default_factory=list)
+
+    def add_node(self, node) -> None:
+        """Spin ``node`` (created on ``context``) with the graph's nodes."""
+        self.executor.add_node(node)
+        self.nodes.append(node)
+
+    def node(self, name: str):
+        """The graph's node called ``name``; InvalidInputError if there is none."""
+        for node in self.nodes:
+            if node.get_name() == name:
+                return node
+        raise InvalidInputError(f"no node '{name}' runs here; running: "
+                                f'{[n.get_name() for n in self.nodes]}')
+
+
+@contextmanager
+def start_in_process(names: Sequence[str] | None = None, *,
+                     parameters: ParameterValues | None = None,
+                     threads: int = IN_PROCESS_THREADS) -> Iterator[InProcessGraph]:
+    """The graph's nodes (all, or ``names``) running in this process until the block ends.
+
+    Args:
+        parameters: values that override the parameter files (e.g. UNWATCHED_PARAMETERS).
+        threads: executor threads.
+    """
+    import rclpy
+    from rclpy.context import Context
+
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor
+
+    specs = select(names)
+    context = Context()
+    rclpy.init(args=[*params_arguments(specs), *parameter_arguments(parameters or {})],
+               context=context)
+    executor = MultiThreadedExecutor(num_threads=threads, context=context)
+    graph = InProcessGraph(context, executor)
+    try:
+        for spec in specs:  # one by one: a node that fails to start leaves the others to clean
+            graph.add_node(spec.node_class()(context=context))
+        with spinning(executor):
+            yield graph
+    finally:
+        # A callback still running (a goal) ends when its node is destroyed below.
+        executor.shutdown(timeout_sec=SHUTDOWN_WAIT)
+        for node in reversed(graph.nodes):
+            executor.remove_node(node)
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+@contextmanager
+def spinning(executor) -> Iterator[None]:
+    """``executor`` spun by a background thread until the block ends (then the thread has
+    stopped: the executor may be shut down; shutting it down under a running spin() races
+    with the callbacks it is dispatching)."""
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set() and executor.context.ok():
+            executor.spin_once(timeout_sec=SPIN_SLICE)
+
+    thread = threading.Thread(target=spin, name='executor-spin', daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()

@@ -16,6 +16,7 @@ from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from geometry_msgs.msg import PoseStamped
 
 from ar601m_grasp.errors import GraspError
+from ar601m_grasp.pipeline.config import PREGRASP_DISTANCE_M, PRESHAPE_CLEARANCES_M, PipelineConfig
 from ar601m_grasp.ros.conversions import JointTrajectoryArrays, array_to_point, point_to_array
 
 # The stages, in order: the names ar601m_grasp.pipeline gives them.
@@ -23,6 +24,9 @@ STAGES = ('perceive', 'select', 'target', 'fingers', 'plan', 'approach', 'close'
           'hold')
 # A sample of the plan equal to PlanArm's goal_state within this is the grasp [rad].
 GOAL_MATCH_TOLERANCE = 1e-6
+# The grasp's execution parameters are the ROS-free pipeline's (ar601m_grasp.pipeline), so
+# that the action and `ar601m-grasp trial` grasp alike; their measurements are there.
+_PIPELINE = PipelineConfig()
 
 
 def _param(default, description: str, low: float | None = None, high: float | None = None,
@@ -57,21 +61,24 @@ class GraspServerConfig:
     target_timeout: float = _param(10.0, 'wait for the hand target to answer [s]', 0.1, 600.0)
     fingers_timeout: float = _param(10.0, 'wait for the finger solver to answer [s]',
                                     0.1, 600.0)
-    plan_budget: float = _param(5.0, "the planner's time budget (PlanArm.timeout) [s]",
-                                0.01, 600.0)
+    plan_budget: float = _param(
+        _PIPELINE.plan_timeout, "the planner's time budget per palm candidate "
+                                '(PlanArm.timeout; PipelineConfig.plan_timeout) [s]',
+        0.01, 600.0)
     max_plan_candidates: int = _param(
-        6, 'reachable palm candidates of the hand target planned in turn, best first, until '
-           'one plans', 1, 100)
+        _PIPELINE.max_plan_candidates, 'reachable palm candidates of the hand target planned '
+                                       'in turn, best first, until one plans '
+                                       '(PipelineConfig.max_plan_candidates)', 1, 100)
     pregrasp_distances: tuple[float, ...] = _param(
-        (0.10, 0.11), "the pre-grasp's back-offs from the palm target along the approach, "
-                      "tried in turn (each over all candidates); 0: the hand target's own. "
-                      'Measured on the bottle at its default pose (9 Kinect frames x 3 '
-                      'candidates): 0.08 and 0.09 m never planned (the open thumb hits the '
-                      'bottle), 0.10 m planned 12 of 18, 0.12 m 4 of 9 plus 3 of ~270 s [m]',
-        0.0, 0.5)
+        (PREGRASP_DISTANCE_M,), "the pre-grasp's back-offs from the palm target along the "
+                                'approach, tried in turn (each over all candidates); 0: the '
+                                "hand target's own (ar601m_grasp.pipeline.PREGRASP_DISTANCE_M, "
+                                'whose comment gives the measurement) [m]', 0.0, 0.5)
     max_motion_time: float = _param(
-        60.0, 'longest arm trajectory accepted from the planner; a longer one counts as a '
-              'failed candidate (once 275 s came back under load) [s]', 1.0, 3600.0)
+        _PIPELINE.max_trajectory_duration, 'longest arm trajectory accepted from the planner; '
+                                           'a longer one counts as a failed candidate '
+                                           '(PipelineConfig.max_trajectory_duration) [s]',
+        1.0, 3600.0)
     plan_timeout: float = _param(30.0, 'wait for the planner to answer [s]', 0.1, 600.0)
     execute_slowdown: float = _param(
         3.0, 'wall seconds allowed per second of a motion: the sim drops steps and runs slower '
@@ -83,17 +90,30 @@ class GraspServerConfig:
     cancel_timeout: float = _param(3.0, 'wait for a cancelled motion to stop [s]', 0.1, 60.0)
     default_timeout: float = _param(180.0, "the whole grasp's budget when the goal gives 0 [s]",
                                     1.0, 3600.0)
-    lift_height: float = _param(0.12, 'palm rise after the grasp (PlanArm.lift_height) [m]',
+    lift_height: float = _param(_PIPELINE.lift_height, 'palm rise after the grasp '
+                                '(PlanArm.lift_height; PipelineConfig.lift_height) [m]',
                                 0.0, 0.5)
-    preshape_time: float = _param(0.5, 'time to open the hand before the approach [s]',
-                                  0.01, 10.0)
-    close_time: float = _param(1.0, 'time to close the fingers on the handle [s]', 0.01, 10.0)
+    preshape_time: float = _param(_PIPELINE.preshape_time, 'time to shape the hand before the '
+                                  'approach (PipelineConfig.preshape_time) [s]', 0.01, 10.0)
+    preshape_clearance: float = _param(
+        PRESHAPE_CLEARANCES_M[-1],
+        'the hand approaches with the thumb and index pre-closed to S = d + this (open if '
+        "wider). The pipeline approaches with the hand target's own shape, which the "
+        'ComputeHandTarget answer does not carry; this is the narrowest the hand target '
+        'checks (ar601m_grasp.pipeline.PRESHAPE_CLEARANCES_M). Measured at the default poses '
+        '(2-3 Kinect frames each): the ladle slipped 4 of 4 with the open hand and 2 of 2 at '
+        '0.06 m, held 2 of 2 at 0.03 m; the bottle and the boxes held either way [m]',
+        0.0, 1.0)
+    close_time: float = _param(_PIPELINE.close_time, 'time to close the fingers on the handle '
+                               '(PipelineConfig.close_time) [s]', 0.01, 10.0)
     squeeze: float = _param(
-        0.35, "added to the thumb's and index's solved angles: the sim's position servos press "
-              'only as far as the target lies past the contact (the pipeline measured 0.35) '
-              '[rad]', 0.0, 1.5)
-    hold_time: float = _param(2.0, 'wait after the lift before the verdict (OBJECTS.md) [s]',
-                              0.0, 60.0)
+        _PIPELINE.squeeze, "added to the thumb's and index's solved angles: the sim's position "
+                           'servos press only as far as the target lies past the contact '
+                           "(PipelineConfig.squeeze, whose description gives the measurement) "
+                           '[rad]', 0.0, 1.5)
+    hold_time: float = _param(2.0, 'time the arm holds the lifted object still before the '
+                              "verdict (OBJECTS.md), in the robot's time (a trajectory: the "
+                              "sim's simulated time) [s]", 0.0, 60.0)
     min_lift: float = _param(0.10, 'least object rise that counts as lifted (OBJECTS.md) [m]',
                              0.0, 1.0)
     max_slip: float = _param(0.02, 'largest slip in the hand (OBJECTS.md) [m]', 0.0, 1.0)

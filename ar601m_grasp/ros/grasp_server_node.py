@@ -1,23 +1,34 @@
 """The grasp_server node: the whole grasp as one ROS 2 action (ar601m_grasp_interfaces/Grasp).
 
-It computes nothing itself: every stage is a call to another node, so each node may run in a
-process (or on a machine) of its own:
+Every stage is a call to another node, so each node may run in a process (or on a machine) of
+its own. Two things it computes itself (core calls, ``grasp_hand``), because the interfaces
+do not carry them yet: the hand's approach shape (the pipeline's preshape; the hand target's
+answer has none) and, once a palm pose has planned, the fingers at that pose (SolveFingers
+takes no palm pose, so the finger_solver closes the hand at its own default pose). Measured
+at the default poses: the open hand let the ladle slip in every grasp, and fingers solved at
+the default pose closed the bottle's pinky on nothing and pushed the bottle out of the
+pinch.
 
 - 'perceive': ``detect_handles`` (DetectHandles, use_latest: the detector's latest cloud);
 - 'select': the goal's handle (MODE_BEST: the first; MODE_INDEX: ``handle_index``;
   MODE_REGION: the one nearest ``region_center`` within ``region_radius``, base_link [m]);
 - 'target': ``compute_hand_target`` (ComputeHandTarget: the handle and the latest
   /joint_states);
-- 'fingers': ``solve_fingers`` (SolveFingers: the handle);
+- 'fingers': ``solve_fingers`` (SolveFingers: the handle), the hand's verdict on the handle;
 - 'plan': ``plan_arm`` (PlanArm: a candidate's palm_target, its palm_pregrasp backed off to
-  each of ``pregrasp_distances``, the current joints): the reachable candidates in turn, best
-  first, until one plans within ``max_motion_time``;
-- 'approach': ``execute_trajectory`` (ExecuteTrajectory): the hand open, then the plan's arm
-  trajectory up to the grasp (the sample equal to PlanArm's goal_state, where it rests);
-- 'close': the five active finger joints to the solver's angles (+ ``squeeze`` on the thumb
-  and index);
+  each of ``pregrasp_distances``, the current arm joints and the hand in its approach shape):
+  the reachable candidates in turn, best first, until one plans within ``max_motion_time``;
+  then the fingers are solved at the palm pose that planned (the result's ``fingers``);
+- 'approach': ``execute_trajectory`` (ExecuteTrajectory): the hand to its approach shape
+  (thumb and index pre-closed to the handle's diameter + ``preshape_clearance``, as the
+  pipeline does), then the plan's arm trajectory up to the grasp (the sample equal to
+  PlanArm's goal_state, where it rests);
+- 'close': the five active finger joints to those angles (+ ``squeeze`` on the thumb and
+  index);
 - 'lift': the rest of the arm trajectory (the planner's lift segment);
-- 'hold': wait ``hold_time``, then ``get_ground_truth`` (GetGroundTruth) for the verdict
+- 'hold': the arm held where the lift ended for ``hold_time``, as a trajectory (a single
+  point at ``hold_time``), so that the robot's own controller times it (the simulated time
+  in the sim, whatever its pace), then ``get_ground_truth`` (GetGroundTruth) for the verdict
   (lift_height >= ``min_lift``, slip < ``max_slip``, lifted).
 
 Every wait is bounded by a parameter (GraspServerConfig, config/grasp_server.yaml) and by the
@@ -52,6 +63,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ar601m_grasp.errors import GraspError
+from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     JointTrajectoryArrays,
@@ -60,6 +72,7 @@ from ar601m_grasp.ros.conversions import (
     point_to_array,
     trajectory_to_msg,
 )
+from ar601m_grasp.ros.finger_solver_node import solution_to_msg
 from ar601m_grasp.ros.grasp_goal import (
     STAGES,
     GraspServerConfig,
@@ -68,6 +81,7 @@ from ar601m_grasp.ros.grasp_goal import (
     choose_handle,
     split_at_goal,
 )
+from ar601m_grasp.ros.grasp_hand import approach_shape, close_angles, fingers_at, start_state
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 from ar601m_grasp.ros.spin import run_node
 
@@ -81,11 +95,15 @@ EXECUTOR_THREADS = 4
 class GraspServerNode(Node):
     """Serves Grasp by calling the other nodes; see the module docstring."""
 
+    # The config dataclass its parameter file (graph.NodeSpec.params_file) mirrors.
+    PARAMETERS: type = GraspServerConfig
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self.config: GraspServerConfig = declare_from_dataclass(self, GraspServerConfig)
         config = self.config
         self.model = RobotModel()
+        self.hand = HandKinematics.from_model(self.model)
         self._group = ReentrantCallbackGroup()
         self._joint_state: JointState | None = None
         self._busy = threading.Lock()  # one grasp at a time: there is one arm
@@ -259,7 +277,9 @@ class _GraspRun:
         reachable = [c for c in target.candidates if c.reachable] or [target.best]
         reachable = reachable[:config.max_plan_candidates]
         self.begin('plan', f'planning the arm to {len(reachable)} palm candidate(s)')
-        plan, result.target, arrays, failed = self._plan(reachable)
+        shape = approach_shape(self.node.hand, result.handle, config.preshape_clearance,
+                               'plan')
+        plan, result.target, arrays, failed = self._plan(reachable, shape)
         result.arm_trajectory = plan.trajectory
         try:
             goal_q = pick_joint_positions(plan.goal_state, arrays.joint_names)
@@ -267,18 +287,24 @@ class _GraspRun:
             raise GraspStageError('plan', f'the plan is malformed: {exc}') from exc
         approach, lift = split_at_goal(arrays, list(arrays.joint_names), goal_q)
         earlier = f'; after {len(failed)} failed: ' + '; '.join(failed) if failed else ''
-        self.record('plan', True, f'{plan.message} ({plan.planning_time:.2f} s){earlier}')
+        solution = fingers_at(self.node.hand, result.handle, result.target.palm_target,
+                              'plan')
+        result.fingers = solution_to_msg(solution,
+                                         stamp=self.node.get_clock().now().to_msg())
+        self.record('plan', True, f'{plan.message} ({plan.planning_time:.2f} s){earlier}; '
+                                  f'fingers at the planned palm pose: {solution.message}')
 
         hand = self.node.model.finger_active_names
-        self.begin('approach', 'opening the hand, moving the arm to the grasp')
+        self.begin('approach', 'shaping the hand, moving the arm to the grasp')
         self.move('approach', JointTrajectoryArrays(
-            hand, np.array([config.preshape_time]), self.node.model.open_hand()[None, :]))
+            hand, np.array([config.preshape_time]), shape[None, :]))
         self.move('approach', approach)
         self.record('approach', True, f'arm at the grasp after {approach.times[-1]:.2f} s')
 
         self.begin('close', 'closing the fingers')
+        closed = close_angles(self.node.model, result.fingers.active_angles, config.squeeze)
         self.move('close', JointTrajectoryArrays(hand, np.array([config.close_time]),
-                                                 self._close_angles()[None, :]))
+                                                 closed[None, :]))
         self.record('close', True, 'fingers closed')
 
         if not self.goal.lift:
@@ -291,7 +317,10 @@ class _GraspRun:
         self.record('lift', True, f'palm raised by {config.lift_height:.3f} m')
 
         self.begin('hold', f'holding {config.hold_time:.1f} s')
-        self._sleep('hold', config.hold_time)
+        if config.hold_time > 0.0:
+            self.move('hold', JointTrajectoryArrays(lift.joint_names,
+                                                    np.array([config.hold_time]),
+                                                    lift.positions[-1:]))
         truth = self.call('hold', GetGroundTruth.Request(), config.ground_truth_timeout)
         result.lift_height, result.slip = truth.lift_height, truth.slip
         held = (truth.lifted and truth.lift_height >= config.min_lift
@@ -303,11 +332,12 @@ class _GraspRun:
         self.record('hold', True, verdict)
         self.verdict_ok, self.verdict = True, f'grasped and held: {verdict}'
 
-    def _plan(self, candidates: list[HandTargetMsg]
+    def _plan(self, candidates: list[HandTargetMsg], shape: np.ndarray
               ) -> tuple[PlanArm.Response, HandTargetMsg, JointTrajectoryArrays, list[str]]:
         """The first candidate that plans within ``max_motion_time`` (its plan, itself, the
         trajectory, why the ones before failed); GraspStageError('plan') with every
-        candidate's reason otherwise."""
+        candidate's reason otherwise. The planner gets the hand in its approach ``shape``
+        (5,) [rad] in the start state, so that it checks the hand that will move."""
         config, reasons = self.config, []
         attempts = [(d, k, c) for d in config.pregrasp_distances
                     for k, c in enumerate(candidates)]
@@ -316,7 +346,8 @@ class _GraspRun:
             try:
                 plan = self.call('plan', PlanArm.Request(
                     target=candidate.palm_target, pregrasp=pregrasp,
-                    start_state=self._joints('plan'), timeout=config.plan_budget,
+                    start_state=start_state(self.node.model, self._joints('plan'), shape),
+                    timeout=config.plan_budget,
                     lift_height=config.lift_height if self.goal.lift else 0.0),
                     config.plan_timeout)
             except GraspStageError as exc:
@@ -350,24 +381,6 @@ class _GraspRun:
                                       'sim (or the robot driver) running?')
             time.sleep(POLL_PERIOD)
         return self.node._joint_state
-
-    def _close_angles(self) -> np.ndarray:
-        """The solver's five active angles, thumb and index pressed by ``squeeze`` [rad]."""
-        model = self.node.model
-        active = np.array(self.result.fingers.active_angles, dtype=float)
-        if active.shape != (len(model.finger_active_names),):
-            raise GraspStageError('close', f'the finger solution has {active.size} active angles; '
-                                  f'{len(model.finger_active_names)} are needed')
-        for name in ('thumb', 'index'):
-            active[model.finger_names.index(name)] += self.config.squeeze
-        return np.clip(active, model.finger_lower, model.finger_upper)
-
-    def _sleep(self, stage: str, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            if self.goal_handle.is_cancel_requested:
-                raise GraspStageError(stage, 'canceled while holding', canceled=True)
-            time.sleep(POLL_PERIOD)
 
     def move(self, stage: str, motion: JointTrajectoryArrays) -> None:
         """Run one trajectory on ``execute_trajectory``; a cancel request cancels it."""
@@ -403,10 +416,10 @@ def _trajectory_msg(motion: JointTrajectoryArrays) -> JointTrajectory:
     return trajectory_to_msg(motion, stamp=0.0)
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp grasp_server``: spin the node until Ctrl-C."""
-    run_node(GraspServerNode, args, threads=EXECUTOR_THREADS)
+    return run_node(GraspServerNode, args, threads=EXECUTOR_THREADS)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -3,22 +3,42 @@
 Service ``compute_hand_target`` (ar601m_grasp_interfaces/srv/ComputeHandTarget): the handle
 (in the robot's base frame) and the current JointState (the arm's joints) -> candidate palm
 target and pre-grasp poses (PoseStamped, quaternion x, y, z, w), the paper's displacement
-A - B, best first. Parameters (HandTargetNodeConfig): ``robot.*`` (RobotConfig, read-only),
+A - B, best first. Parameters (HandTargetParameters): ``robot.*`` (RobotConfig, read-only),
 ``target.*`` (HandTargetConfig) and ``fingers.*`` (FingerSolverConfig: the pinch sets the
-orientation); defaults in config/hand_target.yaml. A failure is an answer with success =
+orientation); defaults in config/hand_target.yaml. The ``target.*`` defaults are the
+ROS-free pipeline's (``ar601m_grasp.pipeline.pipeline_target_config``: its pre-grasp
+distance, table clearance, axial margin, preshape and IK-check limits, each measured there),
+so that the Grasp action aims where ``ar601m-grasp trial`` does; as there, each preshape
+clearance is tried in turn (``fallback_preshape_clearances``) and the IK solutions are checked
+for collisions in the planner's scene (``scene.*``, the arm_planner's SceneConfig) with the
+hand in that preshape and the handle as the object. A failure is an answer with success =
 false and the reason.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget
 from rclpy.node import Node
 
-from ar601m_grasp.errors import GraspError
-from ar601m_grasp.grasp.config import HandTargetNodeConfig, RobotConfig
+from ar601m_grasp.errors import GraspError, UnreachableError
+from ar601m_grasp.grasp.config import (
+    FingerSolverConfig,
+    HandTargetConfig,
+    RobotConfig,
+)
+from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.target import HandTarget, compute_hand_target, seed_table
+from ar601m_grasp.grasp.surfaces import surface_from_handle
+from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target, seed_table
+from ar601m_grasp.perception import Handle
+from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
+from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
+from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     array_to_vector3,
@@ -31,7 +51,31 @@ from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'hand_target'
 SERVICE_NAME = 'compute_hand_target'
+# Hand shapes [rad] told apart to this many decimals, each with a planning scene of its own
+# (at most MAX_SCENES kept).
+HAND_SHAPE_DECIMALS = 2
+MAX_SCENES = 8
 
+
+@dataclass(frozen=True)
+class HandTargetParameters:
+    """All parameters of the hand_target node (config/hand_target.yaml): robot.*, target.*
+    (the pipeline's HandTargetConfig) and fingers.* (the pinch sets the orientation).
+
+    The target's defaults are the pipeline's (ar601m_grasp.pipeline.config), so that the
+    node and the in-process pipeline aim alike.
+    """
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    target: HandTargetConfig = field(default_factory=pipeline_target_config)
+    fingers: FingerSolverConfig = field(default_factory=FingerSolverConfig)
+    scene: PlanningSceneConfig = field(default_factory=PlanningSceneConfig)
+    fallback_preshape_clearances: tuple[float, ...] = field(
+        default=PRESHAPE_CLEARANCES_M[1:], metadata={
+            'description': 'target.preshape_clearance values tried in turn when no palm '
+                           'orientation reaches the handle with it (the pipeline does the '
+                           "same: a narrower hand fits above the ladle's low handle) [m]",
+            'range': (0.0, 1.0)})
 
 def load_hand(config: RobotConfig) -> HandKinematics:
     """The robot model and its hand for a RobotConfig (empty urdf_path: the shipped robot)."""
@@ -57,12 +101,16 @@ def target_to_msgs(result: HandTarget, *, frame_id: str, stamp) -> list[HandTarg
 class HandTargetNode(Node):
     """Answers ComputeHandTarget with ar601m_grasp.grasp.target.compute_hand_target."""
 
+    # The config dataclass its parameter file (graph.NodeSpec.params_file) mirrors.
+    PARAMETERS: type = HandTargetParameters
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        config = declare_from_dataclass(self, HandTargetNodeConfig)
+        config = declare_from_dataclass(self, HandTargetParameters)
         self.robot_config = config.robot  # read-only parameters
         self.hand = load_hand(self.robot_config)
         seed_table(self.hand, config.target)  # built now (~0.1 s), not on the first request
+        self._scenes: dict[tuple, PlanningScene] = {}  # by (scene config, hand shape)
         self.service = self.create_service(ComputeHandTarget, SERVICE_NAME, self._on_request)
         self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
 
@@ -72,9 +120,8 @@ class HandTargetNode(Node):
         try:
             handle = handle_from_msg(request.handle, base_frame=frame)
             q = pick_joint_positions(request.joint_state, self.hand.model.arm_joint_names)
-            config = read_config(self, HandTargetNodeConfig)  # updates apply per request
-            result = compute_hand_target(self.hand, handle, q, config=config.target,
-                                         finger_config=config.fingers)
+            config = read_config(self, HandTargetParameters)  # updates apply per request
+            result = self._compute(handle, q, config)
         except GraspError as exc:
             response.success = False
             response.message = f'{type(exc).__name__}: {exc}'
@@ -87,11 +134,44 @@ class HandTargetNode(Node):
         response.message = result.message
         return response
 
+    def _compute(self, handle: Handle, q: np.ndarray, config: HandTargetParameters
+                 ) -> HandTarget:
+        """compute_hand_target with target.preshape_clearance, then each fallback in turn,
+        the IK solutions checked in the planning scene with the hand in that preshape."""
+        failures = []
+        surface = surface_from_handle(handle, taper_threshold=config.fingers.taper_threshold)
+        obstacle = scene_object_from_handle(handle)
+        for clearance in (config.target.preshape_clearance,
+                          *config.fallback_preshape_clearances):
+            target = replace(config.target, preshape_clearance=clearance)
+            shape = preshape(self.hand, surface.pinch_diameter, clearance=clearance,
+                             config=config.fingers)
+            scene = self._scene(config.scene, shape).with_object(obstacle)
+            validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
+                                   pregrasp=scene.state_checker(CollisionMode.TRANSIT))
+            try:
+                return compute_hand_target(self.hand, handle, q, config=target,
+                                           finger_config=config.fingers, validity=validity)
+            except UnreachableError as exc:
+                failures.append(f'(preshape clearance {clearance} m) {exc}')
+        raise UnreachableError('; '.join(failures))
 
-def main(args: list[str] | None = None) -> None:
+    def _scene(self, scene_config: PlanningSceneConfig, shape: np.ndarray) -> PlanningScene:
+        """The planner's collision scene with the hand shaped by ``shape`` (5,) [rad] (cached;
+        ~0.03 s to build)."""
+        key = (scene_config, tuple(np.round(shape, HAND_SHAPE_DECIMALS).tolist()))
+        if key not in self._scenes:
+            if len(self._scenes) >= MAX_SCENES:
+                self._scenes.clear()
+            self._scenes[key] = PlanningScene(self.hand.model, scene_config,
+                                              finger_active=np.array(key[1]))
+        return self._scenes[key]
+
+
+def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp hand_target``: spin the node until Ctrl-C."""
-    run_node(HandTargetNode, args)
+    return run_node(HandTargetNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

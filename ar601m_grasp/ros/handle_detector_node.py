@@ -5,7 +5,12 @@ e.g. the head camera's ``camera_depth_optical_frame``), transforms it into the b
 with the URDF's fixed transform (there is no tf2 on these machines), runs
 ``ar601m_grasp.perception.detect_handles`` and publishes the handles and their markers.
 Service ``detect_handles`` (ar601m_grasp_interfaces/srv/DetectHandles) runs the detector on
-the latest received cloud or on one given in the request. Parameters: every field of
+the latest received cloud or on one given in the request, and publishes its answer on the
+handles topic too, so that a listener (the arm_planner, which takes the object to grasp from
+that topic) sees the handles a grasp was planned for even when ``detect_on_receive`` is off.
+Only the newest cloud is kept (a queue of one): a detection slower than the cloud rate skips
+clouds instead of working through stale ones; the subscription is reliable unless
+``cloud_reliable`` is false (for a driver that publishes best effort). Parameters: every field of
 HandleDetectorConfig (config/handle_detector.yaml) plus the node's topics and frames.
 """
 
@@ -20,7 +25,7 @@ from ar601m_grasp_interfaces.msg import HandleArray
 from ar601m_grasp_interfaces.srv import DetectHandles
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -53,6 +58,11 @@ class HandleDetectorNodeConfig:
         'read_only': True})
     urdf_path: str = field(default='', metadata={
         'description': 'robot URDF with the camera frames (empty: the shipped AR-601M)',
+        'read_only': True})
+    cloud_reliable: bool = field(default=True, metadata={
+        'description': 'subscribe to the cloud reliably, as the sim publishes it (a best-effort '
+                       'cloud of several MB between processes is lost with any lost fragment); '
+                       'false for a camera driver that publishes best effort (sensor QoS)',
         'read_only': True})
     detect_on_receive: bool = field(default=True, metadata={
         'description': 'run the detector on every received cloud (else only on request)'})
@@ -87,6 +97,9 @@ class CloudFrames:
 class HandleDetectorNode(Node):
     """Adapter: PointCloud2 -> detect_handles -> HandleArray + MarkerArray."""
 
+    # The config dataclass its parameter file (graph.NodeSpec.params_file) mirrors.
+    PARAMETERS: type = HandleDetectorConfig
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self.node_config = declare_from_dataclass(self, HandleDetectorNodeConfig)
@@ -98,8 +111,14 @@ class HandleDetectorNode(Node):
         group = MutuallyExclusiveCallbackGroup()
         self.handles_pub = self.create_publisher(HandleArray, self.node_config.handles_topic, 10)
         self.markers_pub = self.create_publisher(MarkerArray, self.node_config.markers_topic, 10)
+        # The newest cloud only; reliable (cloud_reliable) or best effort.
+        reliability = (ReliabilityPolicy.RELIABLE if self.node_config.cloud_reliable
+                       else ReliabilityPolicy.BEST_EFFORT)
+        latest_only = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                 reliability=reliability,
+                                 durability=qos_profile_sensor_data.durability)
         self.create_subscription(PointCloud2, self.node_config.cloud_topic, self._on_cloud,
-                                 qos_profile_sensor_data, callback_group=group)
+                                 latest_only, callback_group=group)
         self.create_service(DetectHandles, self.node_config.service, self._on_request,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f'ready: {self.node_config.cloud_topic} -> '
@@ -147,6 +166,7 @@ class HandleDetectorNode(Node):
             response.success = False
             response.message = f'{type(exc).__name__}: {exc}'
             return response
+        self.handles_pub.publish(response.handles)
         count = len(response.handles.handles)
         response.success = True
         response.message = (f'{count} handle(s) found' if count else
@@ -154,6 +174,6 @@ class HandleDetectorNode(Node):
         return response
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp handle_detector``: spin the node until Ctrl-C."""
-    run_node(HandleDetectorNode, args)
+    return run_node(HandleDetectorNode, args)

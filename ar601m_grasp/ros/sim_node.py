@@ -1,14 +1,20 @@
 """The ``sim`` node: the PyBullet world as a ROS 2 robot with a Kinect.
 
-Publishes the Kinect's organised PointCloud2 and its CameraInfo (``cloud_rate``), and
-/joint_states (``joint_state_rate``); executes arm and hand trajectories through our
-ExecuteTrajectory action; resets the scene (ResetScene) and reports ground truth
-(GetGroundTruth). All numbers are parameters (SimNodeConfig, config/sim.yaml).
+Publishes the Kinect's organised PointCloud2 and its CameraInfo (``cloud_rate``, and once
+right after every scene reset, so that a client need not wait a period for a view of the new
+scene), /joint_states and the simulated time on /clock (rosgraph_msgs/Clock, both at
+``joint_state_rate``); executes arm and hand trajectories through our ExecuteTrajectory
+action; resets the scene (ResetScene) and reports ground truth (GetGroundTruth). All numbers
+are parameters (SimNodeConfig, config/sim.yaml); ``gui`` opens PyBullet's window.
 
-Threads: a stepping thread advances the simulation at ``real_time_factor`` times wall time;
-timers publish; the action's execute callback only starts a follower and waits for it
-(Reentrant group, so an arm and a hand trajectory can run together). One lock guards every
-PyBullet call. Stamps are the node clock's time; simulated time is in the messages' text.
+Threads: a stepping thread advances the simulation at ``real_time_factor`` times wall time
+while a trajectory runs, and at most at real time in between (nothing is commanded to move
+then; a faster pace would only take the CPU from the nodes that perceive and plan), as far
+as the CPU allows (a backlog beyond ``max_steps_per_cycle`` is dropped); timers publish;
+the action's execute callback only starts a follower and waits for it (Reentrant group, so
+an arm and a hand trajectory can run together). One lock guards every PyBullet call. Stamps
+are the node clock's time (wall time unless this node is given use_sim_time); /clock carries
+the simulated time, for nodes run with ``use_sim_time``.
 """
 
 from __future__ import annotations
@@ -22,7 +28,8 @@ from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
 from ar601m_grasp.errors import GraspError
@@ -31,6 +38,7 @@ from ar601m_grasp.ros.conversions import (
     cloud_to_msg,
     matrix_to_pose_stamped,
     msg_to_trajectory,
+    seconds_to_time,
 )
 from ar601m_grasp.ros.parameters import declare_from_dataclass
 from ar601m_grasp.ros.spin import run_node
@@ -48,13 +56,28 @@ PLUMB_BOB_COEFFICIENTS = 5
 # Executor threads of main(): two trajectories (arm, hand) may each hold one while they run,
 # and the timers and services need theirs.
 EXECUTOR_THREADS = 6
+# The cloud: reliable, the newest only. A best-effort cloud (the sensor QoS) of 3.7 MB in
+# fragments between processes arrived 8 times in 31 here (2 Hz, 2 busy cores): a lost fragment
+# loses the whole cloud, while a reliable writer repeats it. Best-effort readers (RViz's
+# sensor QoS) match it too.
+CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=qos_profile_sensor_data.durability)
+# The topic rclpy's TimeSource follows when use_sim_time is true (fixed by ROS 2).
+CLOCK_TOPIC = '/clock'
+# Simulated seconds per wall second at most while no trajectory runs.
+IDLE_REAL_TIME_FACTOR = 1.0
 
 
 class SimNode(Node):
     """Thin adapter around SimWorld; see the module docstring."""
 
+    # The config dataclass its parameter file (graph.NodeSpec.params_file) mirrors.
+    PARAMETERS: type = SimNodeConfig
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._started = False  # destroy_node of a node whose start failed frees the node only
         self.config: SimNodeConfig = declare_from_dataclass(self, SimNodeConfig)
         config = self.config
         self._lock = threading.RLock()  # around every PyBullet call
@@ -62,8 +85,12 @@ class SimNode(Node):
         # timer callback that is still rendering.
         self._publish_lock = threading.Lock()
         self._running = True  # False once destroy_node has begun
-        self._world = SimWorld(scene=config.scene, physics=config.physics,
-                               home_arm=np.array(config.home_arm_positions))
+        try:
+            self._world = SimWorld(scene=config.scene, physics=config.physics,
+                                   home_arm=np.array(config.home_arm_positions), gui=config.gui)
+        except GraspError:
+            super().destroy_node()
+            raise
         self._kinect = SimulatedKinect(config.kinect)
         self._noise = np.random.default_rng(config.noise_seed)
         if config.object:
@@ -74,11 +101,11 @@ class SimNode(Node):
             except GraspError as exc:
                 self.get_logger().error(f'start-up object not placed, the table is empty: {exc}')
 
-        self._cloud_pub = self.create_publisher(PointCloud2, config.cloud_topic,
-                                                qos_profile_sensor_data)
+        self._cloud_pub = self.create_publisher(PointCloud2, config.cloud_topic, CLOUD_QOS)
         self._info_pub = self.create_publisher(CameraInfo, config.camera_info_topic,
                                                qos_profile_sensor_data)
         self._joint_pub = self.create_publisher(JointState, config.joint_states_topic, 10)
+        self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, 10)
         self._cloud_timer = self.create_timer(1.0 / config.cloud_rate, self._publish_cloud,
                                               MutuallyExclusiveCallbackGroup())
         self._joint_timer = self.create_timer(1.0 / config.joint_state_rate,
@@ -97,11 +124,16 @@ class SimNode(Node):
         self._stepper = threading.Thread(target=self._step_loop, name='sim-stepping',
                                          daemon=True)
         self._stepper.start()
+        self._started = True
         self.get_logger().info(f'ready: {config.cloud_topic}, {config.joint_states_topic}, '
                                f'action {config.execute_action}')
 
     # --- lifetime -------------------------------------------------------------------------
     def destroy_node(self) -> None:
+        if not self._started:
+            super().destroy_node()
+            return
+        self._started = False
         with self._publish_lock:
             self._running = False
         self.destroy_timer(self._cloud_timer)
@@ -115,22 +147,29 @@ class SimNode(Node):
 
     # --- stepping -------------------------------------------------------------------------
     def _step_loop(self) -> None:
-        """Step the world so that simulated time runs at real_time_factor x wall time."""
+        """Step the world: simulated time runs at real_time_factor x wall time while a
+        trajectory runs, at most at real time while none does."""
         config, world = self.config, self._world
         dt = world.time_step
-        wall_start, sim_start = time.monotonic(), world.time
+        idle_factor = min(config.real_time_factor, IDLE_REAL_TIME_FACTOR)
+        owed, last = 0.0, time.monotonic()  # simulated time due [s], and since when
         while self._running:
-            target = sim_start + (time.monotonic() - wall_start) * config.real_time_factor
-            steps = int((target - world.time) / dt)
+            now = time.monotonic()
+            moving = any(isinstance(hook, TrajectoryFollower) and hook.result is None
+                         for hook in world.hooks)
+            owed += (now - last) * (config.real_time_factor if moving else idle_factor)
+            last = now
+            steps = int(owed / dt)
             if steps > config.max_steps_per_cycle:
                 # Behind (a render held the lock): drop the backlog instead of racing.
                 steps = config.max_steps_per_cycle
-                wall_start, sim_start = time.monotonic(), world.time + steps * dt
+                owed = steps * dt
             if steps > 0:
                 with self._lock:
                     if not self._running:
                         break
                     world.step(steps)
+                owed -= steps * dt
             time.sleep(config.step_period)
 
     # --- publishing -----------------------------------------------------------------------
@@ -166,11 +205,13 @@ class SimNode(Node):
             if not self._running:
                 return
             names, positions, velocities, efforts = self._world.joint_state()
+            sim_time = self._world.time
         message = arrays_to_joint_state(names, positions, velocities=velocities,
                                         efforts=efforts, stamp=self.get_clock().now().to_msg())
         with self._publish_lock:
             if self._running:
                 self._joint_pub.publish(message)
+                self._clock_pub.publish(Clock(clock=seconds_to_time(sim_time)))
 
     # --- services -------------------------------------------------------------------------
     def _reset(self, request: SceneRequest) -> str:
@@ -198,6 +239,8 @@ class SimNode(Node):
             response.success = True
         except GraspError as exc:
             response.success, response.message = False, f'reset failed: {exc}'
+        if response.success:
+            self._publish_cloud()  # a view of the new scene now, before the answer goes out
         self.get_logger().info(response.message) if response.success else \
             self.get_logger().warning(response.message)
         return response
@@ -268,10 +311,10 @@ class SimNode(Node):
         return result
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp sim``: spin the node until Ctrl-C."""
-    run_node(SimNode, args, threads=EXECUTOR_THREADS)
+    return run_node(SimNode, args, threads=EXECUTOR_THREADS)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())
