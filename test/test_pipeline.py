@@ -18,6 +18,8 @@ from ar601m_grasp.pipeline import (
     capture_cloud_base,
     run_trial,
 )
+from ar601m_grasp.perception.handles import Handle
+from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.sim.config import LiftCriterion
 from ar601m_grasp.sim.placement import TablePose, default_pose
 from ar601m_grasp.sim.world import SimWorld
@@ -94,6 +96,20 @@ def test_a_region_with_no_handle_fails_the_selection(pipeline, robot_model):
         with pytest.raises(StageError) as caught:
             pipeline.plan(points, world.arm_positions(), HandleSelection(index=5))
         assert caught.value.stage == 'select' and 'index 5' in str(caught.value)
+
+
+@pytest.mark.parametrize('radius', [0.0015, 0.08])
+def test_a_seen_handle_the_hand_cannot_take_fails_the_target_stage(pipeline, robot_model,
+                                                                   radius):
+    # The detector now and then reports a box edge as a ~3 mm handle: a failed stage, named,
+    # not an exception out of the pipeline.
+    handle = Handle(kind='cylinder', center=np.array([0.3, -0.2, -0.06]),
+                    axis=np.array([0.0, 0.0, 1.0]), radius=radius, extent=0.1, score=1.0,
+                    shells=None, cluster_id=0, num_points=100)
+    obstacle = scene_object_from_handle(handle)
+    with pytest.raises(StageError) as caught:
+        pipeline._hand_target(handle, np.zeros(robot_model.n_arm), obstacle)
+    assert caught.value.stage == 'target' and 'diameter' in str(caught.value)
 
 
 def test_a_selection_is_checked():

@@ -15,7 +15,13 @@ import numpy as np
 from ar601m_grasp.errors import GraspError, InvalidInputError, UnreachableError, check_finite
 from ar601m_grasp.grasp.candidates import TargetCandidate
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
-from ar601m_grasp.grasp.fingers import FingerSolution, preshape, solve_fingers
+from ar601m_grasp.grasp.fingers import (
+    FingerSolution,
+    HandleTooLargeError,
+    HandleTooSmallError,
+    preshape,
+    solve_fingers,
+)
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import surface_from_handle
 from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
@@ -204,6 +210,11 @@ class GraspPipeline:
                 return compute_hand_target(self.hand, handle, q_arm, config=config,
                                            finger_config=self.finger_config,
                                            validity=validity)
+            except (HandleTooLargeError, HandleTooSmallError) as exc:
+                # A seen handle the hand cannot take fails the stage; it is not a bad
+                # argument of the caller's (measured: the detector, now and then, reports
+                # a box edge as a 3 mm handle).
+                raise StageError('target', str(exc)) from exc
             except UnreachableError as exc:
                 failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
         raise UnreachableError('; '.join(failures))
