@@ -121,15 +121,13 @@ sim:
       table_margin: 0.02
       # a reachable grasp must also be reachable lifted by LiftCriterion.min_lift
       lift_check: true
-      # IK time per tested grasp pose [s] (range 0.0001 .. 1.0)
-      ik_time_budget: 0.004
       # random arm configurations whose hand poses pre-select the grasp poses worth an IK solve (range 1000 .. 10000000)
       workspace_samples: 200000
       # a workspace sample within this angle of a grasp pose (and match_distance) makes it worth an IK solve, from that sample [deg] (range 1.0 .. 90.0)
       match_angle_deg: 25.0
       # see match_angle_deg [m] (range 0.005 .. 0.5)
       match_distance: 0.05
-      # seed of the workspace sample and the IK restarts (range 0 .. 2147483647)
+      # seed of the workspace sample (range 0 .. 2147483647)
       seed: 0
     kinect:
       # image width [px] (range 16 .. 4096)

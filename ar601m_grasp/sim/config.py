@@ -216,7 +216,6 @@ class RegionConfig:
                                  0.0, 0.2)
     lift_check: bool = _param(True, 'a reachable grasp must also be reachable lifted by '
                               'LiftCriterion.min_lift')
-    ik_time_budget: float = _param(0.004, 'IK time per tested grasp pose [s]', 1e-4, 1.0)
     workspace_samples: int = _param(
         200_000, 'random arm configurations whose hand poses pre-select the grasp poses worth '
         'an IK solve', 1_000, 10_000_000)
@@ -224,7 +223,7 @@ class RegionConfig:
         25.0, 'a workspace sample within this angle of a grasp pose (and match_distance) '
         'makes it worth an IK solve, from that sample [deg]', 1.0, 90.0)
     match_distance: float = _param(0.05, 'see match_angle_deg [m]', 0.005, 0.5)
-    seed: int = _param(0, 'seed of the workspace sample and the IK restarts', 0, 2**31 - 1)
+    seed: int = _param(0, 'seed of the workspace sample', 0, 2**31 - 1)
 
     def __post_init__(self) -> None:
         check_ranges(self)

@@ -267,7 +267,7 @@ class GraspFinder:
         self.spec, self.table, self.config = spec, table, config
         self.workspace, self.hand = _workspace_sample(str(model.path), config.workspace_samples,
                                                       config.seed)
-        self.solver = IkSolver(model, config=IkConfig(time_budget=config.ik_time_budget))
+        self.solver = IkSolver(model, config=IkConfig())  # bounded descents only (_descend)
         self.collision_free = _collision_checker(model)
         self.shoulder = _shoulder(model)
         self.lift_height = lift_height
