@@ -10,6 +10,7 @@ import pytest
 
 from ar601m_grasp.cli import main
 from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.perception.handles import Handle
 from ar601m_grasp.pipeline import (
     STAGES,
     GraspPipeline,
@@ -18,7 +19,6 @@ from ar601m_grasp.pipeline import (
     capture_cloud_base,
     run_trial,
 )
-from ar601m_grasp.perception.handles import Handle
 from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.sim.config import LiftCriterion
 from ar601m_grasp.sim.placement import TablePose, default_pose
