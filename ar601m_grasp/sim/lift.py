@@ -28,8 +28,8 @@ class GroundTruth:
         T_base_object: the object's link origin pose (4, 4).
         T_base_palm: the palm frame's pose (4, 4).
         lift_height: object origin z now minus at rest [m].
-        slip: distance the object origin moved in the palm frame since the grasp closed [m];
-            NaN when no grasp has closed.
+        slip: distance the object's centre of mass moved in the palm frame since the grasp
+            closed [m]; NaN when no grasp has closed.
         in_hand: the hand touches the object.
         on_table: the object touches the table.
     """
@@ -64,10 +64,16 @@ class LiftResult:
     final: GroundTruth
 
 
-def _slip(T_palm_object_now: np.ndarray, T_palm_object_ref: np.ndarray | None) -> float:
+def _slip(T_palm_object_now: np.ndarray, T_palm_object_ref: np.ndarray | None,
+          com_object: np.ndarray) -> float:
+    """How far the object's centre of mass com_object (3,) [m, object frame] moved in the palm
+    frame. The centre of mass, not the link origin: our objects' origins lie on their bottom
+    face, 8-15 cm below the grasp, so a few degrees of turn in the hand counted as 2 cm."""
     if T_palm_object_ref is None:
         return math.nan
-    return float(np.linalg.norm(T_palm_object_now[:3, 3] - T_palm_object_ref[:3, 3]))
+    now = T_palm_object_now[:3, :3] @ com_object + T_palm_object_now[:3, 3]
+    ref = T_palm_object_ref[:3, :3] @ com_object + T_palm_object_ref[:3, 3]
+    return float(np.linalg.norm(now - ref))
 
 
 def ground_truth(world: SimWorld) -> GroundTruth:
@@ -81,7 +87,8 @@ def ground_truth(world: SimWorld) -> GroundTruth:
     T_base_palm = world.palm_pose()
     rest = world.T_base_object_rest
     lift = float(T_base_object[2, 3] - (rest[2, 3] if rest is not None else T_base_object[2, 3]))
-    slip = _slip(np.linalg.inv(T_base_palm) @ T_base_object, world.T_palm_object_grasp)
+    slip = _slip(np.linalg.inv(T_base_palm) @ T_base_object, world.T_palm_object_grasp,
+                 world.object_com())
     in_hand = any(link in world.hand_links for link, _, _ in world.contacts(world.robot, body))
     on_table = bool(world.contacts(body, world.table))
     return GroundTruth(object_source=world.object_source, T_base_object=T_base_object,

@@ -435,6 +435,11 @@ class SimWorld:
         position, orientation = object_origin_pose(self.client, self.require_object())
         return self.to_base(pose_matrix(position.tolist(), orientation.tolist()))
 
+    def object_com(self) -> np.ndarray:
+        """(3,) the object's centre of mass in its link frame [m] (its URDF inertial origin)."""
+        info = pb.getDynamicsInfo(self.require_object(), -1, physicsClientId=self.client)
+        return np.array(info[3], dtype=float)
+
     def require_object(self) -> int:
         """The object's body id; SimulationError when the scene has none."""
         if self.object_body is None:
