@@ -19,7 +19,6 @@ from ar601m_grasp.pipeline import (
     capture_cloud_base,
     run_trial,
 )
-from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.sim.config import LiftCriterion
 from ar601m_grasp.sim.placement import TablePose, default_pose
 from ar601m_grasp.sim.world import SimWorld
@@ -106,9 +105,8 @@ def test_a_seen_handle_the_hand_cannot_take_fails_the_target_stage(pipeline, rob
     handle = Handle(kind='cylinder', center=np.array([0.3, -0.2, -0.06]),
                     axis=np.array([0.0, 0.0, 1.0]), radius=radius, extent=0.1, score=1.0,
                     shells=None, cluster_id=0, num_points=100)
-    obstacle = scene_object_from_handle(handle)
     with pytest.raises(StageError) as caught:
-        pipeline._hand_target(handle, np.zeros(robot_model.n_arm), obstacle)
+        pipeline._hand_target(handle, np.zeros(robot_model.n_arm))
     assert caught.value.stage == 'target' and 'diameter' in str(caught.value)
 
 

@@ -12,19 +12,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ar601m_grasp.errors import GraspError, InvalidInputError, UnreachableError, check_finite
+from ar601m_grasp.errors import GraspError, InvalidInputError, check_finite
 from ar601m_grasp.grasp.candidates import TargetCandidate
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import (
     FingerSolution,
     HandleTooLargeError,
     HandleTooSmallError,
-    preshape,
     solve_fingers,
 )
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import surface_from_handle
-from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
+from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle, HandleDetectorConfig, detect_handles
 from ar601m_grasp.pipeline.config import (
     PRESHAPE_CLEARANCES_M,
@@ -32,12 +31,12 @@ from ar601m_grasp.pipeline.config import (
     pipeline_target_config,
 )
 from ar601m_grasp.pipeline.selection import HandleSelection, StageError
+from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.planning import ArmPlanner
 from ar601m_grasp.planning.config import PlannerConfig
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
-from ar601m_grasp.planning.geometry import SceneObject, scene_object_from_handle
+from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.planning.planner import PlanResult
-from ar601m_grasp.planning.scene import CollisionMode
 from ar601m_grasp.robot.model import RobotModel
 
 if TYPE_CHECKING:  # the simulator is imported only where a plan is executed
@@ -171,7 +170,7 @@ class GraspPipeline:
             handle = selection.choose(handles)
         progress['handle'] = handle
         with clock('target'):
-            target = self._hand_target(handle, q_arm, scene_object_from_handle(handle))
+            target = self._hand_target(handle, q_arm)
         reachable = [c for c in target.candidates if c.reachable]
         with clock('fingers'):
             fingers = target.fingers if target.fingers is not None else self._fingers(
@@ -194,30 +193,18 @@ class GraspPipeline:
                          close_active=close_active, arm=arm,
                          stage_times=MappingProxyType(dict(times)))
 
-    def _hand_target(self, handle: Handle, q_arm: np.ndarray, obstacle: SceneObject
-                     ) -> HandTarget:
-        """compute_hand_target with the first of target_configs that finds a pose, its IK
-        solutions checked in the planner's scene (the hand in that config's preshape)."""
-        failures = []
-        surface = surface_from_handle(handle, taper_threshold=self.finger_config.taper_threshold)
-        for config in self.target_configs:
-            shape = preshape(self.hand, surface.pinch_diameter,
-                             clearance=config.preshape_clearance, config=self.finger_config)
-            scene = self.planner_for(shape).scene.with_object(obstacle)
-            validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
-                                   pregrasp=scene.state_checker(CollisionMode.TRANSIT))
-            try:
-                return compute_hand_target(self.hand, handle, q_arm, config=config,
-                                           finger_config=self.finger_config,
-                                           validity=validity)
-            except (HandleTooLargeError, HandleTooSmallError) as exc:
-                # A seen handle the hand cannot take fails the stage; it is not a bad
-                # argument of the caller's (measured: the detector, now and then, reports
-                # a box edge as a 3 mm handle).
-                raise StageError('target', str(exc)) from exc
-            except UnreachableError as exc:
-                failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
-        raise UnreachableError('; '.join(failures))
+    def _hand_target(self, handle: Handle, q_arm: np.ndarray) -> HandTarget:
+        """The collision-checked hand target (pipeline.target), each of target_configs in
+        turn, in this pipeline's planner scenes."""
+        try:
+            return checked_hand_target(self.hand, handle, q_arm, configs=self.target_configs,
+                                       finger_config=self.finger_config,
+                                       scene_for=lambda shape: self.planner_for(shape).scene)
+        except (HandleTooLargeError, HandleTooSmallError) as exc:
+            # A seen handle the hand cannot take fails the stage; it is not a bad argument of
+            # the caller's (measured: the detector, now and then, reports a box edge as a
+            # 3 mm handle).
+            raise StageError('target', str(exc)) from exc
 
     def _fingers(self, handle: Handle, candidate: TargetCandidate) -> FingerSolution:
         surface = surface_from_handle(handle, taper_threshold=self.finger_config.taper_threshold)

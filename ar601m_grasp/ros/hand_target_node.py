@@ -24,21 +24,19 @@ from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget
 from rclpy.node import Node
 
-from ar601m_grasp.errors import GraspError, UnreachableError
+from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import (
     FingerSolverConfig,
     HandTargetConfig,
     RobotConfig,
 )
-from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.surfaces import surface_from_handle
-from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target, seed_table
+from ar601m_grasp.grasp.target import HandTarget, seed_table
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
+from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
-from ar601m_grasp.planning.geometry import scene_object_from_handle
-from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+from ar601m_grasp.planning.scene import PlanningScene
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     array_to_vector3,
@@ -138,23 +136,11 @@ class HandTargetNode(Node):
                  ) -> HandTarget:
         """compute_hand_target with target.preshape_clearance, then each fallback in turn,
         the IK solutions checked in the planning scene with the hand in that preshape."""
-        failures = []
-        surface = surface_from_handle(handle, taper_threshold=config.fingers.taper_threshold)
-        obstacle = scene_object_from_handle(handle)
-        for clearance in (config.target.preshape_clearance,
-                          *config.fallback_preshape_clearances):
-            target = replace(config.target, preshape_clearance=clearance)
-            shape = preshape(self.hand, surface.pinch_diameter, clearance=clearance,
-                             config=config.fingers)
-            scene = self._scene(config.scene, shape).with_object(obstacle)
-            validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
-                                   pregrasp=scene.state_checker(CollisionMode.TRANSIT))
-            try:
-                return compute_hand_target(self.hand, handle, q, config=target,
-                                           finger_config=config.fingers, validity=validity)
-            except UnreachableError as exc:
-                failures.append(f'(preshape clearance {clearance} m) {exc}')
-        raise UnreachableError('; '.join(failures))
+        configs = [replace(config.target, preshape_clearance=clearance) for clearance in
+                   (config.target.preshape_clearance, *config.fallback_preshape_clearances)]
+        return checked_hand_target(self.hand, handle, q, configs=configs,
+                                   finger_config=config.fingers,
+                                   scene_for=lambda shape: self._scene(config.scene, shape))
 
     def _scene(self, scene_config: PlanningSceneConfig, shape: np.ndarray) -> PlanningScene:
         """The planner's collision scene with the hand shaped by ``shape`` (5,) [rad] (cached;

@@ -1,0 +1,45 @@
+"""The hand target as the pipeline and the hand_target node compute it: collision-checked,
+with a narrower preshape tried when the first finds no pose."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
+from ar601m_grasp.grasp.fingers import preshape
+from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
+from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
+from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+
+
+def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
+                        configs: Sequence[HandTargetConfig], finger_config: FingerSolverConfig,
+                        scene_for: Callable[[np.ndarray], PlanningScene]) -> HandTarget:
+    """compute_hand_target with the first of ``configs`` that finds a pose, its IK solutions
+    checked in ``scene_for(preshape)`` (the planner's scene with the hand in that config's
+    preshape (5,) [rad]) with the handle as the object.
+
+    Raises:
+        UnreachableError: no config finds a pose (the message gives each one's reason).
+        InvalidInputError: a bad handle (HandleTooLargeError / HandleTooSmallError too).
+    """
+    surface = surface_from_handle(handle, taper_threshold=finger_config.taper_threshold)
+    obstacle = scene_object_from_handle(handle)
+    failures = []
+    for config in configs:
+        shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
+                         config=finger_config)
+        scene = scene_for(shape).with_object(obstacle)
+        validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
+                               pregrasp=scene.state_checker(CollisionMode.TRANSIT))
+        try:
+            return compute_hand_target(hand, handle, q_arm, config=config,
+                                       finger_config=finger_config, validity=validity)
+        except UnreachableError as exc:
+            failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
+    raise UnreachableError('; '.join(failures))
