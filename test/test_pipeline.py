@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ar601m_grasp.cli import main
-from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.errors import InvalidInputError, UnreachableError
 from ar601m_grasp.perception.handles import Handle
 from ar601m_grasp.pipeline import (
     STAGES,
@@ -108,6 +108,27 @@ def test_a_seen_handle_the_hand_cannot_take_fails_the_target_stage(pipeline, rob
     with pytest.raises(StageError) as caught:
         pipeline._hand_target(handle, np.zeros(robot_model.n_arm))
     assert caught.value.stage == 'target' and 'diameter' in str(caught.value)
+
+
+def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, robot_model):
+    # The cup's rim as the detector saw it at bench seed 4 (y -0.06 m, near the body's
+    # midline): the nearest seed-table samples lead the elbow into the torso, so only the
+    # second pass from further samples finds a collision-free IK solution.
+    cup = Handle(kind='cylinder', center=np.array([0.345, -0.061, -0.05]),
+                 axis=np.array([0.0, 0.0, 1.0]), radius=0.035, extent=0.034, score=1.0,
+                 shells=None, cluster_id=0, num_points=100)
+    with SimWorld(robot_model) as world:
+        q_start = world.arm_positions()
+    one_pass = GraspPipeline(robot_model)
+    one_pass.target_configs = tuple(dataclasses.replace(c, retry_seed_neighbours=0)
+                                    for c in pipeline.target_configs)
+    with pytest.raises(UnreachableError, match='no palm orientation'):
+        one_pass._hand_target(cup, q_start)
+    target = pipeline._hand_target(cup, q_start)
+    reachable = [c for c in target.candidates if c.reachable]
+    assert reachable
+    scene = pipeline.planner_for(np.asarray(target.preshape_active)).scene
+    assert scene.is_valid(np.asarray(reachable[0].q_pregrasp))
 
 
 def test_a_selection_is_checked():

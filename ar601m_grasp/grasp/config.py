@@ -158,6 +158,11 @@ class HandTargetConfig:
                        'one from the current configuration) before a candidate counts as '
                        'unreachable; more find a collision-free solution more often',
         'range': (1, 64)})
+    retry_seed_neighbours: int = field(default=0, metadata={
+        'description': 'when no candidate is reachable from seed_neighbours samples, check '
+                       'them again from this many nearest samples, those tried skipped (0: no '
+                       'second pass); near the body most nearby samples lead the elbow into '
+                       'the torso', 'range': (0, 256)})
     seed_gate: float = field(default=0.15, metadata={
         'description': 'candidates whose nearest sampled pose is farther than this are '
                        'taken as unreachable without IK [m]', 'range': (0.0, 10.0)})

@@ -12,6 +12,7 @@ position and the first two rotation columns scaled by a length [m per unit of ro
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,10 +45,13 @@ class SeedTable:
 
     @classmethod
     def build(cls, model: RobotModel, *, samples: int, rotation_scale: float,
-              seed: int) -> SeedTable:
-        """Sample ``samples`` configurations uniformly within the limits (seeded)."""
+              seed: int, keep: Callable[[Sequence[float]], bool] | None = None) -> SeedTable:
+        """Sample ``samples`` configurations uniformly within the limits (seeded); with
+        ``keep``, only those it accepts (e.g. collision-free ones) stay in the table."""
         rng = np.random.default_rng(seed)
         q = rng.uniform(model.arm_lower, model.arm_upper, size=(samples, model.n_arm))
+        if keep is not None:
+            q = q[np.fromiter((keep(row.tolist()) for row in q), dtype=bool, count=len(q))]
         position, rotation = BatchedForwardKinematics(model)(q)
         return cls(q=q, tree=cKDTree(pose_features(position, rotation, rotation_scale)),
                    rotation_scale=rotation_scale)

@@ -22,6 +22,7 @@ import numpy as np
 
 from ar601m_grasp.errors import UnreachableError, check_finite
 from ar601m_grasp.grasp.candidates import (
+    CandidateSet,
     TargetCandidate,
     candidate_orientations,
 )
@@ -135,21 +136,18 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             f'(table top z = {config.table_height} m)')
     ik = ik or IkSolver(model, config=config.ik_config())
     table = seeds or seed_table(hand, config)
-    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm,
-                                                k=config.seed_neighbours)
+    neighbours = max(config.seed_neighbours, config.retry_seed_neighbours)
+    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm, k=neighbours)
     near = np.flatnonzero(seed_distance <= config.seed_gate)
     order = near[np.argsort(seed_distance[near]
                             - config.seed_prior_weight * candidates.prior[near], kind='stable')]
-    checked: list[TargetCandidate] = []
-    reachable = 0
-    for i in order:
-        if config.max_ik_checks and len(checked) >= config.max_ik_checks:
-            break
-        checked.append(_check_ik(candidates[int(i)], ik, (*seeds_q[i], q), config, model,
-                                 validity))
-        reachable += checked[-1].reachable
-        if config.max_reachable and reachable >= config.max_reachable:
-            break
+    checked, reachable = _check_candidates(candidates, order, seeds_q[:, :config.seed_neighbours],
+                                           q, ik, config, model, validity)
+    if not reachable and config.retry_seed_neighbours > config.seed_neighbours:
+        # The second pass: the further samples only (and no current configuration again).
+        checked, reachable = _check_candidates(
+            candidates, order, seeds_q[:, config.seed_neighbours:], None, ik, config, model,
+            validity)
     checked.sort(key=lambda c: (not c.reachable, -c.score))
     summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '
                f'({considered} orientations, {considered - len(candidates)} filtered out by '
@@ -173,6 +171,26 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                               f'{np.round(best.approach, 3).tolist()}, shift '
                               f'{best.axial_shift:.3f} m, score {best.score:.3f}{verdict}; '
                               f'{summary}')
+
+
+def _check_candidates(candidates: CandidateSet, order: np.ndarray, seeds_q: np.ndarray,
+                      q_current: np.ndarray | None, ik: IkSolver, config: HandTargetConfig,
+                      model: RobotModel, validity: ArmValidity | None
+                      ) -> tuple[list[TargetCandidate], int]:
+    """IK-check candidates in ``order`` from their seeds (N, k, n_arm) [rad] and then
+    q_current (if given), until config.max_reachable are reachable or config.max_ik_checks
+    were checked. Returns the checked ones and how many are reachable."""
+    checked: list[TargetCandidate] = []
+    reachable = 0
+    for i in order:
+        if config.max_ik_checks and len(checked) >= config.max_ik_checks:
+            break
+        checked.append(_check_ik(candidates[int(i)], ik, seeds_q[i], q_current, config, model,
+                                 validity))
+        reachable += checked[-1].reachable
+        if config.max_reachable and reachable >= config.max_reachable:
+            break
+    return checked, reachable
 
 
 def _rank_by_fingers(hand: HandKinematics, surface: Surface,
@@ -219,12 +237,13 @@ def seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
         seed=config.seed_rng))
 
 
-def _check_ik(candidate: TargetCandidate, ik: IkSolver, seeds: tuple[np.ndarray, ...],
-              config: HandTargetConfig, model: RobotModel,
+def _check_ik(candidate: TargetCandidate, ik: IkSolver, table_seeds: np.ndarray,
+              q_current: np.ndarray | None, config: HandTargetConfig, model: RobotModel,
               validity: ArmValidity | None) -> TargetCandidate:
-    """The candidate with its IK verdict: one bounded descent to the target from each seed in
-    turn, then one to the pre-grasp from the target's solution, until both solve (and, with
-    ``validity``, are collision-free).
+    """The candidate with its IK verdict: one bounded descent to the target from each of the
+    seed table's samples (k, n_arm) in turn and then from q_current (if given), then one
+    to the pre-grasp from the target's solution, until both solve (and, with ``validity``,
+    are collision-free).
 
     Bounded by iterations, not by time, so the answer does not depend on the machine's load:
     IkSolver.solve restarts from random seeds until a time budget runs out, and a loaded
@@ -234,12 +253,14 @@ def _check_ik(candidate: TargetCandidate, ik: IkSolver, seeds: tuple[np.ndarray,
     """
     T_target = np.asarray(candidate.T_base_palm)
     T_pregrasp = np.asarray(candidate.T_base_pregrasp)
-    for index, seed in enumerate(seeds):
+    seeds = [(seed, True) for seed in table_seeds]
+    if q_current is not None:
+        seeds.append((q_current, False))
+    for seed, from_table in seeds:
         # A seed-table sample in collision mostly descends to a solution in collision: skip
-        # it (a check costs ~20 us, a descent ~1 ms); the last seed, the current
-        # configuration, is always tried.
-        if validity is not None and index < len(seeds) - 1 and \
-                not validity.pregrasp(seed.tolist()):
+        # it (a check costs ~20 us, a descent ~1 ms); the current configuration is always
+        # tried.
+        if validity is not None and from_table and not validity.pregrasp(seed.tolist()):
             continue
         target = ik.descend(T_target, seed)
         if not target.success or (validity is not None and not validity.grasp(target.q.tolist())):

@@ -18,6 +18,10 @@ PREGRASP_DISTANCE_M = 0.12
 TARGET_MAX_REACHABLE = 4
 TARGET_MAX_IK_CHECKS = 0  # no limit
 TARGET_SEED_NEIGHBOURS = 4
+# When no candidate is reachable from 4 samples, a second pass from the next 28: near the
+# body's midline the nearest samples' descents end with the elbow in the torso (measured on
+# the 19 'target' failures of `bench --trials 20`: 4 samples planned 3, 32 planned 8, 64 12).
+TARGET_RETRY_SEED_NEIGHBOURS = 32
 # The target's table check uses the planner's table padding (planning SceneConfig.padding,
 # 0.01 m) plus 5 mm, so that it drops the palm poses the planner would reject; the grasp
 # point may come closer to the handle's ends (the cup's handle is 46 mm long: at the default
@@ -43,6 +47,7 @@ def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
                             max_reachable=TARGET_MAX_REACHABLE,
                             max_ik_checks=TARGET_MAX_IK_CHECKS,
                             seed_neighbours=TARGET_SEED_NEIGHBOURS,
+                            retry_seed_neighbours=TARGET_RETRY_SEED_NEIGHBOURS,
                             table_clearance=TARGET_TABLE_CLEARANCE_M,
                             axial_margin=TARGET_AXIAL_MARGIN_M,
                             preshape_clearance=preshape_clearance)

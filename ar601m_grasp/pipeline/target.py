@@ -11,8 +11,10 @@ from ar601m_grasp.errors import UnreachableError
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
 from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
+from ar601m_grasp.planning.config import SceneConfig, TableConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 
@@ -39,7 +41,27 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
                                pregrasp=scene.state_checker(CollisionMode.TRANSIT))
         try:
             return compute_hand_target(hand, handle, q_arm, config=config,
-                                       finger_config=finger_config, validity=validity)
+                                       finger_config=finger_config, validity=validity,
+                                       seeds=collision_free_seed_table(hand, config))
         except UnreachableError as exc:
             failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
     raise UnreachableError('; '.join(failures))
+
+
+def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
+    """The IK seed table of ``config`` without the samples whose arm goes through the robot's
+    own torso or head (the planner's geometry, open hand, no table), built once per hand.
+
+    Near the body's midline most of a pose's nearest samples put the elbow into the torso, and
+    a descent from them ends there: with the full table the cup at y > -0.07 m had no
+    collision-free IK solution from its 4 nearest samples, while 64 found one (measured).
+    """
+    key = ('collision-free seeds', config.seed_samples, config.seed_rotation_scale,
+           config.seed_rng)
+
+    def build() -> SeedTable:
+        scene = PlanningScene(hand.model, SceneConfig(table=TableConfig(enabled=False)))
+        return SeedTable.build(hand.model, samples=config.seed_samples,
+                               rotation_scale=config.seed_rotation_scale, seed=config.seed_rng,
+                               keep=scene.state_checker(CollisionMode.TRANSIT))
+    return hand.cached(key, build)
