@@ -111,9 +111,13 @@ def test_candidate_orientations_follow_the_rules(hand, handle):
     pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
     candidates, considered = candidate_orientations(hand, surface, pinch, config=TARGET,
                                                     finger_config=FINGERS)
+    shape = preshape(hand, surface.pinch_diameter, clearance=TARGET.preshape_clearance,
+                     config=FINGERS)
     shifts = axial_shifts(surface.extent, TARGET)
-    # 12 approach directions x 2 axis signs x 3 tilts x the grasp points along the handle.
-    assert considered == 12 * 2 * 3 * len(shifts)
+    # 12 approach directions x 2 axis signs x 3 tilts x the grasp points along the handle;
+    # an upright handle's rotations come twice (along the palm normal and between the tips).
+    upright = abs(float(surface.axis[2])) > 0.7
+    assert considered == 12 * 2 * 3 * len(shifts) * (2 if upright else 1)
     assert shifts[0] == 0.0 and np.all(np.abs(shifts) <= handle.extent / 2 - TARGET.axial_margin)
     assert {c.tilt for c in candidates} == {0.0, 0.5, 1.0}
     axis = surface.axis
@@ -137,7 +141,18 @@ def test_candidate_orientations_follow_the_rules(hand, handle):
             half_way = tilted_axis_palm(hand, pinch, 0.5)
             assert abs(float((R @ half_way) @ axis)) == pytest.approx(1.0)
         # The palm faces the handle, approaching perpendicular to the axis, not from below,
-        np.testing.assert_allclose(c.approach, R @ hand.approach_palm, atol=1e-12)
+        # along the palm normal or (upright handles) midway between the preshaped tips,
+        tips_line = R @ (hand.fingers[0].tip_points(np.array([shape[0]]))[0]
+                         - hand.fingers[1].tip_points(np.array([shape[1]]))[0])
+        tips_line -= (tips_line @ axis) * axis
+        along_normal = np.allclose(c.approach, R @ hand.approach_palm, atol=1e-12)
+        assert along_normal or (upright and abs(float(c.approach @ tips_line)) < 1e-9)
+        if upright:  # with the thumb's path clear of the handle until the last 5 mm,
+            thumb = hand.fingers[0].capsules(np.array([shape[0]]))[0].reshape(-1, 3)
+            for back in np.linspace(0.005, TARGET.pregrasp_distance, 20):
+                points = thumb @ R.T + T[:3, 3] - back * np.asarray(c.approach)
+                assert np.all(surface.query(points).distance
+                              > hand.fingers[0].capsule_radius.max())
         assert abs(float(c.approach @ axis)) < 1e-12
         assert c.approach[2] <= TARGET.max_approach_up
         # and the pre-grasp backs off along the approach.
@@ -215,7 +230,13 @@ def test_box_candidates_pinch_across_the_width_or_face_it_and_clear_it(hand):
         assert gap.min() >= 0.0
         B = R @ hand.B_palm + T[:3, 3]
         assert _box_distance(surface, B[None])[0] <= -config.axial_margin + 1e-12
-    assert families == {'across', 'facing'}
+        # The thumb's path clears the box until the last 5 mm (for a box square to a face,
+        # the thumb, deeper than the palm, crosses the upright juice box: those are dropped).
+        thumb = hand.fingers[0].capsules(np.array([shape[0]]))[0].reshape(-1, 3)
+        for back in np.linspace(0.005, config.pregrasp_distance, 20):
+            moved = thumb @ R.T + T[:3, 3] - back * np.asarray(c.approach)
+            assert np.all(_box_distance(surface, moved) > hand.fingers[0].capsule_radius.max())
+    assert 'across' in families
 
 
 def test_pinch_tips_centring_puts_both_tips_on_the_surface(hand):

@@ -27,6 +27,10 @@ box: the four orientations that put the thumb-index line across its pinch width)
 approaches from below, from beyond the object towards the torso, and poses where the
 approaching hand (pre-shaped, at the target or the pre-grasp) would dip into the table.
 The prior prefers approaches from above, then away from the shoulder.
+
+This hand's thumb opposes the palm, its tip well in front of it: an upright handle is also
+approached midway between the preshaped tips (not only along the palm normal), and a pose
+whose thumb would cross the handle on its way in is dropped (it pushed the object away).
 """
 
 from __future__ import annotations
@@ -51,6 +55,14 @@ _ZERO_NORM = 1e-9
 _FINGER_CLEARANCE = 0.003
 # B at least this far inside a box's face nearest the hand: the fingers' pads (~17 mm) on it.
 _MIN_BOX_GRASP_DEPTH = 0.015
+# A handle counts as upright (taken from the side) within 45 deg of vertical.
+_UPRIGHT = np.cos(np.pi / 4)
+# The thumb's path onto the handle is checked from the pre-grasp to this short of the target
+# (contact at the very end is the grasp) [m], at this many steps, with points along each of
+# its capsules.
+_SWEEP_FREE_END = 0.005
+_SWEEP_STEPS = 12
+_SWEEP_POINTS_PER_CAPSULE = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,6 +185,21 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     shape = approach_shape if approach_shape is not None else preshape(
         hand, surface.pinch_diameter, clearance=config.preshape_clearance, config=finger_config)
     hull_points, hull_radii = hand.hull(shape)
+    # An upright handle (taken from the side) is approached so that the thumb cannot push it
+    # away: each rotation twice, moving along the palm normal and midway between the tips
+    # (where the two differ), and the thumb sweep check drops those whose thumb crosses the
+    # handle. Not a lying handle: there the oblique approaches from above, ranked first,
+    # closed on the ladle's handle at its centre and the ladle pivoted on its bowl (6 of 20
+    # bench trials failed 'lift', against 0 without), and the sweep check, with the thumb
+    # pre-closed on the thin handle, left no pose at 3 of 3 ladle poses that lift without it.
+    upright = abs(float(axis @ _UP)) >= _UPRIGHT
+    if box is None and upright:
+        between = _between_the_tips(hand, shape, R, v, axis)
+        differs = np.flatnonzero(np.sum(between * v, axis=1) < 1.0 - 1e-6)
+        R = np.concatenate([R, R[differs]])
+        v = np.concatenate([v, between[differs]])
+        signs = signs + [signs[i] for i in differs]
+        tilts = tilts + [tilts[i] for i in differs]
     tilt_penalty = config.weight_untilted * (1.0 - np.array(tilts))
     # Where B lands, per rotation and axial shift (K, S, 3), NaN where a rotation has fewer
     # shifts; a cylinder's handle axis is the same for every rotation, a box's grasp axis
@@ -197,6 +224,9 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
         (v @ outward >= config.min_approach_outward)
     with np.errstate(invalid='ignore'):
         ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
+    if upright:
+        ok[ok] = ~_thumb_sweeps_through(hand, surface, shape, R, v, positions, ok,
+                                        config.pregrasp_distance)
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
              - tilt_penalty)[:, None] - config.weight_axial * np.abs(shifts) / halves[:, None]
     k, j = np.nonzero(ok)
@@ -398,6 +428,51 @@ def _box_depth_offsets(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: 
     exits = np.where(np.abs(motion) > _ZERO_NORM, exits, np.inf)
     needed = np.where(inside, np.min(exits, axis=-1), 0.0)                 # (K, S, M)
     return np.max(needed, axis=-1)
+
+
+def _between_the_tips(hand: HandKinematics, shape: np.ndarray, R: np.ndarray,
+                      normals: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(K, 3) approach directions for rotations R (K, 3, 3) onto a round handle along
+    ``axis``: the palm normals (K, 3) less their component along the line between the thumb
+    and index tips preshaped to ``shape`` (across the handle), so that the handle slides in
+    midway between the tips.
+
+    This hand's thumb opposes the palm: its preshaped tip lies ~57 mm deeper along the palm
+    normal than the index's, and moving along the normal swept the thumb's tip within ~5 mm
+    of the bottle's surface (measured: the thumb pushed the bottle, the cup and the juice box
+    in 5 of 100 bench trials)."""
+    thumb = hand.fingers[0].tip_points(np.array([shape[0]]))[0]
+    index = hand.fingers[1].tip_points(np.array([shape[1]]))[0]
+    line = R @ (thumb - index)                                             # (K, 3)
+    line -= np.outer(line @ axis, axis)
+    line /= np.maximum(np.linalg.norm(line, axis=1, keepdims=True), _ZERO_NORM)
+    v = normals - np.sum(normals * line, axis=1, keepdims=True) * line
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), _ZERO_NORM)
+
+
+def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndarray,
+                          R: np.ndarray, v: np.ndarray, positions: np.ndarray, ok: np.ndarray,
+                          pregrasp_distance: float) -> np.ndarray:
+    """(n,) for the n poses where ``ok`` (K, S): does the thumb, preshaped to ``shape``, pass
+    through the handle on the straight approach from the pre-grasp (palm positions (K, S, 3),
+    rotations (K, 3, 3), approach v (K, 3)) before its last _SWEEP_FREE_END of travel?
+
+    The planner lets the fingers touch the object on the final approach (they must, at the
+    end); where the thumb's path crosses the handle it pushes the object away before the
+    fingers close (measured: 5 of 100 bench trials failed at 'approach', each pushed by the
+    thumb's distal link, whose end pose was clear)."""
+    capsules = hand.fingers[0].capsules(np.array([shape[0]]))[0]          # (C, 2, 3)
+    fractions = np.linspace(0.0, 1.0, _SWEEP_POINTS_PER_CAPSULE)
+    points = (capsules[:, :1, :] * (1.0 - fractions)[None, :, None]
+              + capsules[:, 1:, :] * fractions[None, :, None]).reshape(-1, 3)  # (P, 3)
+    radii = np.repeat(hand.fingers[0].capsule_radius, _SWEEP_POINTS_PER_CAPSULE)
+    k, j = np.nonzero(ok)
+    back = np.linspace(_SWEEP_FREE_END, pregrasp_distance, _SWEEP_STEPS)     # (T,)
+    # (n, T, P, 3): the thumb's points with the palm backed off by each of back along v.
+    placed = np.einsum('nij,pj->npi', R[k], points)[:, None, :, :] \
+        + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
+    distance = surface.query(placed.reshape(-1, 3)).distance.reshape(placed.shape[:3])
+    return np.any(distance < radii + _FINGER_CLEARANCE, axis=(1, 2))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

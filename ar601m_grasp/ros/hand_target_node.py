@@ -31,10 +31,10 @@ from ar601m_grasp.grasp.config import (
     RobotConfig,
 )
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.target import HandTarget, seed_table
+from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
-from ar601m_grasp.pipeline.target import checked_hand_target
+from ar601m_grasp.pipeline.target import checked_hand_target, collision_free_seed_table
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.scene import PlanningScene
 from ar601m_grasp.robot.model import RobotModel
@@ -107,7 +107,8 @@ class HandTargetNode(Node):
         config = declare_from_dataclass(self, HandTargetParameters)
         self.robot_config = config.robot  # read-only parameters
         self.hand = load_hand(self.robot_config)
-        seed_table(self.hand, config.target)  # built now (~0.1 s), not on the first request
+        # Built now (~1 s), not on the first request.
+        collision_free_seed_table(self.hand, config.target)
         self._scenes: dict[tuple, PlanningScene] = {}  # by (scene config, hand shape)
         self.service = self.create_service(ComputeHandTarget, SERVICE_NAME, self._on_request)
         self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
