@@ -77,6 +77,10 @@ hand_target:
       # configuration) before a candidate counts as unreachable; more find a collision-free
       # solution more often; range [1, 64]
       seed_neighbours: 4
+      # when no candidate is reachable from seed_neighbours samples, check them again from this
+      # many nearest samples, those tried skipped (0: no second pass); near the body most nearby
+      # samples lead the elbow into the torso; range [0, 256]
+      retry_seed_neighbours: 32
       # candidates whose nearest sampled pose is farther than this are taken as unreachable without
       # IK [m]; range [0, 10]
       seed_gate: 0.15
