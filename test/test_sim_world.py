@@ -256,6 +256,24 @@ def test_bad_trajectories_are_rejected_with_a_reason(fresh, robot_model):
             TrajectoryFollower(fresh, trajectory)
 
 
+def test_a_start_slightly_off_the_current_state_is_reached_within_the_speed_limits(
+        fresh, robot_model):
+    # The arm lies a little (within start_tolerance) off a trajectory's first point at t = 0,
+    # and the second point follows 10 ms later: absorbing the difference into the first
+    # 10 ms would exceed the wrist's speed limit (a lift after a close raised that).
+    start = fresh.arm_positions()
+    offset = np.zeros(7)
+    offset[6] = 0.8 * ExecutionConfig().start_tolerance
+    first = start + offset
+    times = np.array([0.0, 0.01, 0.5])
+    positions = np.vstack([first, first, first + 0.05])
+    follower = TrajectoryFollower(fresh, Trajectory(robot_model.arm_joint_names, times,
+                                                    positions))
+    assert follower.duration > times[-1]  # the first point is reached first, then on
+    result = execute(fresh, Trajectory(robot_model.arm_joint_names, times, positions))
+    assert result.success, result.message
+
+
 def test_all_thirteen_hand_joints_are_accepted_when_consistent(fresh, robot_model):
     active = robot_model.open_hand() + 0.3
     positions = robot_model.expand_fingers(active)

@@ -156,8 +156,21 @@ class TrajectoryFollower:
                     f'the first point is at t = 0 but {names[j]} is {jump[j]:.3f} rad from its '
                     f'current angle (start_tolerance {self.config.start_tolerance} rad): start '
                     'at the current state or give the first point a time > 0')
-            positions = positions.copy()
-            positions[0] = current  # absorb the small difference
+            # Absorb the small difference, unless that would be too fast on the way to the
+            # second point (measured: the arm, pushed by the closed hand, lay 0.035 rad from
+            # the lift's first point, 3.5 rad/s over its first 10 ms): then reach the first
+            # point at the speed limits first.
+            too_fast = len(times) > 1 and bool(np.any(
+                np.abs(positions[1] - current) / (times[1] - times[0])
+                > limit * (1.0 + self.config.limit_tolerance)))
+            if too_fast:
+                times = np.concatenate([[0.0], times + float(np.max(jump / limit))])
+                positions = np.vstack([current, positions])
+                if velocities is not None:
+                    velocities = np.vstack([np.zeros(len(columns)), velocities])
+            else:
+                positions = positions.copy()
+                positions[0] = current
         else:
             times = np.concatenate([[0.0], times])
             positions = np.vstack([current, positions])
