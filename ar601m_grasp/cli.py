@@ -120,7 +120,8 @@ def _trial(args: argparse.Namespace) -> int:
         raise InvalidInputError('a pose needs both --x and --y [m] (--yaw is optional, 0 rad)')
     pose = TablePose(args.x, args.y, args.yaw or 0.0) if given else None
     try:
-        result = run_trial(args.object, pose=pose, seed=args.seed, noise_seed=args.noise_seed)
+        result = run_trial(args.object, pose=pose, seed=args.seed, noise_seed=args.noise_seed,
+                           graspable=not args.region_poses)
     except ObjectUrdfError as exc:
         raise InvalidInputError(str(exc)) from exc
     if args.json:
@@ -148,6 +149,7 @@ def _bench(args: argparse.Namespace) -> int:
         print(progress_line(record, done, total), file=sys.stderr, flush=True)
 
     report = run_bench(objects, args.trials, args.jobs, first_seed=args.first_seed,
+                       graspable=not args.region_poses,
                        progress=progress)
     print(json.dumps(report.to_dict()) if args.json else report.markdown())
     if args.min_success is None:
@@ -195,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help='a random reachable pose from this seed [the default pose]')
     trial.add_argument('--noise-seed', type=int, default=0, help="the Kinect noise's seed")
     trial.add_argument('--json', action='store_true', help='machine-readable output')
+    trial.add_argument('--region-poses', action='store_true',
+                       help="take the reachable region's random draws as they are, without "
+                            'checking that a grasp pose exists there (pipeline.poses)')
     trial.set_defaults(run=_trial)
 
     bench = sub.add_parser('bench', help='seeded grasp trials of each object, in parallel: '
@@ -207,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--first-seed', type=int, default=0,
                        help='trial i uses pose and noise seed FIRST_SEED + i [0]')
     bench.add_argument('--json', action='store_true', help='machine-readable output')
+    bench.add_argument('--region-poses', action='store_true',
+                       help="take the reachable region's random draws as they are, without "
+                            'checking that a grasp pose exists there (pipeline.poses)')
     bench.add_argument('--min-success', type=float, default=None, metavar='RATE',
                        help='exit 1 if an object succeeds in fewer than this fraction of '
                             'its trials (e.g. 0.8)')

@@ -32,21 +32,22 @@ def _times(perceive: float, plan: float, *, upto: str = 'hold') -> dict[str, flo
     return {s: perceive if s == 'perceive' else plan if s == 'plan' else 0.01 for s in stages}
 
 
-def _record(name: str, seed: int, stage: str = '', times: dict | None = None) -> BenchRecord:
+def _record(name: str, seed: int, stage: str = '', times: dict | None = None,
+            rejected: int = 0) -> BenchRecord:
     return BenchRecord(name, seed, success=not stage, failed_stage=stage,
                        message=f'{stage}: fabricated' if stage else 'lifted and held',
                        stage_times=times if times is not None else _times(0.05, 0.1),
-                       seconds=1.0)
+                       seconds=1.0, rejected_draws=rejected)
 
 
 @pytest.fixture
 def report() -> BenchReport:
     records = (
         _record('bottle', 0, times=_times(0.10, 0.20)),  # latency 0.10 + 3 * 0.01 + 0.20
-        _record('bottle', 1, times=_times(0.20, 0.30)),
+        _record('bottle', 1, times=_times(0.20, 0.30), rejected=2),
         _record('bottle', 2, times=_times(0.30, 0.40)),
         _record('bottle', 3, 'plan', _times(0.40, 1.00, upto='plan')),
-        _record('cup', 0, 'hold', _times(0.05, 0.10)),
+        _record('cup', 0, 'hold', _times(0.05, 0.10), rejected=1),
         _record('cup', 1, ERROR_STAGE, {}),
         _record('cup', 2, 'target', _times(0.06, 0.0, upto='target')),
     )
@@ -92,11 +93,13 @@ def test_medians_and_the_latency_are_over_the_trials_that_ran_them(report):
 def test_markdown_has_a_row_per_object_and_lists_every_failure(report):
     text = report.markdown()
     lines = text.splitlines()
-    for name, failures in (('bottle', 'plan 1'), ('cup', 'target 1, hold 1, error 1')):
-        assert any(line.startswith(f'| {name} |') and line.endswith(f'| {failures} |')
-                   for line in lines)
+    for name, failures, rejected in (('bottle', 'plan 1', 2),
+                                     ('cup', 'target 1, hold 1, error 1', 1)):
+        assert any(line.startswith(f'| {name} |')
+                   and line.endswith(f'| {failures} | {rejected} |') for line in lines)
     assert sum(line.startswith('| all |') for line in lines) == 2  # outcomes and times
-    assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 |' in lines
+    assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 | 2 |' in lines
+    assert '| all | 7 | 4 | 4 | 43 % | target 1, plan 1, hold 1, error 1 | 3 |' in lines
     assert sum(line.startswith('- ') for line in lines) == 4
     assert 'median 430 ms' in text and 'NOT met' in text  # (0.33 + 0.53) / 2 > 0.3 s
     assert not any(line.startswith('- ') for line in report.markdown(failures=False).split('\n'))
@@ -131,7 +134,7 @@ def _stand_in_init() -> None:
 def _stand_in_trial(task) -> BenchRecord:
     """A trial that kills its worker for CRASH_SEED, else raises after a while (so it is still
     in flight when the other worker dies)."""
-    _, name, seed = task
+    _, name, seed, _ = task
     if seed == CRASH_SEED:
         os._exit(3)
     time.sleep(STAND_IN_SECONDS)
@@ -155,14 +158,14 @@ def test_a_dead_worker_is_blamed_alone_and_a_raising_trial_keeps_its_own_message
 def test_a_trial_that_raises_in_the_worker_is_an_error_record(monkeypatch):
     from ar601m_grasp.pipeline import trial
 
-    assert 'no pipeline' in bench_module._run_task((0, 'cup', 4)).message
+    assert 'no pipeline' in bench_module._run_task((0, 'cup', 4, True)).message
     monkeypatch.setattr(bench_module, '_worker_pipeline', object())
 
     def broken_trial(*args, **kwargs):
         raise ValueError('a broken simulator')
 
     monkeypatch.setattr(trial, 'run_trial', broken_trial)
-    record = bench_module._run_task((0, 'cup', 4))
+    record = bench_module._run_task((0, 'cup', 4, True))
     assert (record.object, record.seed, record.success) == ('cup', 4, False)
     assert record.failed_stage == ERROR_STAGE
     assert record.message == 'ValueError: a broken simulator'

@@ -131,6 +131,22 @@ def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, 
     assert scene.is_valid(np.asarray(reachable[0].q_pregrasp))
 
 
+def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
+    from ar601m_grasp.pipeline.poses import GraspableCheck
+
+    check = GraspableCheck(pipeline, 'cup')
+    # The cup near the body's midline (bench seed 11's first draw): in the reachable region,
+    # but no collision-free grasp pose exists there.
+    assert not check(TablePose(0.214, -0.032, -2.699))
+    assert check.rejected == 1 and 'no palm orientation' in check.reasons[0]
+    assert check(default_pose('cup'))
+    assert check.rejected == 1
+    seeded = run_trial('cup', seed=11, noise_seed=11, pipeline=pipeline)
+    assert seeded.rejected_draws >= 1
+    unchecked = run_trial('cup', seed=11, noise_seed=11, pipeline=pipeline, graspable=False)
+    assert unchecked.rejected_draws == 0 and unchecked.pose != seeded.pose
+
+
 def test_a_selection_is_checked():
     with pytest.raises(InvalidInputError):
         HandleSelection(index=0, point=(0.3, -0.2, 0.0))

@@ -54,7 +54,8 @@ class BenchRecord:
     object: the object's name (or URDF); seed: the pose and noise seed; success, failed_stage
     ('' on success, ERROR_STAGE if it raised), message: the verdict; stage_times: wall time per
     stage that ran [s]; lift_height, slip: the lift check's figures [m] (NaN if not reached);
-    pose: where the object stood (None if unknown); seconds: the whole trial's wall time [s].
+    pose: where the object stood (None if unknown); seconds: the whole trial's wall time [s];
+    rejected_draws: random poses turned down before this one (no grasp pose there).
     """
 
     object: str
@@ -67,6 +68,7 @@ class BenchRecord:
     slip: float = math.nan
     pose: TablePose | None = None
     seconds: float = math.nan
+    rejected_draws: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'stage_times', MappingProxyType(dict(self.stage_times)))
@@ -83,7 +85,7 @@ class BenchRecord:
                    failed_stage=result.failed_stage, message=result.message,
                    stage_times=result.stage_times,
                    lift_height=result.lift_height, slip=result.slip, pose=result.pose,
-                   seconds=seconds)
+                   seconds=seconds, rejected_draws=result.rejected_draws)
 
     @classmethod
     def error(cls, object_name: str, seed: int, message: str,
@@ -116,7 +118,7 @@ class BenchRecord:
                 'failed_stage': self.failed_stage or None, 'message': self.message,
                 'pose': pose, 'lift_height': _number(self.lift_height),
                 'slip': _number(self.slip), 'latency': _number(self.latency),
-                'seconds': _number(self.seconds),
+                'seconds': _number(self.seconds), 'rejected_draws': self.rejected_draws,
                 'stage_times': {k: round(v, 5) for k, v in self.stage_times.items()}}
 
 
@@ -127,7 +129,7 @@ class BenchRow:
     trials, planned, lifted, successes: counts; failures: failed trials per stage (pipeline
     order, then 'error'); stage_medians: median wall time [s] of each stage over the trials
     that ran it; latency_median, latency_p95: cloud to trajectory [s] over the planned trials
-    (NaN if none).
+    (NaN if none); rejected_draws: random poses turned down (no grasp pose there).
     """
 
     object: str
@@ -139,6 +141,7 @@ class BenchRow:
     stage_medians: Mapping[str, float]
     latency_median: float
     latency_p95: float
+    rejected_draws: int = 0
 
     @classmethod
     def of(cls, name: str, records: Sequence[BenchRecord]) -> BenchRow:
@@ -156,7 +159,8 @@ class BenchRow:
                    failures=MappingProxyType(failures), stage_medians=MappingProxyType(medians),
                    latency_median=float(np.median(latencies)) if latencies else math.nan,
                    latency_p95=float(np.percentile(latencies, LATENCY_PERCENTILE))
-                   if latencies else math.nan)
+                   if latencies else math.nan,
+                   rejected_draws=sum(r.rejected_draws for r in records))
 
     @property
     def success_rate(self) -> float:
@@ -174,7 +178,8 @@ class BenchRow:
                 'success_rate': _number(self.success_rate), 'failures': dict(self.failures),
                 'stage_medians': {k: round(v, 5) for k, v in self.stage_medians.items()},
                 'latency_median': _number(self.latency_median),
-                'latency_p95': _number(self.latency_p95)}
+                'latency_p95': _number(self.latency_p95),
+                'rejected_draws': self.rejected_draws}
 
 
 @dataclass(frozen=True)
@@ -182,13 +187,14 @@ class BenchReport:
     """Every trial of a bench (in submission order) and its aggregates.
 
     objects: the objects' row order; jobs: worker processes; wall_seconds: the bench's wall
-    time [s].
+    time [s]; graspable: the poses were checked for a grasp pose (pipeline.poses).
     """
 
     records: tuple[BenchRecord, ...]
     objects: tuple[str, ...]
     jobs: int = 1
     wall_seconds: float = math.nan
+    graspable: bool = True
 
     def rows(self) -> tuple[BenchRow, ...]:
         """One row per object (in ``objects`` order), then 'all'."""
@@ -210,10 +216,14 @@ class BenchReport:
         span = f'seeds {seeds[0]}..{seeds[-1]}' if seeds else 'no seeds'
         lines = [f'{len(self.records)} trial(s) of {len(self.objects)} object(s), {span}, '
                  f'{self.jobs} worker(s), wall {self.wall_seconds:.1f} s', '',
-                 '| object | trials | planned | lifted | success | failures by stage |',
-                 '|---|---:|---:|---:|---:|---|']
+                 '| object | trials | planned | lifted | success | failures by stage | '
+                 'poses rejected |', '|---|---:|---:|---:|---:|---|---:|']
         lines += [f'| {r.object} | {r.trials} | {r.planned} | {r.lifted} | '
-                  f'{_percent(r.success_rate)} | {r.failures_text()} |' for r in rows]
+                  f'{_percent(r.success_rate)} | {r.failures_text()} | {r.rejected_draws} |'
+                  for r in rows]
+        lines += ['', 'poses rejected: random draws from the reachable region at which no '
+                      'collision-free grasp pose exists (pipeline.poses), drawn again'
+                  if self.graspable else "poses: the reachable region's draws, unchecked"]
         lines += ['', 'median time per stage [ms] over the trials that ran it; cloud->traj = '
                   f'{" + ".join(PLAN_STAGES)} over the planned trials', '',
                   '| object | ' + ' | '.join(TIMED_STAGES) + ' | cloud->traj median | '
@@ -237,7 +247,7 @@ class BenchReport:
         """JSON-ready: the rows and every record."""
         return {'objects': list(self.objects), 'jobs': self.jobs,
                 'wall_seconds': _number(self.wall_seconds),
-                'latency_target': LATENCY_TARGET_S,
+                'latency_target': LATENCY_TARGET_S, 'graspable_poses': self.graspable,
                 'rows': [r.to_dict() for r in self.rows()],
                 'records': [r.to_dict() for r in self.records]}
 
@@ -249,12 +259,12 @@ def progress_line(record: BenchRecord, done: int, total: int) -> str:
 
 
 Progress = Callable[[BenchRecord, int, int], None]
-_Task = tuple[int, str, int]  # submission index, object, seed
+_Task = tuple[int, str, int, bool]  # submission index, object, seed, graspable poses
 
 
 def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
               jobs: int | None = None, *, first_seed: int = 0,
-              progress: Progress | None = None) -> BenchReport:
+              progress: Progress | None = None, graspable: bool = True) -> BenchReport:
     """``trials`` seeded trials of each of ``objects`` on ``jobs`` worker processes.
 
     Args:
@@ -263,6 +273,7 @@ def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
         jobs: worker processes (>= 1; default os.cpu_count()).
         first_seed: the first seed (>= 0).
         progress: called as ``progress(record, done, total)`` when each trial finishes.
+        graspable: draw only poses where a grasp pose exists (run_trial's ``graspable``).
     Raises:
         InvalidInputError: an unknown or repeated object, or a bad count or seed (checked
             before any trial runs).
@@ -286,7 +297,7 @@ def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
             raise InvalidInputError(f'{what} must be an integer >= {least}, got {value!r}')
     for variable in SINGLE_THREAD_ENV:  # inherited by the spawned workers
         os.environ.setdefault(variable, '1')
-    tasks = _tasks(names, trials, first_seed)
+    tasks = _tasks(names, trials, first_seed, graspable)
     results: dict[int, BenchRecord] = {}
 
     def finish(task: _Task, record: BenchRecord) -> None:
@@ -297,13 +308,14 @@ def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
     started = time.perf_counter()
     _execute(tasks, jobs, finish)
     return BenchReport(records=tuple(results[t[0]] for t in tasks), objects=names, jobs=jobs,
-                       wall_seconds=time.perf_counter() - started)
+                       wall_seconds=time.perf_counter() - started, graspable=graspable)
 
 
-def _tasks(names: Sequence[str], trials: int, first_seed: int) -> list[_Task]:
+def _tasks(names: Sequence[str], trials: int, first_seed: int, graspable: bool = True
+           ) -> list[_Task]:
     """Interleaved (seed-major), so a partial run has about as many trials of each object."""
     pairs = [(name, first_seed + i) for i in range(trials) for name in names]
-    return [(index, name, seed) for index, (name, seed) in enumerate(pairs)]
+    return [(index, name, seed, graspable) for index, (name, seed) in enumerate(pairs)]
 
 
 def _execute(tasks: Sequence[_Task], jobs: int, finish: Callable[[_Task, BenchRecord], None],
@@ -396,12 +408,13 @@ def _run_task(task: _Task) -> BenchRecord:
     """One trial in a worker; whatever it raises becomes an 'error' record."""
     from ar601m_grasp.pipeline.trial import run_trial
 
-    _, name, seed = task
+    _, name, seed, graspable = task
     if _worker_pipeline is None:
         return BenchRecord.error(name, seed, _worker_error or 'the worker has no pipeline')
     started = time.perf_counter()
     try:
-        result = run_trial(name, seed=seed, noise_seed=seed, pipeline=_worker_pipeline)
+        result = run_trial(name, seed=seed, noise_seed=seed, pipeline=_worker_pipeline,
+                           graspable=graspable)
     except Exception as exc:  # noqa: BLE001 - a bench records every failure and goes on
         return BenchRecord.error(name, seed, f'{type(exc).__name__}: {exc}',
                                  seconds=time.perf_counter() - started)

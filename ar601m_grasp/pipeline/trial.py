@@ -14,6 +14,7 @@ from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.grasp.fingers import FingerSolution
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.core import GraspPipeline
+from ar601m_grasp.pipeline.poses import GraspableCheck
 from ar601m_grasp.pipeline.selection import HandleSelection, StageError
 from ar601m_grasp.sim.kinect import SimulatedKinect
 from ar601m_grasp.sim.placement import TablePose
@@ -29,7 +30,8 @@ class TrialResult:
     lift_height: lowest object rise over the hold [m] (NaN if never lifted); slip: largest
     object motion in the palm over the hold [m] (NaN if not reached); force_closure,
     epsilon: the finger solver's verdict (None before 'fingers'); stage_times: wall time per
-    stage [s]; object_source, pose: what was grasped where.
+    stage [s]; object_source, pose: what was grasped where; rejected_draws: random poses
+    drawn before this one and turned down (no grasp pose there, pipeline.poses).
     """
 
     success: bool
@@ -43,6 +45,7 @@ class TrialResult:
     stage_times: Mapping[str, float]
     object_source: str = ''
     pose: TablePose | None = None
+    rejected_draws: int = 0
 
     def to_dict(self) -> dict:
         """A JSON-ready summary (numbers rounded)."""
@@ -68,12 +71,13 @@ class TrialResult:
 def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = None,
               pipeline: GraspPipeline | None = None,
               selection: HandleSelection | None = None, noise_seed: int = 0,
-              record: dict | None = None) -> TrialResult:
+              record: dict | None = None, graspable: bool = True) -> TrialResult:
     """One grasp in simulation of ``source`` (a shipped name or an object URDF).
 
     Args:
-        pose: a TablePose (x, y, yaw) in base_link; else ``seed``: a random reachable pose;
-            else the object's default pose.
+        pose: a TablePose (x, y, yaw) in base_link; else ``seed``: a random reachable pose
+            (with ``graspable``, one where a grasp pose exists: pipeline.poses); else the
+            object's default pose.
         pipeline: the pipeline (default: a new one on the shipped robot).
         noise_seed: seed of the Kinect's noise.
         record: if given, filled for pictures: 'depth_before' and 'depth_after' (H, W) [m],
@@ -87,8 +91,11 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
         raise InvalidInputError('give a pose or a seed, not both')
     pipeline = pipeline or GraspPipeline()
     times: dict[str, float] = {}
+    pose_check = GraspableCheck(pipeline, source) if graspable and seed is not None else None
     with SimWorld(pipeline.model) as world:
-        placed = reset_scene(world, SceneRequest(source, pose=pose, seed=seed))
+        placed = reset_scene(world, SceneRequest(source, pose=pose, seed=seed),
+                             accept=pose_check)
+        rejected = 0 if pose_check is None else pose_check.rejected
         begin = time.perf_counter()
         points_base = capture_cloud_base(world, np.random.default_rng(noise_seed))
         times['capture'] = time.perf_counter() - begin
@@ -114,7 +121,8 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
                 lift_height=math.nan, slip=math.nan,
                 force_closure=None if fingers is None else fingers.force_closure,
                 epsilon=None if fingers is None else fingers.epsilon,
-                stage_times=MappingProxyType(times), object_source=source, pose=placed.pose)
+                stage_times=MappingProxyType(times), object_source=source, pose=placed.pose,
+                rejected_draws=rejected)
         check = outcome.lift
         return TrialResult(
             success=check.success, failed_stage=outcome.failed_stage,
@@ -122,7 +130,8 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
             f'{outcome.failed_stage}: {outcome.message}',
             handle=handle, lift_height=check.min_lift_height, slip=check.max_slip,
             force_closure=plan.fingers.force_closure, epsilon=plan.fingers.epsilon,
-            stage_times=MappingProxyType(times), object_source=source, pose=placed.pose)
+            stage_times=MappingProxyType(times), object_source=source, pose=placed.pose,
+                rejected_draws=rejected)
 
 def _depth(world: SimWorld) -> np.ndarray:
     """A noise-free depth image [m] of the head camera, for pictures."""

@@ -11,7 +11,7 @@ right hand can grasp and lift.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -101,7 +101,8 @@ def check_on_table(info: ObjectInfo, pose: TablePose, table: TableConfig,
 
 
 def random_pose(info: ObjectInfo, rng: np.random.Generator, *, table: TableConfig,
-                region: RegionConfig | None = None, model=None) -> TablePose:
+                region: RegionConfig | None = None, model=None,
+                accept: Callable[[TablePose], bool] | None = None) -> TablePose:
     """A pose drawn uniformly from the object's reachable region (reachability.py).
 
     The pose lies within half a grid cell and half a yaw step of a (cell, yaw) of the region,
@@ -111,8 +112,11 @@ def random_pose(info: ObjectInfo, rng: np.random.Generator, *, table: TableConfi
         info: the object (its name picks the grasp; unknown names get the generic rule).
         rng: source of the draw (the region itself is built once per object kind, seeded).
         model: the RobotModel to reach with (default: the shipped one).
+        accept: a further test of a drawn pose (e.g. pipeline.poses.GraspableCheck); a
+            pose it rejects is drawn again.
     Raises:
-        UnreachableError: no cell of the table admits a grasp of this object.
+        UnreachableError: no cell of the table admits a grasp of this object (or none of
+            RANDOM_POSE_ATTEMPTS draws passed).
     """
     from ar601m_grasp.sim.reachability import find_grasp, reachable_region
 
@@ -128,7 +132,7 @@ def random_pose(info: ObjectInfo, rng: np.random.Generator, *, table: TableConfi
         except InvalidInputError:
             continue
         if find_grasp(info, x, y, yaw, table=table, config=region_config,
-                      model=model) is not None:
+                      model=model) is not None and (accept is None or accept(pose)):
             return pose
     raise UnreachableError(f'no random pose of {info.name!r} in {RANDOM_POSE_ATTEMPTS} draws '
                            'from its reachable region both lies on the table and is reachable')

@@ -10,6 +10,7 @@ leaves the previous scene as it was.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +46,11 @@ class PlacedObject:
 
 
 def choose_pose(world: SimWorld, request: SceneRequest, *,
-                region: RegionConfig | None = None) -> tuple[ObjectInfo, TablePose, str]:
-    """Validate a request and pick its pose, without touching the world's bodies.
+                region: RegionConfig | None = None,
+                accept: Callable[[TablePose], bool] | None = None
+                ) -> tuple[ObjectInfo, TablePose, str]:
+    """Validate a request and pick its pose, without touching the world's bodies (``accept``:
+    a further test of random poses, see placement.random_pose).
 
     Raises:
         ObjectUrdfError (SimulationError): unknown name or unusable URDF.
@@ -65,7 +69,7 @@ def choose_pose(world: SimWorld, request: SceneRequest, *,
         if request.seed < 0:
             raise InvalidInputError(f'seed must be >= 0, got {request.seed}')
         pose = random_pose(info, np.random.default_rng(request.seed), table=table,
-                           region=region, model=world.model)
+                           region=region, model=world.model, accept=accept)
         how = f'a random reachable pose (seed {request.seed})'
     elif source in OBJECT_NAMES:
         pose, how = default_pose(source), 'its default pose'
@@ -77,9 +81,10 @@ def choose_pose(world: SimWorld, request: SceneRequest, *,
 
 
 def reset_scene(world: SimWorld, request: SceneRequest, *,
-                region: RegionConfig | None = None) -> PlacedObject:
+                region: RegionConfig | None = None,
+                accept: Callable[[TablePose], bool] | None = None) -> PlacedObject:
     """Validate, then put the robot at home (hand open) and the object at its pose to settle."""
-    info, pose, how = choose_pose(world, request, region=region)
+    info, pose, how = choose_pose(world, request, region=region, accept=accept)
     return place(world, request.source.strip(), pose, how=how)
 
 

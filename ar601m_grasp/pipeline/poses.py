@@ -1,0 +1,69 @@
+"""Random poses that admit a grasp: the reachable region's draws, each checked for a
+collision-free grasp pose before a trial uses it.
+
+The region (sim.reachability) tests one palm pose per approach direction with IK, the
+torso checked but not the table or the hand's own shape; it admits poses where no grasp
+pose exists with the arm clear of the torso and the hand clear of the table (measured in
+`bench --trials 20`: the boxes and the cup near the body's midline, the ladle beyond
+x 0.43 m). ``GraspableCheck`` looks for one the way the pipeline would, but on a noise-free
+Kinect frame and with a search wider than the pipeline's (64 seed-table samples per
+candidate, every candidate): a pose passes when the hand target finds a collision-free
+grasp pose there. A pose whose noise-free frame shows no handle passes (its failure is
+perception's, and is kept). The bench reports how many draws each object's poses cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.grasp.fingers import HandleTooLargeError, HandleTooSmallError
+from ar601m_grasp.perception import detect_handles
+from ar601m_grasp.pipeline.core import GraspPipeline
+from ar601m_grasp.pipeline.selection import HandleSelection, StageError
+from ar601m_grasp.pipeline.target import checked_hand_target
+from ar601m_grasp.sim.placement import TablePose
+
+# The check's IK search: up to this many seed-table samples per candidate.
+SEARCH_SEED_NEIGHBOURS = 64
+
+
+class GraspableCheck:
+    """A test of poses of ``source`` (accept= of sim.scene.reset_scene), in a SimWorld of
+    its own; ``rejected`` counts the poses it turned down."""
+
+    def __init__(self, pipeline: GraspPipeline, source: str) -> None:
+        self.pipeline, self.source = pipeline, source
+        self.configs = tuple(replace(c, seed_neighbours=SEARCH_SEED_NEIGHBOURS,
+                                     retry_seed_neighbours=0, max_reachable=1,
+                                     check_fingers=False)
+                             for c in pipeline.target_configs)
+        self.rejected = 0
+        self.reasons: list[str] = []
+
+    def __call__(self, pose: TablePose) -> bool:
+        from ar601m_grasp.pipeline.trial import capture_cloud_base
+        from ar601m_grasp.sim.kinect import KinectConfig, SimulatedKinect
+        from ar601m_grasp.sim.scene import place
+        from ar601m_grasp.sim.world import SimWorld
+
+        pipeline = self.pipeline
+        with SimWorld(pipeline.model) as world:
+            place(world, self.source, pose)
+            points = capture_cloud_base(world, None, SimulatedKinect(KinectConfig(noise=False)))
+            q_arm = world.arm_positions()
+        try:
+            handle = HandleSelection().choose(detect_handles(points, pipeline.detector_config,
+                                                             rng=np.random.default_rng(0)))
+            checked_hand_target(pipeline.hand, handle, q_arm, configs=self.configs,
+                                finger_config=pipeline.finger_config,
+                                scene_for=lambda shape: pipeline.planner_for(shape).scene)
+        except StageError:  # no handle seen: perception's failure, the trial keeps it
+            return True
+        except (UnreachableError, HandleTooSmallError, HandleTooLargeError) as exc:
+            self.rejected += 1
+            self.reasons.append(f'({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): {exc}')
+            return False
+        return True
