@@ -8,8 +8,10 @@ pose exists with the arm clear of the torso and the hand clear of the table (mea
 x 0.43 m). ``GraspableCheck`` looks for one the way the pipeline would, but on a noise-free
 Kinect frame and with a search wider than the pipeline's (64 seed-table samples per
 candidate, every candidate): a pose passes when the hand target finds a collision-free
-grasp pose there. A pose whose noise-free frame shows no handle passes (its failure is
-perception's, and is kept). The bench reports how many draws each object's poses cost.
+grasp pose there. A pose where the Kinect sees none of the object fails (measured: the
+region reaches to y -0.55 m at x 0.22-0.25 m, beyond the camera's view); one where the
+noise-free frame shows the object but no handle passes (that failure is perception's, and is
+kept). The bench reports how many draws each object's poses cost.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from ar601m_grasp.sim.placement import TablePose
 
 # The check's IK search: up to this many seed-table samples per candidate.
 SEARCH_SEED_NEIGHBOURS = 64
+# A cloud point counts as the object's within this of its bounding box [m].
+_VIEW_MARGIN = 0.005
 
 
 class GraspableCheck:
@@ -54,6 +58,9 @@ class GraspableCheck:
             place(world, self.source, pose)
             points = capture_cloud_base(world, None, SimulatedKinect(KinectConfig(noise=False)))
             q_arm = world.arm_positions()
+            seen = _points_on_object(world, points)
+        if not seen:
+            return self._reject(pose, "no point of the object lies in the camera's view")
         try:
             handle = HandleSelection().choose(detect_handles(points, pipeline.detector_config,
                                                              rng=np.random.default_rng(0)))
@@ -63,7 +70,25 @@ class GraspableCheck:
         except StageError:  # no handle seen: perception's failure, the trial keeps it
             return True
         except (UnreachableError, HandleTooSmallError, HandleTooLargeError) as exc:
-            self.rejected += 1
-            self.reasons.append(f'({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): {exc}')
-            return False
+            return self._reject(pose, str(exc))
         return True
+
+    def _reject(self, pose: TablePose, reason: str) -> bool:
+        self.rejected += 1
+        self.reasons.append(f'({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): {reason}')
+        return False
+
+
+def _points_on_object(world, points_base: np.ndarray) -> int:
+    """How many of the cloud's points (N, 3) [m] (base_link, NaN = no return) lie in the
+    object's bounding box (the simulator's, 5 mm grown)."""
+    import pybullet as pb
+
+    low, high = (np.array(c) for c in pb.getAABB(world.require_object(),
+                                                 physicsClientId=world.client))
+    T = world.T_world_base
+    finite = points_base[np.all(np.isfinite(points_base), axis=1)]
+    world_points = finite @ T[:3, :3].T + T[:3, 3]
+    margin = _VIEW_MARGIN
+    return int(np.count_nonzero(np.all((world_points > low - margin)
+                                       & (world_points < high + margin), axis=1)))
