@@ -239,3 +239,28 @@ def test_box_object_matches_its_corners(robot_model):
     corners = [box.rotation @ (np.array(s) * box.size / 2) + box.center
                for s in itertools.product((-1, 1), repeat=3)]
     assert np.allclose(np.mean(corners, axis=0), box.center)
+
+
+def test_an_upright_handle_reaches_down_to_the_table_a_lying_one_does_not():
+    from ar601m_grasp.perception.handles import Handle
+    from ar601m_grasp.planning.config import SceneConfig, TableConfig
+    from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
+
+    def handle(axis, center):
+        return Handle(kind='cylinder', center=np.array(center), axis=np.array(axis, float),
+                      radius=0.033, extent=0.09, score=1.0, shells=None, cluster_id=0,
+                      num_points=100)
+
+    floor = table_top(SceneConfig())
+    assert table_top(SceneConfig(table=TableConfig(enabled=False))) is None
+    # The bottle as detected: its handle ends 45 mm above the table.
+    for axis in ((0.0, 0.0, 1.0), (0.0, 0.0, -1.0)):
+        bottle = scene_object_from_handle(handle(axis, (0.4, -0.3, floor + 0.09)), floor=floor)
+        length = float(bottle.size[2])
+        assert length == pytest.approx(0.09 + 0.045)
+        assert bottle.center[2] - length / 2 == pytest.approx(floor)
+        assert bottle.center[2] + length / 2 == pytest.approx(floor + 0.135)
+    lying = handle((0.0, 1.0, 0.0), (0.4, -0.3, floor + 0.04))
+    assert float(scene_object_from_handle(lying, floor=floor).size[2]) == pytest.approx(0.09)
+    unchanged = scene_object_from_handle(handle((0.0, 0.0, 1.0), (0.4, -0.3, floor + 0.09)))
+    assert float(unchanged.size[2]) == pytest.approx(0.09)

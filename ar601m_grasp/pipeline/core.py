@@ -35,7 +35,7 @@ from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.planning import ArmPlanner
 from ar601m_grasp.planning.config import PlannerConfig
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
-from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.planner import PlanResult
 from ar601m_grasp.robot.model import RobotModel
 
@@ -222,8 +222,8 @@ class GraspPipeline:
 
     def _plan_arm(self, q_arm: np.ndarray, handle: Handle, reachable: list[TargetCandidate],
                   preshape_active: np.ndarray) -> tuple[PlanResult, TargetCandidate]:
-        obstacle = scene_object_from_handle(handle)
         planner = self.planner_for(preshape_active)
+        obstacle = scene_object_from_handle(handle, floor=table_top(planner.scene.config))
         reasons = []
         for candidate in reachable[:self.config.max_plan_candidates]:
             result = planner.plan_to_pose(

@@ -15,7 +15,7 @@ from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
 from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
 from ar601m_grasp.planning.config import SceneConfig, TableConfig
-from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 
 
@@ -31,12 +31,13 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
         InvalidInputError: a bad handle (HandleTooLargeError / HandleTooSmallError too).
     """
     surface = surface_from_handle(handle, taper_threshold=finger_config.taper_threshold)
-    obstacle = scene_object_from_handle(handle)
     failures = []
     for config in configs:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
-        scene = scene_for(shape).with_object(obstacle)
+        scene = scene_for(shape)
+        scene = scene.with_object(scene_object_from_handle(handle,
+                                                           floor=table_top(scene.config)))
         validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
                                pregrasp=scene.state_checker(CollisionMode.TRANSIT))
         try:

@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
-from ar601m_grasp.planning.geometry import scene_object_from_handle
+from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import PlanningScene
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
@@ -111,7 +111,8 @@ class ArmPlannerNode(Node):
         for handle in msg.handles:
             try:
                 objects.append(scene_object_from_handle(
-                    handle_from_msg(handle, base_frame=self.config.planning_frame)))
+                    handle_from_msg(handle, base_frame=self.config.planning_frame),
+                    floor=table_top(self.config.scene)))
             except GraspError as exc:
                 self.get_logger().warning(f'handle ignored: {exc}')
         self._objects = objects
