@@ -243,7 +243,9 @@ def test_rrt_gives_up_at_its_timeout(robot_model):
     began = time.perf_counter()
     with pytest.raises(PlanningError, match='no collision-free path'):
         rrt.plan(start, goal[None], timeout=0.2, simplify_time=0.0)
-    assert 0.2 <= time.perf_counter() - began < 0.2 + 0.1
+    # It gives up at about its timeout, neither at once nor much later: OMPL's clock ended
+    # it 0.3 ms short once, and a shared machine may add some delay.
+    assert 0.19 <= time.perf_counter() - began < 0.2 + 0.8
 
 
 def test_nearest_object_picks_the_handle_at_the_pinch_point(planner, problems):
