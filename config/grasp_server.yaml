@@ -63,13 +63,6 @@ grasp_server:
     # time to shape the hand before the approach (PipelineConfig.preshape_time) [s]; range [0.01,
     # 10.0]
     preshape_time: 0.5
-    # the hand approaches with the thumb and index pre-closed to S = d + this (open if wider). The
-    # pipeline approaches with the hand target's own shape, which the ComputeHandTarget answer does
-    # not carry; this is the narrowest the hand target checks
-    # (ar601m_grasp.pipeline.PRESHAPE_CLEARANCES_M). Measured at the default poses (2-3 Kinect
-    # frames each): the ladle slipped 4 of 4 with the open hand and 2 of 2 at 0.06 m, held 2 of 2
-    # at 0.03 m; the bottle and the boxes held either way [m]; range [0.0, 1.0]
-    preshape_clearance: 0.03
     # time to close the fingers on the handle (PipelineConfig.close_time) [s]; range [0.01, 10.0]
     close_time: 1.0
     # added to the thumb's and index's solved angles: the sim's position servos press only as far

@@ -17,8 +17,13 @@ from sensor_msgs.msg import JointState
 
 from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.target import default_palm_pose
 from ar601m_grasp.paths import config_path, urdf_path
-from ar601m_grasp.ros.conversions import pose_stamped_to_matrix, vector3_to_array
+from ar601m_grasp.ros.conversions import (
+    matrix_to_pose_stamped,
+    pose_stamped_to_matrix,
+    vector3_to_array,
+)
 from ar601m_grasp.ros.finger_solver_node import FingerSolverNode
 from ar601m_grasp.ros.hand_target_node import HandTargetNode, HandTargetParameters
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
@@ -159,6 +164,14 @@ def test_hand_target_node_answers_and_survives_bad_requests(ros_context, ros_exe
     pre = pose_stamped_to_matrix(good.best.palm_pregrasp)
     assert np.linalg.norm(pre[:3, 3] - T[:3, 3]) == pytest.approx(
         HandTargetParameters().target.pregrasp_distance, abs=1e-9)
+    # The approach shape its checks assumed: thumb and index pre-closed on the thin ladle
+    # handle, the other fingers open.
+    assert list(good.preshape.name) == list(model.finger_active_names)
+    shape = np.array(good.preshape.position)
+    thumb, index = (model.finger_names.index(f) for f in ('thumb', 'index'))
+    assert shape[thumb] > 0.0 and shape[index] > 0.0
+    np.testing.assert_allclose(np.delete(shape, [thumb, index]),
+                               np.delete(model.open_hand(), [thumb, index]))
 
     bad = [
         (handle_msg(LADLE[0], LADLE[1], float('nan')), 'radius'),
@@ -200,6 +213,28 @@ def test_finger_solver_node_answers_and_survives_bad_requests(ros_context, ros_e
         assert position[follower] == pytest.approx(rule.multiplier * active[rule.master]
                                                    + rule.offset, abs=1e-15)
     assert len(solution.contact_links) == len(solution.contact_points) == 5
+
+    # At a palm pose asked for: the default one answers the same; one far from the handle
+    # closes on nothing; one in another frame is refused.
+    hand = HandKinematics.from_model(model)
+    T = default_palm_pose(hand, handle_from_msg(handle_msg(*BOTTLE), base_frame='base_link'),
+                          config=FingerSolverNodeConfig().target,
+                          finger_config=FingerSolverNodeConfig().fingers)
+    at = call(ros_executor, client, SolveFingers.Request(
+        handle=handle_msg(*BOTTLE), palm_pose=matrix_to_pose_stamped(T, frame_id='base_link',
+                                                                     stamp=0.0)))
+    assert at.success and list(at.solution.active_angles) == pytest.approx(
+        list(solution.active_angles), abs=1e-9)
+    away = T.copy()
+    away[:3, 3] += np.array([0.0, 0.0, 0.3])
+    missed = call(ros_executor, client, SolveFingers.Request(
+        handle=handle_msg(*BOTTLE), palm_pose=matrix_to_pose_stamped(away, frame_id='base_link',
+                                                                     stamp=0.0)))
+    assert missed.success and not missed.solution.force_closure
+    elsewhere = call(ros_executor, client, SolveFingers.Request(
+        handle=handle_msg(*BOTTLE), palm_pose=matrix_to_pose_stamped(T, frame_id='camera',
+                                                                     stamp=0.0)))
+    assert not elsewhere.success and 'frame' in elsewhere.message
 
     frictionless = ask(handle_msg(*BOTTLE), friction=1e-9)
     assert frictionless.success and not frictionless.solution.force_closure

@@ -26,7 +26,6 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from ar601m_grasp.grasp.hand import HandKinematics  # noqa: E402
 from ar601m_grasp.paths import config_path  # noqa: E402
 from ar601m_grasp.ros.conversions import (  # noqa: E402
     JointTrajectoryArrays,
@@ -41,7 +40,7 @@ from ar601m_grasp.ros.grasp_goal import (  # noqa: E402
     choose_handle,
     split_at_goal,
 )
-from ar601m_grasp.ros.grasp_hand import approach_shape, close_angles, start_state  # noqa: E402
+from ar601m_grasp.ros.grasp_hand import close_angles, start_state  # noqa: E402
 from ar601m_grasp.ros.grasp_server_node import GraspServerNode  # noqa: E402
 from ar601m_grasp.ros.parameters import load_yaml_config  # noqa: E402
 
@@ -108,17 +107,8 @@ def _cylinder_handle(radius: float) -> HandleMsg:
     return msg
 
 
-def test_the_hand_approaches_pre_closed_to_the_handle_and_presses_by_the_squeeze(robot_model):
-    hand = HandKinematics.from_model(robot_model)
+def test_the_closing_command_presses_the_pinch_by_the_squeeze(robot_model):
     thumb, index = (robot_model.finger_names.index(f) for f in ('thumb', 'index'))
-    thin, wide = _cylinder_handle(0.009), _cylinder_handle(0.0325)
-    narrow = approach_shape(hand, thin, 0.03, 'plan')
-    assert narrow[thumb] > 0.0 and narrow[index] > 0.0
-    np.testing.assert_allclose(np.delete(narrow, [thumb, index]), 0.0, atol=1e-9)
-    # Wider: less closed; d + clearance beyond the open hand (0.118 m): open.
-    assert approach_shape(hand, wide, 0.03, 'plan')[thumb] < narrow[thumb]
-    np.testing.assert_allclose(approach_shape(hand, wide, 0.06, 'plan'), robot_model.open_hand())
-    # The fingers at a palm pose close on the handle; the command presses the pinch further.
     solved = np.array([0.2, 0.2, 0.3, 0.3, 0.3])
     closed = close_angles(robot_model, solved, 0.3)
     np.testing.assert_allclose(closed[[thumb, index]], solved[[thumb, index]] + 0.3)
@@ -127,12 +117,6 @@ def test_the_hand_approaches_pre_closed_to_the_handle_and_presses_by_the_squeeze
     assert np.all(close_angles(robot_model, solved, 1.5) <= robot_model.finger_upper)
     with pytest.raises(GraspStageError, match='3 active angles; 5 are needed'):
         close_angles(robot_model, solved[:3], 0.3)
-    bad = _cylinder_handle(0.009)
-    bad.header.frame_id = 'base_link'
-    bad.kind = 7
-    with pytest.raises(GraspStageError, match='the handle is malformed') as caught:
-        approach_shape(hand, bad, 0.03, 'plan')
-    assert caught.value.stage == 'plan'
 
 
 def test_the_planner_gets_the_arm_measured_and_the_hand_as_it_will_move(robot_model):

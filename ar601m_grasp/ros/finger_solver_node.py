@@ -4,9 +4,10 @@ Service ``solve_fingers`` (ar601m_grasp_interfaces/srv/SolveFingers): the handle
 robot's base frame) and a friction coefficient (0: the configured one) -> all finger joints
 (active and mimic, commanded with the squeeze margin) as a JointState, the active angles,
 S and |S - d| of the touching pinch, the force-closure verdict and epsilon, and the contacts.
-The request carries no palm pose, so the hand is placed at the best-prior orientation of the
-hand target (no IK); for a cylinder the contacts do not depend on the approach direction
-around the axis. Parameters (FingerSolverNodeConfig): ``robot.*`` (read-only), ``fingers.*``
+The hand closes with the palm at the request's ``palm_pose`` (in the handle's frame, the
+base frame); with an empty frame_id, at the best-prior orientation of the hand target (no
+IK; for a cylinder the contacts do not depend on the approach direction around the axis).
+Parameters (FingerSolverNodeConfig): ``robot.*`` (read-only), ``fingers.*``
 (FingerSolverConfig), ``target.*`` (HandTargetConfig); defaults in config/finger_solver.yaml.
 success is true when the solver answered, whether or not the grasp is force closure (see
 force_closure and the message); false, with the reason, when it could not.
@@ -22,7 +23,11 @@ from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, solve_fingers
 from ar601m_grasp.grasp.target import default_palm_pose
-from ar601m_grasp.ros.conversions import array_to_point, arrays_to_joint_state
+from ar601m_grasp.ros.conversions import (
+    array_to_point,
+    arrays_to_joint_state,
+    pose_stamped_to_matrix,
+)
 from ar601m_grasp.ros.hand_target_node import load_hand
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
@@ -64,8 +69,12 @@ class FingerSolverNode(Node):
         try:
             config = read_config(self, FingerSolverNodeConfig)  # updates apply per request
             handle = handle_from_msg(request.handle, base_frame=self.robot_config.base_frame)
-            T_base_palm = default_palm_pose(self.hand, handle, config=config.target,
-                                            finger_config=config.fingers)
+            if request.palm_pose.header.frame_id:
+                T_base_palm = pose_stamped_to_matrix(
+                    request.palm_pose, expected_frame=self.robot_config.base_frame)
+            else:
+                T_base_palm = default_palm_pose(self.hand, handle, config=config.target,
+                                                finger_config=config.fingers)
             friction = request.friction if request.friction != 0.0 else None
             solution = solve_fingers(self.hand, handle, T_base_palm, config=config.fingers,
                                      friction=friction)

@@ -16,7 +16,7 @@ from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from geometry_msgs.msg import PoseStamped
 
 from ar601m_grasp.errors import GraspError
-from ar601m_grasp.pipeline.config import PREGRASP_DISTANCE_M, PRESHAPE_CLEARANCES_M, PipelineConfig
+from ar601m_grasp.pipeline.config import PREGRASP_DISTANCE_M, PipelineConfig
 from ar601m_grasp.ros.conversions import JointTrajectoryArrays, array_to_point, point_to_array
 
 # The stages, in order: the names ar601m_grasp.pipeline gives them.
@@ -95,15 +95,6 @@ class GraspServerConfig:
                                 0.0, 0.5)
     preshape_time: float = _param(_PIPELINE.preshape_time, 'time to shape the hand before the '
                                   'approach (PipelineConfig.preshape_time) [s]', 0.01, 10.0)
-    preshape_clearance: float = _param(
-        PRESHAPE_CLEARANCES_M[-1],
-        'the hand approaches with the thumb and index pre-closed to S = d + this (open if '
-        "wider). The pipeline approaches with the hand target's own shape, which the "
-        'ComputeHandTarget answer does not carry; this is the narrowest the hand target '
-        'checks (ar601m_grasp.pipeline.PRESHAPE_CLEARANCES_M). Measured at the default poses '
-        '(2-3 Kinect frames each): the ladle slipped 4 of 4 with the open hand and 2 of 2 at '
-        '0.06 m, held 2 of 2 at 0.03 m; the bottle and the boxes held either way [m]',
-        0.0, 1.0)
     close_time: float = _param(_PIPELINE.close_time, 'time to close the fingers on the handle '
                                '(PipelineConfig.close_time) [s]', 0.01, 10.0)
     squeeze: float = _param(

@@ -1,26 +1,25 @@
 """The grasp_server node: the whole grasp as one ROS 2 action (ar601m_grasp_interfaces/Grasp).
 
 Every stage is a call to another node, so each node may run in a process (or on a machine) of
-its own. Two things it computes itself (core calls, ``grasp_hand``), because the interfaces
-do not carry them yet: the hand's approach shape (the pipeline's preshape; the hand target's
-answer has none) and, once a palm pose has planned, the fingers at that pose (SolveFingers
-takes no palm pose, so the finger_solver closes the hand at its own default pose). Measured
-at the default poses: the open hand let the ladle slip in every grasp, and fingers solved at
-the default pose closed the bottle's pinky on nothing and pushed the bottle out of the
-pinch.
+its own: the hand approaches with the shape the hand target's answer carries (``preshape``,
+the one its collision checks assumed), and the finger_solver closes the hand at the palm
+pose asked (the best candidate's, then the one that planned). Measured at the default poses:
+the open hand let the ladle slip in every grasp, and fingers solved at a default pose
+closed the bottle's pinky on nothing and pushed the bottle out of the pinch.
 
 - 'perceive': ``detect_handles`` (DetectHandles, use_latest: the detector's latest cloud);
 - 'select': the goal's handle (MODE_BEST: the first; MODE_INDEX: ``handle_index``;
   MODE_REGION: the one nearest ``region_center`` within ``region_radius``, base_link [m]);
 - 'target': ``compute_hand_target`` (ComputeHandTarget: the handle and the latest
   /joint_states);
-- 'fingers': ``solve_fingers`` (SolveFingers: the handle), the hand's verdict on the handle;
+- 'fingers': ``solve_fingers`` (SolveFingers: the handle, the best candidate's palm pose),
+  the hand's verdict there;
 - 'plan': ``plan_arm`` (PlanArm: a candidate's palm_target, its palm_pregrasp backed off to
   each of ``pregrasp_distances``, the current arm joints and the hand in its approach shape):
   the reachable candidates in turn, best first, until one plans within ``max_motion_time``;
-  then the fingers are solved at the palm pose that planned (the result's ``fingers``);
+  then ``solve_fingers`` at the palm pose that planned (the result's ``fingers``);
 - 'approach': ``execute_trajectory`` (ExecuteTrajectory): the hand to its approach shape
-  (thumb and index pre-closed to the handle's diameter + ``preshape_clearance``, as the
+  (the hand target's answer's ``preshape``: the shape its collision checks assumed, as the
   pipeline does), then the plan's arm trajectory up to the grasp (the sample equal to
   PlanArm's goal_state, where it rests);
 - 'close': the five active finger joints to those angles (+ ``squeeze`` on the thumb and
@@ -72,7 +71,6 @@ from ar601m_grasp.ros.conversions import (
     point_to_array,
     trajectory_to_msg,
 )
-from ar601m_grasp.ros.finger_solver_node import solution_to_msg
 from ar601m_grasp.ros.grasp_goal import (
     STAGES,
     GraspServerConfig,
@@ -81,7 +79,7 @@ from ar601m_grasp.ros.grasp_goal import (
     choose_handle,
     split_at_goal,
 )
-from ar601m_grasp.ros.grasp_hand import approach_shape, close_angles, fingers_at, start_state
+from ar601m_grasp.ros.grasp_hand import close_angles, start_state
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 from ar601m_grasp.ros.spin import run_node
 
@@ -236,8 +234,10 @@ class _GraspRun:
                                       'running?')
             time.sleep(POLL_PERIOD)
 
-    def call(self, stage: str, request, timeout: float):
-        client = self.node._service_clients[stage]
+    def call(self, stage: str, request, timeout: float, *, service: str | None = None):
+        """Call the service of ``service`` (default: of ``stage``) for ``stage``; a failed
+        or missing answer is a GraspStageError of ``stage``."""
+        client = self.node._service_clients[service or stage]
         what = f"service '{client.srv_name}'"
         self._ready(client.service_is_ready, stage, what)
         response = self._wait(client.call_async(request), stage, what, timeout)
@@ -268,17 +268,21 @@ class _GraspRun:
         result.target = target.best
         self.record('target', True, target.message)
 
-        self.begin('fingers', 'solving the fingers')
-        fingers = self.call('fingers', SolveFingers.Request(handle=result.handle),
-                            config.fingers_timeout)
+        try:
+            shape = pick_joint_positions(target.preshape, self.node.model.finger_active_names)
+        except GraspError as exc:
+            raise GraspStageError('target', f'the answer has no usable approach shape '
+                                            f'(preshape): {exc}', answered=True) from exc
+
+        self.begin('fingers', 'solving the fingers at the best palm pose')
+        fingers = self.call('fingers', SolveFingers.Request(
+            handle=result.handle, palm_pose=target.best.palm_target), config.fingers_timeout)
         result.fingers = fingers.solution
         self.record('fingers', True, fingers.message)
 
         reachable = [c for c in target.candidates if c.reachable] or [target.best]
         reachable = reachable[:config.max_plan_candidates]
         self.begin('plan', f'planning the arm to {len(reachable)} palm candidate(s)')
-        shape = approach_shape(self.node.hand, result.handle, config.preshape_clearance,
-                               'plan')
         plan, result.target, arrays, failed = self._plan(reachable, shape)
         result.arm_trajectory = plan.trajectory
         try:
@@ -287,12 +291,14 @@ class _GraspRun:
             raise GraspStageError('plan', f'the plan is malformed: {exc}') from exc
         approach, lift = split_at_goal(arrays, list(arrays.joint_names), goal_q)
         earlier = f'; after {len(failed)} failed: ' + '; '.join(failed) if failed else ''
-        solution = fingers_at(self.node.hand, result.handle, result.target.palm_target,
-                              'plan')
-        result.fingers = solution_to_msg(solution,
-                                         stamp=self.node.get_clock().now().to_msg())
+        # The fingers at the palm pose that planned (the finger_solver's answer above was
+        # for the best candidate, which may not have planned).
+        fingers = self.call('plan', SolveFingers.Request(
+            handle=result.handle, palm_pose=result.target.palm_target), config.fingers_timeout,
+            service='fingers')
+        result.fingers = fingers.solution
         self.record('plan', True, f'{plan.message} ({plan.planning_time:.2f} s){earlier}; '
-                                  f'fingers at the planned palm pose: {solution.message}')
+                                  f'fingers at the planned palm pose: {fingers.message}')
 
         hand = self.node.model.finger_active_names
         self.begin('approach', 'shaping the hand, moving the arm to the grasp')

@@ -11,8 +11,9 @@ distance, table clearance, axial margin, preshape and IK-check limits, each meas
 so that the Grasp action aims where ``ar601m-grasp trial`` does; as there, each preshape
 clearance is tried in turn (``fallback_preshape_clearances``) and the IK solutions are checked
 for collisions in the planner's scene (``scene.*``, the arm_planner's SceneConfig) with the
-hand in that preshape and the handle as the object. A failure is an answer with success =
-false and the reason.
+hand in that preshape and the handle as the object; the answer's ``preshape`` is that
+shape (the active finger joints), for the hand to approach with. A failure is an answer
+with success = false and the reason.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from ar601m_grasp.planning.scene import PlanningScene
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     array_to_vector3,
+    arrays_to_joint_state,
     matrix_to_pose_stamped,
     pick_joint_positions,
 )
@@ -129,6 +131,9 @@ class HandTargetNode(Node):
         stamp = self.get_clock().now().to_msg()
         response.candidates = target_to_msgs(result, frame_id=frame, stamp=stamp)
         response.best = response.candidates[0]
+        response.preshape = arrays_to_joint_state(self.hand.model.finger_active_names,
+                                                  np.asarray(result.preshape_active),
+                                                  stamp=stamp)
         response.success = True
         response.message = result.message
         return response
