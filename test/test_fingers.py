@@ -20,7 +20,7 @@ from ar601m_grasp.grasp.fingers import (
     thumb_index_distance,
 )
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.surfaces import ConeSurface, surface_from_handle
+from ar601m_grasp.grasp.surfaces import ConeSurface, standing_on, surface_from_handle
 from ar601m_grasp.grasp.target import default_palm_pose
 from ar601m_grasp.paths import urdf_path
 from ar601m_grasp.perception.handles import Handle
@@ -352,3 +352,26 @@ def test_the_same_solver_grasps_with_the_three_finger_hand(small_hand):
         assert solution.positions.shape == (6,)
         position = dict(zip(solution.joint_names, solution.positions))
         assert position['thumb_distal'] == 0.8 * position['thumb_proximal']
+
+
+def test_an_upright_cylinder_goes_on_down_to_the_table_for_the_fingers():
+    table = -0.13
+    # The bottle's side as detected: 81 mm of it, ending 50 mm above the table.
+    fitted = ConeSurface(center=np.array([0.3, -0.2, -0.04]), axis=np.array([0.0, 0.0, 1.0]),
+                         radius=0.033, slope=0.0, extent=0.08)
+    down = standing_on(fitted, table)
+    assert down.radius == fitted.radius and down.pinch_diameter == fitted.pinch_diameter
+    assert down.center[2] - down.extent / 2 == pytest.approx(table)
+    assert down.center[2] + down.extent / 2 == pytest.approx(fitted.center[2] + 0.04)
+    below = np.array([[0.3 + 0.05, -0.2, -0.11]])  # beside the bottle, 20 mm above the table
+    assert np.isinf(fitted.query(below).distance[0])
+    assert down.query(below).distance[0] == pytest.approx(0.05 - 0.033)
+    flipped = ConeSurface(center=fitted.center, axis=-fitted.axis, radius=0.033, slope=0.0,
+                          extent=0.08)
+    assert standing_on(flipped, table).center[2] == pytest.approx(down.center[2])
+    # A lying handle, and a cone (its radius changes along the axis), are left alone.
+    lying = ConeSurface(center=fitted.center, axis=np.array([0.0, 1.0, 0.0]), radius=0.009,
+                        slope=0.0, extent=0.2)
+    cone = ConeSurface(center=fitted.center, axis=fitted.axis, radius=0.033, slope=0.1,
+                       extent=0.08)
+    assert standing_on(lying, table) is lying and standing_on(cone, table) is cone

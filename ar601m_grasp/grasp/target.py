@@ -30,7 +30,7 @@ from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, preshape, solve_fingers, solve_pinch
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.seeds import SeedTable
-from ar601m_grasp.grasp.surfaces import HandleLike, Surface, surface_from_handle
+from ar601m_grasp.grasp.surfaces import HandleLike, Surface, standing_on, surface_from_handle
 from ar601m_grasp.robot.ik import IkSolver
 from ar601m_grasp.robot.model import RobotModel
 
@@ -158,7 +158,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                                f'{np.round(A, 3).tolist()}: {summary}')
     fingers = None
     if config.check_fingers:
-        checked, fingers = _rank_by_fingers(hand, surface, checked, finger_config)
+        checked, fingers = _rank_by_fingers(hand, standing_on(surface, config.table_height),
+                                            checked, finger_config)
     best = checked[0]
     verdict = '' if fingers is None else (
         f', fingers {"" if fingers.force_closure else "NOT "}force closure (epsilon '

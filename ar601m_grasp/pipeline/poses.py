@@ -8,8 +8,8 @@ pose exists with the arm clear of the torso and the hand clear of the table (mea
 x 0.43 m). ``GraspableCheck`` looks for one the way the pipeline would, but on a noise-free
 Kinect frame and with a search wider than the pipeline's (64 seed-table samples per
 candidate, every candidate): a pose passes when the hand target finds a collision-free
-grasp pose there. A pose where the Kinect sees none of the object fails (measured: the
-region reaches to y -0.55 m at x 0.22-0.25 m, beyond the camera's view); one where the
+grasp pose there. A pose where the Kinect sees (almost) none of the object fails (measured:
+the region reaches to y -0.55 m at x 0.22-0.25 m, beyond the camera's view); one where the
 noise-free frame shows the object but no handle passes (that failure is perception's, and is
 kept). The bench reports how many draws each object's poses cost.
 """
@@ -32,6 +32,10 @@ from ar601m_grasp.sim.placement import TablePose
 SEARCH_SEED_NEIGHBOURS = 64
 # A cloud point counts as the object's within this of its bounding box [m].
 _VIEW_MARGIN = 0.005
+# An object with fewer points than this on a noise-free frame is out of the camera's view
+# (the bottle fully in view shows ~8,500; at the view's edge 1 and 68 were measured, where
+# the detector saw nothing; 776, partly in view, is kept).
+MIN_POINTS_IN_VIEW = 200
 
 
 class GraspableCheck:
@@ -59,8 +63,9 @@ class GraspableCheck:
             points = capture_cloud_base(world, None, SimulatedKinect(KinectConfig(noise=False)))
             q_arm = world.arm_positions()
             seen = _points_on_object(world, points)
-        if not seen:
-            return self._reject(pose, "no point of the object lies in the camera's view")
+        if seen < MIN_POINTS_IN_VIEW:
+            return self._reject(pose, f"{seen} point(s) of the object in the camera's view "
+                                      f'(fewer than {MIN_POINTS_IN_VIEW})')
         try:
             handle = HandleSelection().choose(detect_handles(points, pipeline.detector_config,
                                                              rng=np.random.default_rng(0)))
