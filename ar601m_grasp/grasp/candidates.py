@@ -46,6 +46,7 @@ from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import Pinch, preshape
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import BoxSurface, Surface
+from ar601m_grasp.scene import UPRIGHT_COSINE
 
 _UP = np.array([0.0, 0.0, 1.0])
 _FORWARD = np.array([1.0, 0.0, 0.0])  # REP-103: x forward, the fallback outward direction
@@ -55,8 +56,6 @@ _ZERO_NORM = 1e-9
 _FINGER_CLEARANCE = 0.003
 # B at least this far inside a box's face nearest the hand: the fingers' pads (~17 mm) on it.
 _MIN_BOX_GRASP_DEPTH = 0.015
-# A handle counts as upright (taken from the side) within 45 deg of vertical.
-_UPRIGHT = np.cos(np.pi / 4)
 # The thumb's path onto the handle is checked from the pre-grasp to this short of the target
 # (contact at the very end is the grasp) [m], at this many steps, with points along each of
 # its capsules.
@@ -192,7 +191,7 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     # closed on the ladle's handle at its centre and the ladle pivoted on its bowl (6 of 20
     # bench trials failed 'lift', against 0 without), and the sweep check, with the thumb
     # pre-closed on the thin handle, left no pose at 3 of 3 ladle poses that lift without it.
-    upright = abs(float(axis @ _UP)) >= _UPRIGHT
+    upright = abs(float(axis @ _UP)) >= UPRIGHT_COSINE
     if box is None and upright:
         between = _between_the_tips(hand, shape, R, v, axis)
         differs = np.flatnonzero(np.sum(between * v, axis=1) < 1.0 - 1e-6)

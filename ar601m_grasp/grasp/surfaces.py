@@ -20,6 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError, check_finite
+from ar601m_grasp.scene import down_to_floor
 
 HANDLE_KINDS = ('cylinder', 'box')
 _ZERO_NORM = 1e-9
@@ -48,10 +49,6 @@ class HandleLike(Protocol):
     def box_size(self) -> np.ndarray | None: ...
     @property
     def box_rotation(self) -> np.ndarray | None: ...
-
-
-# A handle counts as upright within 45 deg of vertical.
-_UPRIGHT_COSINE = float(np.cos(np.pi / 4))
 
 
 @dataclass(frozen=True)
@@ -222,26 +219,20 @@ def surface_from_handle(handle: HandleLike, *, taper_threshold: float) -> Surfac
 
 def standing_on(surface: Surface, floor: float) -> Surface:
     """An upright cylindrical handle's surface continued down to height ``floor`` [m] (the
-    table top); any other surface unchanged.
+    table top, ar601m_grasp.scene.down_to_floor); any other surface unchanged.
 
-    An upright object stands on the table, and the detector fits only part of its side
-    (measured: the bottle's handle ended 45-50 mm above the table, the cup's 50-60 mm). A
-    finger below the fitted extent found no surface and was commanded fully closed, into the
-    object's unfitted part: the pinky at 1.5 rad turned the bottle and the cup in the hand.
-    Only cylinders: their radius, and so the pinch diameter, does not change along the axis.
+    A finger below the detected extent found no surface and was commanded fully closed, into
+    the object's unfitted part: the pinky at 1.5 rad turned the bottle and the cup in the
+    hand. Only cylinders: their radius, and so the pinch diameter, does not change along the
+    axis.
     """
     if not isinstance(surface, ConeSurface) or surface.slope != 0.0:
         return surface
-    up = float(surface.axis[2])
-    if abs(up) < _UPRIGHT_COSINE:
+    center, extent = down_to_floor(surface.center, surface.axis, surface.extent, floor)
+    if extent == surface.extent:
         return surface
-    low = float(surface.center[2]) - 0.5 * surface.extent * abs(up)
-    if low <= floor:
-        return surface
-    grow = (low - floor) / abs(up)
-    center = surface.center - 0.5 * grow * np.sign(up) * surface.axis
     return ConeSurface(center=center, axis=surface.axis, radius=surface.radius, slope=0.0,
-                       extent=surface.extent + grow)
+                       extent=extent)
 
 
 def _shell_arrays(shells: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

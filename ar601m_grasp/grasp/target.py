@@ -136,17 +136,20 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             f'(table top z = {config.table_height} m)')
     ik = ik or IkSolver(model, config=config.ik_config())
     table = seeds or seed_table(hand, config)
-    neighbours = max(config.seed_neighbours, config.retry_seed_neighbours)
-    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm, k=neighbours)
+    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm,
+                                                k=config.seed_neighbours)
     near = np.flatnonzero(seed_distance <= config.seed_gate)
     order = near[np.argsort(seed_distance[near]
                             - config.seed_prior_weight * candidates.prior[near], kind='stable')]
-    checked, reachable = _check_candidates(candidates, order, seeds_q[:, :config.seed_neighbours],
-                                           q, ik, config, model, validity)
+    checked, reachable = _check_candidates(candidates, order, seeds_q, q, ik, config, model,
+                                           validity)
     if not reachable and config.retry_seed_neighbours > config.seed_neighbours:
-        # The second pass: the further samples only (and no current configuration again).
+        # The second pass: the further samples only (and no current configuration again);
+        # queried only now: the first pass mostly succeeds, and the wider query costs ~5 ms
+        # more for 400 candidates.
+        _, further = table.nearest_many(candidates.T_base_palm, k=config.retry_seed_neighbours)
         checked, reachable = _check_candidates(
-            candidates, order, seeds_q[:, config.seed_neighbours:], None, ik, config, model,
+            candidates, order, further[:, config.seed_neighbours:], None, ik, config, model,
             validity)
     checked.sort(key=lambda c: (not c.reachable, -c.score))
     summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '

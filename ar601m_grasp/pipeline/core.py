@@ -65,6 +65,21 @@ class GraspPlan:
     stage_times: Mapping[str, float]
 
 
+# The fingers the squeeze presses further: the pinch.
+PINCH_FINGERS = ('thumb', 'index')
+
+
+def squeezed(model: RobotModel, active: np.ndarray, squeeze: float) -> np.ndarray:
+    """The closing command (n_fingers,) [rad]: the finger solver's active angles, the pinch
+    pressed further by ``squeeze`` [rad] (a position servo presses only as far as its target
+    lies past the contact), inside the limits."""
+    command = np.array(active, dtype=float)
+    for name in PINCH_FINGERS:
+        if name in model.finger_names:
+            command[model.finger_names.index(name)] += squeeze
+    return np.clip(command, model.finger_lower, model.finger_upper)
+
+
 class _Stopwatch:
     """Stage wall times [s] into a dict; a GraspError inside a stage becomes StageError."""
 
@@ -215,12 +230,7 @@ class GraspPipeline:
 
     def _close_angles(self, fingers: FingerSolution) -> np.ndarray:
         """The solver's active angles, thumb and index pushed further by the squeeze."""
-        model = self.model
-        active = np.array(fingers.active, dtype=float)
-        for name in ('thumb', 'index'):
-            if name in model.finger_names:
-                active[model.finger_names.index(name)] += self.config.squeeze
-        return np.clip(active, model.finger_lower, model.finger_upper)
+        return squeezed(self.model, fingers.active, self.config.squeeze)
 
     def _plan_arm(self, q_arm: np.ndarray, handle: Handle, reachable: list[TargetCandidate],
                   preshape_active: np.ndarray) -> tuple[PlanResult, TargetCandidate]:

@@ -131,7 +131,7 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
             handle=handle, lift_height=check.min_lift_height, slip=check.max_slip,
             force_closure=plan.fingers.force_closure, epsilon=plan.fingers.epsilon,
             stage_times=MappingProxyType(times), object_source=source, pose=placed.pose,
-                rejected_draws=rejected)
+            rejected_draws=rejected)
 
 def _depth(world: SimWorld) -> np.ndarray:
     """A noise-free depth image [m] of the head camera, for pictures."""

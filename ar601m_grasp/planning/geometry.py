@@ -16,6 +16,7 @@ import pinocchio as pin
 
 from ar601m_grasp.errors import InvalidInputError, UrdfError, check_finite
 from ar601m_grasp.planning.config import SceneConfig, TableConfig
+from ar601m_grasp.scene import down_to_floor
 
 ObjectKind = Literal['cylinder', 'box']
 ROTATION_TOLERANCE = 1e-6
@@ -97,24 +98,15 @@ def scene_object_from_handle(handle, *, floor: float | None = None) -> SceneObje
     """The collision shape of a detected handle (perception's Handle): its cylinder or box.
 
     floor: the table top's height [m] in the handle's frame, or None. An upright cylinder
-    (within 45 deg of vertical) then reaches down to it: an upright object stands on the
-    table, and the detector fits only part of its side (measured: the bottle's handle ended
-    45-50 mm above the table, the cup's 50-60 mm), so arm paths through the rest pushed the
-    bottle off the table.
+    then reaches down to it (ar601m_grasp.scene.down_to_floor): arm paths through the part
+    of the object the detector did not fit pushed the bottle off the table.
     """
     if handle.kind == 'box' and handle.box_size is not None and handle.box_rotation is not None:
         return SceneObject.box(handle.center, handle.box_rotation, handle.box_size)
-    center, axis = np.asarray(handle.center, dtype=float), np.asarray(handle.axis, dtype=float)
-    extent = float(handle.extent)
-    up = abs(float(axis[2])) / max(float(np.linalg.norm(axis)), 1e-12)
-    if floor is not None and up >= np.cos(np.pi / 4):
-        unit = axis / np.linalg.norm(axis)
-        low = float(center[2]) - 0.5 * extent * up
-        if low > floor:
-            grow = (low - floor) / up
-            center = center - 0.5 * grow * np.sign(unit[2]) * unit
-            extent += grow
-    return SceneObject.cylinder(center, axis, float(handle.radius), extent)
+    center, extent = np.asarray(handle.center, dtype=float), float(handle.extent)
+    if floor is not None:
+        center, extent = down_to_floor(center, handle.axis, extent, floor)
+    return SceneObject.cylinder(center, handle.axis, float(handle.radius), extent)
 
 
 def table_top(config: SceneConfig) -> float | None:

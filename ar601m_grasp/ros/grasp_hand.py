@@ -7,25 +7,20 @@ from __future__ import annotations
 import numpy as np
 from sensor_msgs.msg import JointState
 
+from ar601m_grasp.pipeline.core import squeezed
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import arrays_to_joint_state, pick_joint_positions
 from ar601m_grasp.ros.grasp_goal import GraspStageError
 
-# The fingers a squeeze presses further: the pinch.
-PINCH_FINGERS = ('thumb', 'index')
-
 
 def close_angles(model: RobotModel, active_angles, squeeze: float) -> np.ndarray:
-    """The closing command (5,) [rad]: the solved active angles, the pinch pressed by
-    ``squeeze`` [rad] (a position servo presses only as far as its target lies past the
-    contact), inside the limits."""
+    """The closing command (5,) [rad], as the pipeline's (pipeline.core.squeezed);
+    GraspStageError('close') if the solution has the wrong number of angles."""
     active = np.array(active_angles, dtype=float)
     if active.shape != (len(model.finger_active_names),):
         raise GraspStageError('close', f'the finger solution has {active.size} active angles; '
                               f'{len(model.finger_active_names)} are needed')
-    for name in PINCH_FINGERS:
-        active[model.finger_names.index(name)] += squeeze
-    return np.clip(active, model.finger_lower, model.finger_upper)
+    return squeezed(model, active, squeeze)
 
 
 def start_state(model: RobotModel, joints: JointState, shape: np.ndarray) -> JointState:

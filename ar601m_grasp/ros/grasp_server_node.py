@@ -62,7 +62,6 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ar601m_grasp.errors import GraspError
-from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     JointTrajectoryArrays,
@@ -101,7 +100,6 @@ class GraspServerNode(Node):
         self.config: GraspServerConfig = declare_from_dataclass(self, GraspServerConfig)
         config = self.config
         self.model = RobotModel()
-        self.hand = HandKinematics.from_model(self.model)
         self._group = ReentrantCallbackGroup()
         self._joint_state: JointState | None = None
         self._busy = threading.Lock()  # one grasp at a time: there is one arm
@@ -291,12 +289,13 @@ class _GraspRun:
             raise GraspStageError('plan', f'the plan is malformed: {exc}') from exc
         approach, lift = split_at_goal(arrays, list(arrays.joint_names), goal_q)
         earlier = f'; after {len(failed)} failed: ' + '; '.join(failed) if failed else ''
-        # The fingers at the palm pose that planned (the finger_solver's answer above was
-        # for the best candidate, which may not have planned).
-        fingers = self.call('plan', SolveFingers.Request(
-            handle=result.handle, palm_pose=result.target.palm_target), config.fingers_timeout,
-            service='fingers')
-        result.fingers = fingers.solution
+        # The fingers at the palm pose that planned: the finger_solver's answer above was
+        # for the best candidate, asked again only if another one planned.
+        if result.target.palm_target != target.best.palm_target:
+            fingers = self.call('plan', SolveFingers.Request(
+                handle=result.handle, palm_pose=result.target.palm_target),
+                config.fingers_timeout, service='fingers')
+            result.fingers = fingers.solution
         self.record('plan', True, f'{plan.message} ({plan.planning_time:.2f} s){earlier}; '
                                   f'fingers at the planned palm pose: {fingers.message}')
 
