@@ -89,6 +89,6 @@ arm_planner:
       # a start state this far outside a joint limit is clipped to it, farther is rejected [rad];
       # range [0.0, 0.5]
       start_tolerance: 0.01
-      # seed of the IK seeds and restarts (OMPL samples from its own process-wide generator); range
-      # [0, 2147483647]
+      # seed of the IK seeds and restarts, of RRTConnect and of the shortcutting: the same request
+      # gives the same plan (unless a time budget runs out); range [0, 2147483647]
       seed: 0

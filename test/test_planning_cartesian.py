@@ -132,6 +132,30 @@ def test_rrt_path_is_valid_and_ends_exactly_at_a_goal(robot_model, scene):
         assert path.planning_time > 0.0
 
 
+def test_a_seeded_rrt_plans_the_same_path_whatever_ran_before(robot_model, scene):
+    rrt = JointSpacePlanner(robot_model.arm_lower, robot_model.arm_upper,
+                            scene.state_checker(CollisionMode.TRANSIT), resolution=0.04,
+                            planner_range=2.0)
+    rng = np.random.default_rng(5)
+    valid = [q for q in (robot_model.random_arm_configuration(rng) for _ in range(200))
+             if scene.is_valid(q)]
+    # Two configurations the straight edge between cannot join: the search must sample.
+    start, goal = next((a, b) for a, b in zip(valid[0::2], valid[1::2])
+                       if scene.first_invalid_state(densify(np.stack([a, b]), 0.02)) is not None)
+
+    def plan(seed):
+        return rrt.plan(start, goal[None], timeout=2.0, simplify_time=0.02, seed=seed).waypoints
+
+    first = plan(seed=3)
+    unseeded = [plan(seed=None) for _ in range(2)]  # moves OMPL's process-wide sequence on
+    np.testing.assert_array_equal(plan(seed=3), first)
+    # Without a seed the samples differ, so the paths do.
+    assert not all(len(p) == len(unseeded[0]) and np.array_equal(p, unseeded[0])
+                   for p in (first, unseeded[1]))
+    with pytest.raises(InvalidInputError):
+        plan(seed=-1)
+
+
 def test_rrt_rejects_bad_input(robot_model):
     def free(state):
         return True

@@ -151,5 +151,6 @@ class PlannerConfig:
         'description': 'a start state this far outside a joint limit is clipped to it, '
                        'farther is rejected [rad]', 'range': (0.0, 0.5)})
     seed: int = field(default=0, metadata={
-        'description': 'seed of the IK seeds and restarts (OMPL samples from its own '
-                       'process-wide generator)', 'range': (0, 2**31 - 1)})
+        'description': 'seed of the IK seeds and restarts, of RRTConnect and of the '
+                       'shortcutting: the same request gives the same plan (unless a '
+                       'time budget runs out)', 'range': (0, 2**31 - 1)})

@@ -195,7 +195,8 @@ class ArmPlanner:
                                     'could start')
             transit = planner.plan(start_q, np.array([c.q_pregrasp for c in candidates]),
                                    timeout=remaining,
-                                   simplify_time=min(self.config.simplify_time, remaining))
+                                   simplify_time=min(self.config.simplify_time, remaining),
+                                   seed=self.config.seed)
             timings['rrt'] = transit.planning_time
             timings['simplify'] = transit.simplify_time
             chosen = candidates[transit.goal_index]

@@ -21,6 +21,25 @@ from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
 ou.setLogLevel(ou.LOG_WARN)
 
 
+def seed_ompl(seed: int) -> None:
+    """Restart OMPL's process-wide seed generator at ``seed`` (>= 0).
+
+    Every OMPL sampler takes its seed from that generator when it is made, so a planner
+    made after this call samples the same sequence whatever ran before it in the process:
+    a plan depends on its inputs, not on the process's history. OMPL logs an error when
+    the generator restarts after first use (it cannot know the restart is deliberate), so
+    its log is silenced for the call; OMPL rejects seed 0, hence the + 1.
+    """
+    if seed < 0:
+        raise InvalidInputError(f'an OMPL seed must be >= 0, got {seed}')
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed) + 1)
+    finally:
+        ou.setLogLevel(level)
+
+
 @dataclass(frozen=True)
 class JointPath:
     """An RRTConnect result: waypoints (N, n) [rad] from the start to one of the goals.
@@ -71,9 +90,13 @@ class JointSpacePlanner:
         self._si.setup()
 
     def plan(self, start: np.ndarray, goals: np.ndarray, *, timeout: float,
-             simplify_time: float) -> JointPath:
+             simplify_time: float, seed: int | None = None) -> JointPath:
         """A collision-free path from ``start`` (n,) to the nearest reachable row of ``goals``
         (K, n) [rad], shortcut for ``simplify_time`` [s].
+
+        With ``seed``, the search and the shortcutting sample from ``seed_ompl(seed)``: the
+        same call gives the same path as long as neither runs out of time. Without, they
+        continue OMPL's process-wide sequence.
 
         The start and goals must be valid; the caller checks them (with better messages).
         Raises:
@@ -91,6 +114,8 @@ class JointSpacePlanner:
         for goal in goals:
             goal_states.addState(self._state(goal))
         problem.setGoal(goal_states)
+        if seed is not None:
+            seed_ompl(seed)
         planner = og.RRTConnect(self._si)
         planner.setRange(self.planner_range)
         planner.setProblemDefinition(problem)
