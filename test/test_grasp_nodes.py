@@ -15,6 +15,7 @@ from geometry_msgs.msg import Point, Quaternion, Vector3
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import default_palm_pose
@@ -86,10 +87,19 @@ def test_handle_conversion():
     box.box_size = Vector3(x=0.063, y=0.04, z=0.105)
     box.box_orientation = Quaternion(z=math.sin(0.25), w=math.cos(0.25))
     converted = handle_from_msg(box, base_frame='base_link')
-    assert converted.kind == 'box'
+    assert converted.kind == 'box' and converted.object_span is None  # 0, 0: unknown
     np.testing.assert_allclose(converted.box_rotation[:2, :2],
                                [[math.cos(0.5), -math.sin(0.5)],
                                 [math.sin(0.5), math.cos(0.5)]], atol=1e-12)
+
+
+@pytest.mark.parametrize('span', [(0.01, 0.2), (-0.1, -0.01), (-math.inf, 0.1),
+                                  (-0.1, math.nan)])
+def test_a_handle_whose_object_span_leaves_out_its_centre_is_refused(span):
+    msg = handle_msg(*BOTTLE)
+    msg.object_span_min, msg.object_span_max = span
+    with pytest.raises(InvalidInputError, match='object_span'):
+        handle_from_msg(msg, base_frame='base_link')
 
 
 def test_handle_message_round_trip():
@@ -106,11 +116,13 @@ def test_handle_message_round_trip():
     box.box_orientation = Quaternion(z=math.sin(0.3), w=math.cos(0.3))
     for original in (handle_from_msg(handle_msg(*BOTTLE), base_frame='base_link'),
                      handle_from_msg(box, base_frame='base_link')):
-        original = replace(original, shells=shells) if original.kind == 'cylinder' else original
+        if original.kind == 'cylinder':
+            original = replace(original, shells=shells, object_span=(-0.07, 0.135))
         again = handle_from_msg(handle_to_msg(original, Header(frame_id='base_link')),
                                 base_frame='base_link')
         assert again.kind == original.kind
-        for name in ('center', 'axis', 'radius', 'extent', 'box_size', 'box_rotation'):
+        for name in ('center', 'axis', 'radius', 'extent', 'box_size', 'box_rotation',
+                     'object_span'):
             a, b = getattr(original, name), getattr(again, name)
             assert (a is None and b is None) or np.allclose(a, b, atol=1e-12), name
         np.testing.assert_allclose(again.shells.center, original.shells.center)

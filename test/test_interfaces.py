@@ -60,6 +60,8 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         'cylinders': f'sequence<{PACKAGE}/Cylinder>',
         'cluster_id': 'int32',
         'num_points': 'uint32',
+        'object_span_min': 'double',
+        'object_span_max': 'double',
     },
     'HandleArray': {'header': 'std_msgs/Header', 'handles': f'sequence<{PACKAGE}/Handle>'},
     'HandTarget': {

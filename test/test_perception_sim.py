@@ -50,6 +50,7 @@ POSE_SEED = 4
 NOISE_SEED = 40
 POSES = ('default', 'random-1', 'random-2')
 CYLINDER_OBJECTS = ('bottle', 'cup', 'ladle')
+OBJECT_TOP_TOLERANCE = 0.015  # [m] the top's points seen below it: noise, the cap's edge
 BOX_OBJECTS = ('vitamin_box', 'juice_box')
 # Least points with a return that a frame of the table must have (the view is not empty).
 MIN_TABLE_POINTS = 10_000
@@ -267,6 +268,13 @@ def test_round_handles_are_accurate_on_noisy_sim_clouds(name, pose_id, world, ki
     assert abs(radius_error) <= RADIUS_TOLERANCE, summary
     assert off_axis <= CENTRE_TOLERANCE, summary
     assert angle <= AXIS_TOLERANCE_DEG, summary
+    # An upright object's points reach its top (the planner's obstacle; the handle itself
+    # is the part the fingers wrap).
+    if name in ('bottle', 'cup'):
+        top = (T_base_object @ np.array([0.0, 0.0, info.bbox_max[2], 1.0]))[2]
+        ends = [handle.center[2] + along * handle.axis[2] for along in handle.object_span]
+        assert -OBJECT_TOP_TOLERANCE <= max(ends) - top <= 0.005, \
+            f'{summary}; object points end {1e3 * (max(ends) - top):+.1f} mm from its top'
 
 
 @pytest.mark.parametrize('pose_id', POSES)

@@ -264,3 +264,26 @@ def test_an_upright_handle_reaches_down_to_the_table_a_lying_one_does_not():
     assert float(scene_object_from_handle(lying, floor=floor).size[2]) == pytest.approx(0.09)
     unchanged = scene_object_from_handle(handle((0.0, 0.0, 1.0), (0.4, -0.3, floor + 0.09)))
     assert float(unchanged.size[2]) == pytest.approx(0.09)
+
+
+def test_a_cylinder_obstacle_spans_the_whole_object_where_it_is_known():
+    from ar601m_grasp.perception.handles import Handle
+    from ar601m_grasp.planning.config import SceneConfig
+    from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
+
+    floor = table_top(SceneConfig())
+
+    def handle(axis, span):
+        return Handle(kind='cylinder', center=np.array([0.4, -0.3, floor + 0.06]),
+                      axis=np.array(axis, float), radius=0.033, extent=0.06, score=1.0,
+                      shells=None, cluster_id=0, num_points=100, object_span=span)
+
+    # The bottle's handle covers 30-90 mm above the table, its points reach 205 mm.
+    for axis, span in (((0.0, 0.0, 1.0), (-0.06, 0.145)), ((0.0, 0.0, -1.0), (-0.145, 0.06))):
+        bottle = scene_object_from_handle(handle(axis, span), floor=floor)
+        length = float(bottle.size[2])
+        assert bottle.center[2] - length / 2 == pytest.approx(floor)
+        assert bottle.center[2] + length / 2 == pytest.approx(floor + 0.205)
+    # A span inside the handle's extent never shortens it.
+    short = scene_object_from_handle(handle((0.0, 0.0, 1.0), (-0.01, 0.01)))
+    assert float(short.size[2]) == pytest.approx(0.06)

@@ -24,6 +24,7 @@ from ar601m_grasp.perception.shells import ShellArray
 HandleKind = Literal['cylinder', 'box']
 _STEEP = 0.5  # |axis . z| from which an axis is signed to point up (within 60 deg of z)
 _EXTENT_PERCENTILES = (1.0, 99.0)  # the inlier points' axial range, robust to strays
+_SPAN_PERCENTILES = (0.5, 99.5)    # the object's points' axial range, robust to strays
 _FIT_MIN_POINTS = 12
 _REGATHER_ROUNDS = 2
 
@@ -57,7 +58,10 @@ class Handle:
     signed like axis; empty for a box); cluster_id: the object (cluster) it belongs to;
     num_points: object points that support it; box_size (3,) [m] (long horizontal side,
     short horizontal side, height) and box_rotation (3, 3) R_base_box, columns along those
-    sides, for a box (None for a cylinder).
+    sides, for a box (None for a cylinder); object_span (lo, hi) [m]: where the object's
+    points end along axis, from center (lo <= -extent/2 <= extent/2 <= hi), or None
+    (unknown: the handle's own extent). The handle is the part the fingers can wrap, often
+    a third of the object; the planner needs the whole object as its obstacle.
     """
 
     kind: HandleKind
@@ -71,6 +75,7 @@ class Handle:
     num_points: int
     box_size: np.ndarray | None = None
     box_rotation: np.ndarray | None = None
+    object_span: tuple[float, float] | None = None
 
     @property
     def diameter(self) -> float:
@@ -245,9 +250,12 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     quality = max(0.0, 1.0 - fit.rms / band)
     signed = shells.axis * np.where(shells.axis @ axis < 0, -1.0, 1.0)[:, None]
     shells = dataclasses.replace(shells, axis=signed)
+    object_lo, object_hi = np.percentile((points - center) @ axis, _SPAN_PERCENTILES)
+    half = (hi - lo) / 2
     return Handle('cylinder', frozen_array(center), frozen_array(axis), radius, hi - lo,
                   float(support * quality), shells, cluster_id,
-                  int(np.count_nonzero(fit.inliers)))
+                  int(np.count_nonzero(fit.inliers)),
+                  object_span=(min(float(object_lo), -half), max(float(object_hi), half)))
 
 
 def suppress_duplicates(handles: list[Handle], *, distance: float, orientation: float,

@@ -95,15 +95,25 @@ class SceneObject:
 
 
 def scene_object_from_handle(handle, *, floor: float | None = None) -> SceneObject:
-    """The collision shape of a detected handle (perception's Handle): its cylinder or box.
+    """The collision shape of a detected handle (perception's Handle): its box, or its
+    cylinder over the whole object's span along the axis (``handle.object_span``, where
+    known).
 
     floor: the table top's height [m] in the handle's frame, or None. An upright cylinder
     then reaches down to it (ar601m_grasp.scene.down_to_floor): arm paths through the part
-    of the object the detector did not fit pushed the bottle off the table.
+    of the object the detector did not fit pushed the bottle off the table; so did fingers
+    passing over the handle's top through the bottle's upper half (bench: 2 of 10 bottle
+    trials, and one CI run's default-pose trial).
     """
     if handle.kind == 'box' and handle.box_size is not None and handle.box_rotation is not None:
         return SceneObject.box(handle.center, handle.box_rotation, handle.box_size)
     center, extent = np.asarray(handle.center, dtype=float), float(handle.extent)
+    span = getattr(handle, 'object_span', None)
+    if span is not None:
+        lo, hi = min(float(span[0]), -0.5 * extent), max(float(span[1]), 0.5 * extent)
+        unit = np.asarray(handle.axis, dtype=float)
+        center = center + 0.5 * (lo + hi) * unit / max(float(np.linalg.norm(unit)), 1e-12)
+        extent = hi - lo
     if floor is not None:
         center, extent = down_to_floor(center, handle.axis, extent, floor)
     return SceneObject.cylinder(center, handle.axis, float(handle.radius), extent)

@@ -40,6 +40,8 @@ def handle_to_msg(handle: Handle, header: Header) -> HandleMsg:
                     radius=float(handle.radius), extent=float(handle.extent),
                     score=float(handle.score), cluster_id=int(handle.cluster_id),
                     num_points=int(handle.num_points))
+    if handle.object_span is not None:
+        msg.object_span_min, msg.object_span_max = (float(v) for v in handle.object_span)
     if handle.box_size is not None and handle.box_rotation is not None:
         msg.box_size = array_to_vector3(handle.box_size)
         msg.box_orientation = matrix_to_quaternion(handle.box_rotation)
@@ -132,8 +134,13 @@ def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
         rms=np.zeros(count), num_points=np.ones(count, dtype=int),
         cluster=np.full(count, msg.cluster_id))
     box = kind == 'box'
+    span = (float(msg.object_span_min), float(msg.object_span_max))
+    if not np.all(np.isfinite(span)) or span[0] > 0.0 or span[1] < 0.0:
+        raise InvalidInputError(f'handle object_span [{span[0]}, {span[1]}] m must be finite '
+                                'with min <= 0 <= max (both 0: unknown)')
     return Handle(kind=kind, center=point_to_array(msg.center), axis=vector3_to_array(msg.axis),
                   radius=float(msg.radius), extent=float(msg.extent), score=float(msg.score),
                   shells=shells, cluster_id=int(msg.cluster_id), num_points=int(msg.num_points),
                   box_size=vector3_to_array(msg.box_size) if box else None,
-                  box_rotation=quaternion_to_matrix(msg.box_orientation) if box else None)
+                  box_rotation=quaternion_to_matrix(msg.box_orientation) if box else None,
+                  object_span=None if span == (0.0, 0.0) else span)

@@ -28,3 +28,7 @@ Cylinder[] cylinders
 int32 cluster_id
 # Number of cloud points supporting the handle [-].
 uint32 num_points
+# Where the whole object's points end along axis, from center [m] (min <= -extent/2,
+# max >= extent/2): the planner's obstacle. Both 0: unknown (the handle's extent is used).
+float64 object_span_min
+float64 object_span_max
