@@ -135,12 +135,20 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     from ar601m_grasp.pipeline.poses import GraspableCheck
 
     check = GraspableCheck(pipeline, 'cup')
-    # The cup near the body's midline (bench seed 11's first draw): in the reachable region,
-    # but no collision-free grasp pose exists there.
-    assert not check(TablePose(0.214, -0.032, -2.699))
+    # The cup near the body's midline: in the reachable region and in view, but no
+    # collision-free grasp pose exists there.
+    assert not check(TablePose(0.27, -0.03, 0.0))
     assert check.rejected == 1 and 'no palm orientation' in check.reasons[0]
     assert check(default_pose('cup'))
     assert check.rejected == 1
+    # Nearer still (bench seed 11's first draw), its lower part is below the image's edge.
+    assert not check(TablePose(0.214, -0.032, -2.699))
+    assert "outside the camera's view" in check.reasons[1]
+    # The bottle at the view's right edge: its centre and top are beyond it, so the planner
+    # would not know of its top (a bench trial's fingers hit it there).
+    bottle = GraspableCheck(pipeline, 'bottle')
+    assert not bottle(TablePose(0.359, -0.536, 2.819))
+    assert "outside the camera's view" in bottle.reasons[0]
     seeded = run_trial('cup', seed=11, noise_seed=11, pipeline=pipeline)
     assert seeded.rejected_draws >= 1
     unchecked = run_trial('cup', seed=11, noise_seed=11, pipeline=pipeline, graspable=False)

@@ -1,9 +1,9 @@
 """The grasp bench (issue 7, item 6): seeded simulated trials of each object, in parallel.
 
 Trial ``i`` of every object runs with ``seed = noise_seed = first_seed + i`` (a seeded random
-reachable pose and Kinect noise). The arm planner (OMPL's RRTConnect) is not seeded, so the
-outcomes vary between runs of the same bench (measured: 70, 72 and 77 % over the same 60
-bottle and cup trials, three runs of ``--trials 30``). Trials are spread over worker
+reachable pose and Kinect noise). The arm planner seeds OMPL for every plan
+(PlannerConfig.seed), so two runs of the same bench give the same trials unless a time
+budget (IK, planning) runs out on a busier machine. Trials are spread over worker
 processes (the 'spawn' start method: PyBullet and OMPL do not survive a fork after use); each
 worker builds ONE GraspPipeline (planners, IK seed table) and reuses it. A trial that raises,
 or whose worker dies, is recorded as a failure at stage 'error' with its message: nothing is

@@ -9,9 +9,10 @@ x 0.43 m). ``GraspableCheck`` looks for one the way the pipeline would, but on a
 Kinect frame and with a search wider than the pipeline's (64 seed-table samples per
 candidate, every candidate): a pose passes when the hand target finds a collision-free
 grasp pose there. A pose where the Kinect sees (almost) none of the object fails (measured:
-the region reaches to y -0.55 m at x 0.22-0.25 m, beyond the camera's view); one where the
-noise-free frame shows the object but no handle passes (that failure is perception's, and is
-kept). The bench reports how many draws each object's poses cost.
+the region reaches to y -0.55 m at x 0.22-0.25 m, beyond the camera's view), and so does one
+where part of the object is out of view (the planner cannot know of what it does not see);
+one where the noise-free frame shows the object but no handle passes (that failure is
+perception's, and is kept). The bench reports how many draws each object's poses cost.
 """
 
 from __future__ import annotations
@@ -63,9 +64,14 @@ class GraspableCheck:
             points = capture_cloud_base(world, None, SimulatedKinect(KinectConfig(noise=False)))
             q_arm = world.arm_positions()
             seen = _points_on_object(world, points)
+            outside = _corners_out_of_view(world, SimulatedKinect())
         if seen < MIN_POINTS_IN_VIEW:
             return self._reject(pose, f"{seen} point(s) of the object in the camera's view "
                                       f'(fewer than {MIN_POINTS_IN_VIEW})')
+        if outside:
+            return self._reject(pose, f"{outside} of 8 points in the object's bounding box "
+                                      "(its corners halfway to the centre) outside the "
+                                      "camera's view")
         try:
             handle = HandleSelection().choose(detect_handles(points, pipeline.detector_config,
                                                              rng=np.random.default_rng(0)))
@@ -82,6 +88,32 @@ class GraspableCheck:
         self.rejected += 1
         self.reasons.append(f'({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): {reason}')
         return False
+
+
+def _corners_out_of_view(world, kinect) -> int:
+    """How many corners of the object's bounding box (the simulator's), each moved halfway
+    to the box's centre, the camera cannot see: outside its image, or nearer or farther
+    than its range. Halfway, an upright cylinder's corners lie inside it, at its bottom
+    and top. Where part of the object is out of view its obstacle for the planner ends
+    where the view does: the fingers passed through the unseen top of the bottle on the
+    way in (a bench trial: the top 45 % of the bottle beyond the image's edge)."""
+    import pybullet as pb
+
+    from ar601m_grasp.sim.kinect import project
+
+    low, high = (np.array(c) for c in pb.getAABB(world.require_object(),
+                                                 physicsClientId=world.client))
+    corners = np.array([[(low, high)[i][0], (low, high)[j][1], (low, high)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    corners = 0.5 * (corners + 0.5 * (low + high))
+    T_optical_world = np.linalg.inv(world.camera_pose_world())
+    optical = corners @ T_optical_world[:3, :3].T + T_optical_world[:3, 3]
+    config, camera = kinect.config, kinect.intrinsics
+    in_range = (optical[:, 2] >= config.min_range_m) & (optical[:, 2] <= config.max_range_m)
+    if not np.all(in_range):
+        return int(np.count_nonzero(~in_range))
+    u, v = project(optical, camera).T
+    return int(np.count_nonzero((u < 0) | (u > config.width) | (v < 0) | (v > config.height)))
 
 
 def _points_on_object(world, points_base: np.ndarray) -> int:
