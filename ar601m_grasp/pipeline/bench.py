@@ -224,7 +224,8 @@ class BenchReport:
                   f'{_percent(r.success_rate)} | {r.failures_text()} | {r.rejected_draws} |'
                   for r in rows]
         lines += ['', 'poses rejected: random draws from the reachable region at which no '
-                      'collision-free grasp pose exists (pipeline.poses), drawn again'
+                      'collision-free grasp pose exists or part of the object is out of '
+                      "the camera's view (pipeline.poses), drawn again"
                   if self.graspable else "poses: the reachable region's draws, unchecked"]
         lines += ['', 'median time per stage [ms] over the trials that ran it; cloud->traj = '
                   f'{" + ".join(PLAN_STAGES)} over the planned trials', '',
