@@ -69,6 +69,10 @@ grasp_server:
     # as the target lies past the contact (PipelineConfig.squeeze, whose description gives the
     # measurement) [rad]; range [0.0, 1.5]
     squeeze: 0.3
+    # added to the other fingers' solved angles on an upright round handle
+    # (PipelineConfig.wrap_squeeze, whose description gives the measurement) [rad]; range [0.0,
+    # 1.5]
+    wrap_squeeze: 0.15
     # time the arm holds the lifted object still before the verdict (OBJECTS.md), in the robot's
     # time (a trajectory: the sim's simulated time) [s]; range [0.0, 60.0]
     hold_time: 2.0

@@ -107,16 +107,23 @@ def _cylinder_handle(radius: float) -> HandleMsg:
     return msg
 
 
-def test_the_closing_command_presses_the_pinch_by_the_squeeze(robot_model):
-    thumb, index = (robot_model.finger_names.index(f) for f in ('thumb', 'index'))
+def test_the_closing_command_presses_the_pinch_and_on_an_upright_round_handle_the_others(
+        robot_model):
+    pinch = [robot_model.finger_names.index(f) for f in ('thumb', 'index')]
     solved = np.array([0.2, 0.2, 0.3, 0.3, 0.3])
-    closed = close_angles(robot_model, solved, 0.3)
-    np.testing.assert_allclose(closed[[thumb, index]], solved[[thumb, index]] + 0.3)
-    np.testing.assert_allclose(np.delete(closed, [thumb, index]), np.delete(solved, [thumb,
-                                                                                   index]))
-    assert np.all(close_angles(robot_model, solved, 1.5) <= robot_model.finger_upper)
+    upright = _cylinder_handle(0.033)
+    lying = _cylinder_handle(0.009)
+    lying.axis = Vector3(y=1.0)
+    box = _cylinder_handle(0.02)
+    box.kind = HandleMsg.KIND_BOX
+    for handle, wrap in ((upright, 0.15), (lying, 0.0), (box, 0.0)):
+        closed = close_angles(robot_model, solved, 0.3, handle, 0.15)
+        np.testing.assert_allclose(closed[pinch], solved[pinch] + 0.3)
+        np.testing.assert_allclose(np.delete(closed, pinch), np.delete(solved, pinch) + wrap)
+    assert np.all(close_angles(robot_model, solved, 1.5, upright, 1.5)
+                  <= robot_model.finger_upper)
     with pytest.raises(GraspStageError, match='3 active angles; 5 are needed'):
-        close_angles(robot_model, solved[:3], 0.3)
+        close_angles(robot_model, solved[:3], 0.3, upright, 0.15)
 
 
 def test_the_planner_gets_the_arm_measured_and_the_hand_as_it_will_move(robot_model):

@@ -71,6 +71,14 @@ class PipelineConfig:
                        'past the contact. Measured (default poses, bottle seeds 1-6): 0.2 and '
                        '0.25 let the ladle slip, 0.35 let the cup and two bottles slip, 0.3 '
                        'held all of them [rad]', 'range': (0.0, 1.5)})
+    wrap_squeeze: float = field(default=0.15, metadata={
+        'description': "added to the middle, ring and little fingers' commanded angles on an "
+                       'upright round handle (none on a box or a lying handle). Measured '
+                       '(trial seeds 0-19): the cup, pinched at its rim, turned about the '
+                       'pinch in 6 of 20 without it and in 0 of 20 with 0.15 (seeds 0-9: 2 of '
+                       '10 with 0.08), the bottle slipped in 2 and 1; on the vitamin box 0.15 '
+                       'let 2 of 10 slip, on the lying ladle 1 of 10, against none without '
+                       '[rad]', 'range': (0.0, 1.5)})
     preshape_time: float = field(default=0.5, metadata={
         'description': 'time to move the fingers to their preshape [s]', 'range': (0.01, 10.0)})
     close_time: float = field(default=1.0, metadata={

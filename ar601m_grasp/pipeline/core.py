@@ -38,6 +38,7 @@ from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.planner import PlanResult
 from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.scene import UPRIGHT_COSINE
 
 if TYPE_CHECKING:  # the simulator is imported only where a plan is executed
     from ar601m_grasp.sim.lift import LiftResult
@@ -69,15 +70,25 @@ class GraspPlan:
 PINCH_FINGERS = ('thumb', 'index')
 
 
-def squeezed(model: RobotModel, active: np.ndarray, squeeze: float) -> np.ndarray:
+def squeezed(model: RobotModel, active: np.ndarray, squeeze: float,
+             wrap_squeeze: float = 0.0) -> np.ndarray:
     """The closing command (n_fingers,) [rad]: the finger solver's active angles, the pinch
-    pressed further by ``squeeze`` [rad] (a position servo presses only as far as its target
-    lies past the contact), inside the limits."""
+    pressed further by ``squeeze`` and the other fingers by ``wrap_squeeze`` [rad] (a
+    position servo presses only as far as its target lies past the contact), inside the
+    limits."""
     command = np.array(active, dtype=float)
-    for name in PINCH_FINGERS:
-        if name in model.finger_names:
-            command[model.finger_names.index(name)] += squeeze
+    for index, name in enumerate(model.finger_names):
+        command[index] += squeeze if name in PINCH_FINGERS else wrap_squeeze
     return np.clip(command, model.finger_lower, model.finger_upper)
+
+
+def wrap_squeeze_for(kind: str, axis: np.ndarray, wrap_squeeze: float) -> float:
+    """The wrapping fingers' squeeze for a handle of ``kind`` ('cylinder' or 'box') along
+    ``axis`` (3,): ``wrap_squeeze`` on an upright round handle, else none (see
+    PipelineConfig.wrap_squeeze for what was measured)."""
+    unit = np.asarray(axis, dtype=float)
+    upright = abs(float(unit[2])) >= UPRIGHT_COSINE * float(np.linalg.norm(unit))
+    return wrap_squeeze if kind == 'cylinder' and upright else 0.0
 
 
 class _Stopwatch:
@@ -194,14 +205,14 @@ class GraspPipeline:
             if self.config.require_force_closure and not fingers.force_closure:
                 raise StageError('fingers', f'no force closure at the best palm pose: '
                                             f'{fingers.message}')
-        close_active = self._close_angles(fingers)
+        close_active = self._close_angles(fingers, handle)
         with clock('plan'):
             arm, candidate = self._plan_arm(q_arm, handle, reachable,
                                             np.asarray(target.preshape_active))
         if candidate is not reachable[0]:
             with clock('fingers'):
                 fingers = self._fingers(handle, candidate)
-            close_active = self._close_angles(fingers)
+            close_active = self._close_angles(fingers, handle)
         return GraspPlan(handles=tuple(handles), handle=handle, target=target,
                          candidate=candidate, fingers=fingers,
                          preshape_active=np.array(target.preshape_active),
@@ -228,9 +239,11 @@ class GraspPipeline:
         return solve_fingers(self.hand, surface, np.asarray(candidate.T_base_palm),
                              config=self.finger_config)
 
-    def _close_angles(self, fingers: FingerSolution) -> np.ndarray:
-        """The solver's active angles, thumb and index pushed further by the squeeze."""
-        return squeezed(self.model, fingers.active, self.config.squeeze)
+    def _close_angles(self, fingers: FingerSolution, handle: Handle) -> np.ndarray:
+        """The solver's active angles, thumb and index pushed further by the squeeze, the
+        other fingers by the wrap squeeze where the handle takes one."""
+        return squeezed(self.model, fingers.active, self.config.squeeze,
+                        wrap_squeeze_for(handle.kind, handle.axis, self.config.wrap_squeeze))
 
     def _plan_arm(self, q_arm: np.ndarray, handle: Handle, reachable: list[TargetCandidate],
                   preshape_active: np.ndarray) -> tuple[PlanResult, TargetCandidate]:

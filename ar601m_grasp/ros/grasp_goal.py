@@ -102,6 +102,10 @@ class GraspServerConfig:
                            'servos press only as far as the target lies past the contact '
                            "(PipelineConfig.squeeze, whose description gives the measurement) "
                            '[rad]', 0.0, 1.5)
+    wrap_squeeze: float = _param(
+        _PIPELINE.wrap_squeeze, "added to the other fingers' solved angles on an upright "
+                                "round handle (PipelineConfig.wrap_squeeze, whose description "
+                                'gives the measurement) [rad]', 0.0, 1.5)
     hold_time: float = _param(2.0, 'time the arm holds the lifted object still before the '
                               "verdict (OBJECTS.md), in the robot's time (a trajectory: the "
                               "sim's simulated time) [s]", 0.0, 60.0)

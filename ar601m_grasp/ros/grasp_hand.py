@@ -5,22 +5,31 @@ approach shape."""
 from __future__ import annotations
 
 import numpy as np
+from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from sensor_msgs.msg import JointState
 
-from ar601m_grasp.pipeline.core import squeezed
+from ar601m_grasp.pipeline.core import squeezed, wrap_squeeze_for
 from ar601m_grasp.robot.model import RobotModel
-from ar601m_grasp.ros.conversions import arrays_to_joint_state, pick_joint_positions
+from ar601m_grasp.ros.conversions import (
+    arrays_to_joint_state,
+    pick_joint_positions,
+    vector3_to_array,
+)
 from ar601m_grasp.ros.grasp_goal import GraspStageError
 
 
-def close_angles(model: RobotModel, active_angles, squeeze: float) -> np.ndarray:
-    """The closing command (5,) [rad], as the pipeline's (pipeline.core.squeezed);
-    GraspStageError('close') if the solution has the wrong number of angles."""
+def close_angles(model: RobotModel, active_angles, squeeze: float, handle: HandleMsg,
+                 wrap_squeeze: float) -> np.ndarray:
+    """The closing command (5,) [rad] on ``handle``, as the pipeline's
+    (pipeline.core.squeezed, wrap_squeeze_for); GraspStageError('close') if the solution
+    has the wrong number of angles."""
     active = np.array(active_angles, dtype=float)
     if active.shape != (len(model.finger_active_names),):
         raise GraspStageError('close', f'the finger solution has {active.size} active angles; '
                               f'{len(model.finger_active_names)} are needed')
-    return squeezed(model, active, squeeze)
+    kind = 'cylinder' if handle.kind == HandleMsg.KIND_CYLINDER else 'box'
+    wrap = wrap_squeeze_for(kind, vector3_to_array(handle.axis), wrap_squeeze)
+    return squeezed(model, active, squeeze, wrap)
 
 
 def start_state(model: RobotModel, joints: JointState, shape: np.ndarray) -> JointState:

@@ -23,7 +23,7 @@ closed the bottle's pinky on nothing and pushed the bottle out of the pinch.
   pipeline does), then the plan's arm trajectory up to the grasp (the sample equal to
   PlanArm's goal_state, where it rests);
 - 'close': the five active finger joints to those angles (+ ``squeeze`` on the thumb and
-  index);
+  index, + ``wrap_squeeze`` on the others for an upright round handle);
 - 'lift': the rest of the arm trajectory (the planner's lift segment);
 - 'hold': the arm held where the lift ended for ``hold_time``, as a trajectory (a single
   point at ``hold_time``), so that the robot's own controller times it (the simulated time
@@ -307,7 +307,8 @@ class _GraspRun:
         self.record('approach', True, f'arm at the grasp after {approach.times[-1]:.2f} s')
 
         self.begin('close', 'closing the fingers')
-        closed = close_angles(self.node.model, result.fingers.active_angles, config.squeeze)
+        closed = close_angles(self.node.model, result.fingers.active_angles, config.squeeze,
+                              result.handle, config.wrap_squeeze)
         self.move('close', JointTrajectoryArrays(hand, np.array([config.close_time]),
                                                  closed[None, :]))
         self.record('close', True, 'fingers closed')
