@@ -69,3 +69,13 @@ def test_descend_is_one_repeatable_attempt(robot_model, solver):
     np.testing.assert_array_equal(first.q, again.q)
     far = solver.descend(target, robot_model.arm_lower)  # from a corner: may not get there
     assert far.attempts == 1 and far.iterations <= solver.config.max_iterations
+
+
+def test_a_solve_is_bounded_by_attempts_not_by_the_clock(robot_model):
+    far = np.eye(4)
+    far[:3, 3] = [1.5, -0.2, 0.3]  # out of reach: every attempt fails
+    patient = IkSolver(robot_model, config=IkConfig(max_attempts=3, time_budget=10.0))
+    first, again = patient.solve(far), patient.solve(far)
+    assert not first.success and first.attempts == again.attempts == 3
+    np.testing.assert_array_equal(first.q, again.q)  # the same answer, whatever the load
+    assert first.seconds < 1.0

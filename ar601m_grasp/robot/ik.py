@@ -32,8 +32,15 @@ class IkConfig:
         'description': 'accepted position error of the frame [m]', 'range': (1e-7, 0.05)})
     orientation_tolerance: float = field(default=1e-3, metadata={
         'description': 'accepted orientation error of the frame [rad]', 'range': (1e-6, 0.5)})
-    time_budget: float = field(default=0.005, metadata={
-        'description': 'wall time for one solve, all restarts included [s]',
+    max_attempts: int = field(default=8, metadata={
+        'description': 'descents of one solve (the first from the seed, then from random '
+                       'configurations) before it gives up; this, not the time budget, bounds '
+                       'the work, so a solve gives the same answer on a busier machine. '
+                       'Measured: 8 took 5 ms on an unreachable pose; reachable ones took at '
+                       'most 6 (150 random poses) [1]', 'range': (1, 10_000)})
+    time_budget: float = field(default=0.05, metadata={
+        'description': 'wall time for one solve, all restarts included: a guard against a '
+                       'stalled machine (max_attempts bounds the work) [s]',
         'range': (1e-4, 10.0)})
     max_iterations: int = field(default=40, metadata={
         'description': 'iterations of one attempt before restarting from a random seed',
@@ -118,7 +125,8 @@ class IkSolver:
                 best = (q.copy(), pos_err, rot_err)
             done = (pos_err <= self.config.position_tolerance
                     and rot_err <= self.config.orientation_tolerance)
-            if done or time.perf_counter() - start > budget:
+            if done or attempts >= self.config.max_attempts \
+                    or time.perf_counter() - start > budget:
                 break
             q = model.random_arm_configuration(rng)
         q_best, pos_err, rot_err = best
