@@ -21,6 +21,10 @@ hand_target:
       # perpendicular to the thumb-index line at S = d, between = that fraction of the angle
       # between them [-]; range [0, 1]
       tilt_fractions: [1.0, 0.5, 0.0]
+      # tilt_fractions for a lying round handle. Measured (ladle, trial seeds 20-39): the 5 grasps
+      # at tilt 0 all let it pivot in the hand; without tilt 0 it held in 17 of 20 (12 with), with
+      # (1, 0.75, 0.5) in 18; seeds 0-19: 18 of 20 (19 with tilt 0) [-]; range [0, 1]
+      lying_tilt_fractions: [1.0, 0.75, 0.5]
       # prior penalty of tilt 0 against tilt 1 (linear between) [-]; range [0, 100]
       weight_untilted: 0.05
       # the hand point put on the handle centre: 'open_tips' = the paper's B, midpoint of the open

@@ -119,7 +119,10 @@ def test_candidate_orientations_follow_the_rules(hand, handle):
     upright = abs(float(surface.axis[2])) > 0.7
     assert considered == 12 * 2 * 3 * len(shifts) * (2 if upright else 1)
     assert shifts[0] == 0.0 and np.all(np.abs(shifts) <= handle.extent / 2 - TARGET.axial_margin)
-    assert {c.tilt for c in candidates} == {0.0, 0.5, 1.0}
+    # A lying handle is never taken along the fingers' flexion axis (tilt 0): it pivoted.
+    tilts = TARGET.tilt_fractions if upright else TARGET.lying_tilt_fractions
+    assert {c.tilt for c in candidates} == set(tilts)
+    assert (0.0 in {c.tilt for c in candidates}) == upright
     axis = surface.axis
     for c in candidates:
         T = np.asarray(c.T_base_palm)
@@ -137,9 +140,9 @@ def test_candidate_orientations_follow_the_rules(hand, handle):
             # ... or the fingers' flexion axis runs along it ...
             assert abs(float((R @ hand.wrap_axis_palm) @ axis)) == pytest.approx(1.0)
         else:
-            # ... or an axis half-way between them.
-            half_way = tilted_axis_palm(hand, pinch, 0.5)
-            assert abs(float((R @ half_way) @ axis)) == pytest.approx(1.0)
+            # ... or an axis that fraction of the way between them.
+            between = tilted_axis_palm(hand, pinch, c.tilt)
+            assert abs(float((R @ between) @ axis)) == pytest.approx(1.0)
         # The palm faces the handle, approaching perpendicular to the axis, not from below,
         # along the palm normal or (upright handles) midway between the preshaped tips,
         tips_line = R @ (hand.fingers[0].tip_points(np.array([shape[0]]))[0]

@@ -166,8 +166,11 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
+    upright = abs(float(axis @ _UP)) >= UPRIGHT_COSINE
     rotations, tilts, square = [], [], []
-    for tilt in config.tilt_fractions:
+    tilt_fractions = config.tilt_fractions if box is not None or upright \
+        else config.lying_tilt_fractions
+    for tilt in tilt_fractions:
         axis_palm = tilted_axis_palm(hand, pinch, tilt)
         if box is None:
             made = _revolution_rotations(hand, axis, axis_palm, outward, config.approach_step)
@@ -191,7 +194,6 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     # closed on the ladle's handle at its centre and the ladle pivoted on its bowl (6 of 20
     # bench trials failed 'lift', against 0 without), and the sweep check, with the thumb
     # pre-closed on the thin handle, left no pose at 3 of 3 ladle poses that lift without it.
-    upright = abs(float(axis @ _UP)) >= UPRIGHT_COSINE
     if box is None and upright:
         between = _between_the_tips(hand, shape, R, v, axis)
         differs = np.flatnonzero(np.sum(between * v, axis=1) < 1.0 - 1e-6)

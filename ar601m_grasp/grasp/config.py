@@ -86,6 +86,12 @@ class HandTargetConfig:
                        "fingers' flexion axis, 1 = perpendicular to the thumb-index line at "
                        'S = d, between = that fraction of the angle between them [-]',
         'range': (0.0, 1.0)})
+    lying_tilt_fractions: tuple[float, ...] = field(default=(1.0, 0.75, 0.5), metadata={
+        'description': 'tilt_fractions for a lying round handle. Measured (ladle, trial seeds '
+                       '20-39): the 5 grasps at tilt 0 all let it pivot in the hand; without '
+                       'tilt 0 it held in 17 of 20 (12 with), with (1, 0.75, 0.5) in 18; '
+                       'seeds 0-19: 18 of 20 (19 with tilt 0) [-]',
+        'range': (0.0, 1.0)})
     weight_untilted: float = field(default=0.05, metadata={
         'description': 'prior penalty of tilt 0 against tilt 1 (linear between) [-]',
         'range': (0.0, 100.0)})
@@ -187,8 +193,9 @@ class HandTargetConfig:
                         max_iterations=self.ik_max_iterations)
 
     def __post_init__(self) -> None:
-        if not self.tilt_fractions:
-            raise InvalidInputError('tilt_fractions must name at least one tilt in [0, 1]')
+        for name in ('tilt_fractions', 'lying_tilt_fractions'):
+            if not getattr(self, name):
+                raise InvalidInputError(f'{name} must name at least one tilt in [0, 1]')
         if self.weight_above + self.weight_outward <= 0.0:
             raise InvalidInputError('weight_above + weight_outward must be > 0 to rank the '
                                     'approach directions')
