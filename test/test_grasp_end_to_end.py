@@ -10,11 +10,12 @@ until the detector has seen a cloud of the new scene, and a Grasp goal (best han
 must succeed with OBJECTS.md's lift (>= 0.10 m) and slip (< 0.02 m).
 
 Each object gets at most GOALS_PER_OBJECT goals: the physics lets a held object slip past
-0.02 m now and then (about one grasp in eight for the bottle), and the planner is
-randomised; a second failure fails the test with both goals' messages. Every wait is bounded
-(STARTUP, VIEW_TIMEOUT, GOAL_TIMEOUT). The graph runs with graph.UNWATCHED_PARAMETERS: the
-sim steps as fast as the CPU allows while the arm or hand moves (the hold is a trajectory too,
-so it lasts its 2 s of simulated time), the detector detects when asked.
+0.02 m now and then (the bench: 6 % of grasps over 200 seeded trials), and a second goal
+sees a new noisy cloud; a second failure fails the test with both goals' messages. Every
+wait is bounded (STARTUP, VIEW_TIMEOUT, GOAL_TIMEOUT). The graph runs with
+graph.UNWATCHED_PARAMETERS: the sim steps as fast as the CPU allows while the arm or hand
+moves (the hold is a trajectory too, so it lasts its 2 s of simulated time), the detector
+detects when asked.
 """
 
 import os
@@ -54,10 +55,6 @@ OBJECTS = ('bottle', 'cup', 'ladle', 'vitamin_box', 'juice_box')
 # The boxes have no cylinder: the detector gives them a box handle.
 BOX_OBJECTS = ('vitamin_box', 'juice_box')
 GOALS_PER_OBJECT = 2
-# The cup is lifted about one goal in two through the nodes (it tips in the hand: thin walls,
-# 12 g, a cone); it gets three goals, and when all three fail the test is reported as an
-# expected failure with their messages, not as a pass (the closing note of issue 7 says so).
-MARGINAL = {'cup': 3}
 MIN_LIFT = 0.10  # OBJECTS.md [m]
 MAX_SLIP = 0.02  # OBJECTS.md [m]
 STARTUP = 90.0  # every node up and answering (processes import open3d, pinocchio, ...) [s]
@@ -91,11 +88,9 @@ def describe(what: str, outcome: GraspOutcome) -> str:
 
 
 def grasp_at_default_pose(client: GraspClient, name: str) -> GraspOutcome:
-    """Up to GOALS_PER_OBJECT goals (MARGINAL ones for the cup) on ``name`` at its default
-    pose; the last outcome."""
+    """Up to GOALS_PER_OBJECT goals on ``name`` at its default pose; the last outcome."""
     messages = []
-    goals = MARGINAL.get(name, GOALS_PER_OBJECT)
-    for _ in range(goals):
+    for _ in range(GOALS_PER_OBJECT):
         reset = client.reset(ResetScene.Request(object=name), timeout=VIEW_TIMEOUT)
         client.wait_for_view(reset, timeout=VIEW_TIMEOUT)
         outcome = client.grasp(Grasp.Goal(mode=Grasp.Goal.MODE_BEST, lift=True),
@@ -105,9 +100,7 @@ def grasp_at_default_pose(client: GraspClient, name: str) -> GraspOutcome:
         messages.append(outcome.result.message)
         if outcome.result.success:
             break
-    if not outcome.result.success and name in MARGINAL:
-        pytest.xfail(f'{name}: {goals} goals failed (known: it tips in the hand): {messages}')
-    assert outcome.result.success, f'{name}: {goals} goals failed: {messages}'
+    assert outcome.result.success, f'{name}: {GOALS_PER_OBJECT} goals failed: {messages}'
     return outcome
 
 
