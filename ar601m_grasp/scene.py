@@ -27,6 +27,12 @@ TABLE_THICKNESS_M = 0.04
 UPRIGHT_COSINE = float(np.cos(np.pi / 4))
 
 
+def is_upright(axis: np.ndarray) -> bool:
+    """Whether a handle along ``axis`` (3,) (any length) is upright (UPRIGHT_COSINE)."""
+    unit = np.asarray(axis, dtype=float)
+    return abs(float(unit[2])) >= UPRIGHT_COSINE * max(float(np.linalg.norm(unit)), 1e-12)
+
+
 def down_to_floor(center: np.ndarray, axis: np.ndarray, extent: float, floor: float
                   ) -> tuple[np.ndarray, float]:
     """An upright axis segment (centre (3,) [m], axis (3,), extent [m]) continued down to
@@ -36,7 +42,7 @@ def down_to_floor(center: np.ndarray, axis: np.ndarray, extent: float, floor: fl
     unit = np.asarray(axis, dtype=float) / max(float(np.linalg.norm(axis)), 1e-12)
     up = abs(float(unit[2]))
     low = float(center[2]) - 0.5 * extent * up
-    if up < UPRIGHT_COSINE or low <= floor:
+    if not is_upright(unit) or low <= floor:
         return center, float(extent)
     grow = (low - floor) / up
     return center - 0.5 * grow * np.sign(unit[2]) * unit, float(extent) + grow

@@ -46,7 +46,7 @@ from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import Pinch, preshape
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import BoxSurface, Surface
-from ar601m_grasp.scene import UPRIGHT_COSINE
+from ar601m_grasp.scene import is_upright
 
 _UP = np.array([0.0, 0.0, 1.0])
 _FORWARD = np.array([1.0, 0.0, 0.0])  # REP-103: x forward, the fallback outward direction
@@ -166,7 +166,7 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
-    upright = abs(float(axis @ _UP)) >= UPRIGHT_COSINE
+    upright = is_upright(axis)
     rotations, tilts, square = [], [], []
     tilt_fractions = config.tilt_fractions if box is not None or upright \
         else config.lying_tilt_fractions

@@ -38,7 +38,7 @@ from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.planner import PlanResult
 from ar601m_grasp.robot.model import RobotModel
-from ar601m_grasp.scene import UPRIGHT_COSINE
+from ar601m_grasp.scene import is_upright
 
 if TYPE_CHECKING:  # the simulator is imported only where a plan is executed
     from ar601m_grasp.sim.lift import LiftResult
@@ -86,9 +86,7 @@ def wrap_squeeze_for(kind: str, axis: np.ndarray, wrap_squeeze: float) -> float:
     """The wrapping fingers' squeeze for a handle of ``kind`` ('cylinder' or 'box') along
     ``axis`` (3,): ``wrap_squeeze`` on an upright round handle, else none (see
     PipelineConfig.wrap_squeeze for what was measured)."""
-    unit = np.asarray(axis, dtype=float)
-    upright = abs(float(unit[2])) >= UPRIGHT_COSINE * float(np.linalg.norm(unit))
-    return wrap_squeeze if kind == 'cylinder' and upright else 0.0
+    return wrap_squeeze if kind == 'cylinder' and is_upright(axis) else 0.0
 
 
 class _Stopwatch:

@@ -61,10 +61,12 @@ class GraspableCheck:
         pipeline = self.pipeline
         with SimWorld(pipeline.model) as world:
             place(world, self.source, pose)
-            points = capture_cloud_base(world, None, SimulatedKinect(KinectConfig(noise=False)))
+            kinect = SimulatedKinect(KinectConfig(noise=False))
+            points = capture_cloud_base(world, None, kinect)
             q_arm = world.arm_positions()
-            seen = _points_on_object(world, points)
-            outside = _corners_out_of_view(world, SimulatedKinect())
+            box = _object_box(world)
+            seen = _points_on_object(world, box, points)
+            outside = _corners_out_of_view(world, box, kinect)
         if seen < MIN_POINTS_IN_VIEW:
             return self._reject(pose, f"{seen} point(s) of the object in the camera's view "
                                       f'(fewer than {MIN_POINTS_IN_VIEW})')
@@ -90,19 +92,25 @@ class GraspableCheck:
         return False
 
 
-def _corners_out_of_view(world, kinect) -> int:
+def _object_box(world) -> tuple[np.ndarray, np.ndarray]:
+    """The object's axis-aligned bounding box (low (3,), high (3,)) in the simulator's
+    world [m]."""
+    import pybullet as pb
+
+    low, high = pb.getAABB(world.require_object(), physicsClientId=world.client)
+    return np.array(low), np.array(high)
+
+
+def _corners_out_of_view(world, box: tuple[np.ndarray, np.ndarray], kinect) -> int:
     """How many corners of the object's bounding box (the simulator's), each moved halfway
     to the box's centre, the camera cannot see: outside its image, or nearer or farther
     than its range. Halfway, an upright cylinder's corners lie inside it, at its bottom
     and top. Where part of the object is out of view its obstacle for the planner ends
     where the view does: the fingers passed through the unseen top of the bottle on the
     way in (a bench trial: the top 45 % of the bottle beyond the image's edge)."""
-    import pybullet as pb
-
     from ar601m_grasp.sim.kinect import project
 
-    low, high = (np.array(c) for c in pb.getAABB(world.require_object(),
-                                                 physicsClientId=world.client))
+    low, high = box
     corners = np.array([[(low, high)[i][0], (low, high)[j][1], (low, high)[k][2]]
                         for i in (0, 1) for j in (0, 1) for k in (0, 1)])
     corners = 0.5 * (corners + 0.5 * (low + high))
@@ -116,13 +124,11 @@ def _corners_out_of_view(world, kinect) -> int:
     return int(np.count_nonzero((u < 0) | (u > config.width) | (v < 0) | (v > config.height)))
 
 
-def _points_on_object(world, points_base: np.ndarray) -> int:
+def _points_on_object(world, box: tuple[np.ndarray, np.ndarray],
+                      points_base: np.ndarray) -> int:
     """How many of the cloud's points (N, 3) [m] (base_link, NaN = no return) lie in the
     object's bounding box (the simulator's, 5 mm grown)."""
-    import pybullet as pb
-
-    low, high = (np.array(c) for c in pb.getAABB(world.require_object(),
-                                                 physicsClientId=world.client))
+    low, high = box
     T = world.T_world_base
     finite = points_base[np.all(np.isfinite(points_base), axis=1)]
     world_points = finite @ T[:3, :3].T + T[:3, 3]

@@ -102,8 +102,8 @@ def scene_object_from_handle(handle, *, floor: float | None = None) -> SceneObje
     floor: the table top's height [m] in the handle's frame, or None. An upright cylinder
     then reaches down to it (ar601m_grasp.scene.down_to_floor): arm paths through the part
     of the object the detector did not fit pushed the bottle off the table; so did fingers
-    passing over the handle's top through the bottle's upper half (bench: 2 of 10 bottle
-    trials, and one CI run's default-pose trial).
+    passing over the handle's top through the bottle's upper half (bench seed 8, and by its
+    message one CI run's default-pose trial).
     """
     if handle.kind == 'box' and handle.box_size is not None and handle.box_rotation is not None:
         return SceneObject.box(handle.center, handle.box_rotation, handle.box_size)

@@ -16,6 +16,7 @@ from ar601m_grasp.ros.conversions import (
     vector3_to_array,
 )
 from ar601m_grasp.ros.grasp_goal import GraspStageError
+from ar601m_grasp.ros.handle_msgs import MSG_TO_KIND
 
 
 def close_angles(model: RobotModel, active_angles, squeeze: float, handle: HandleMsg,
@@ -27,8 +28,8 @@ def close_angles(model: RobotModel, active_angles, squeeze: float, handle: Handl
     if active.shape != (len(model.finger_active_names),):
         raise GraspStageError('close', f'the finger solution has {active.size} active angles; '
                               f'{len(model.finger_active_names)} are needed')
-    kind = 'cylinder' if handle.kind == HandleMsg.KIND_CYLINDER else 'box'
-    wrap = wrap_squeeze_for(kind, vector3_to_array(handle.axis), wrap_squeeze)
+    wrap = wrap_squeeze_for(MSG_TO_KIND.get(handle.kind, 'box'), vector3_to_array(handle.axis),
+                            wrap_squeeze)
     return squeezed(model, active, squeeze, wrap)
 
 

@@ -26,7 +26,7 @@ from ar601m_grasp.ros.conversions import (
 
 KIND_TO_MSG: dict[HandleKind, int] = {'cylinder': HandleMsg.KIND_CYLINDER,
                                       'box': HandleMsg.KIND_BOX}
-_KINDS: dict[int, HandleKind] = {value: key for key, value in KIND_TO_MSG.items()}
+MSG_TO_KIND: dict[int, HandleKind] = {value: key for key, value in KIND_TO_MSG.items()}
 MARKER_NAMESPACE = 'handles'
 HANDLE_COLOUR = (0.1, 0.8, 0.2, 0.6)   # the handle's cylinder or box: translucent green
 SHELL_COLOUR = (0.9, 0.6, 0.1, 0.8)    # its aligned shells: orange
@@ -120,11 +120,11 @@ def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
     if msg.header.frame_id not in ('', base_frame):
         raise InvalidInputError(f"handle is in frame '{msg.header.frame_id}'; this node needs "
                                 f"handles in '{base_frame}' (the robot's base frame)")
-    if msg.kind not in _KINDS:
+    if msg.kind not in MSG_TO_KIND:
         raise InvalidInputError(
             f'handle kind {msg.kind} is unknown; valid: {HandleMsg.KIND_CYLINDER} (cylinder), '
             f'{HandleMsg.KIND_BOX} (box)')
-    kind = _KINDS[msg.kind]
+    kind = MSG_TO_KIND[msg.kind]
     count = len(msg.cylinders)
     shells = ShellArray(
         center=np.array([point_to_array(c.center) for c in msg.cylinders]).reshape(count, 3),
