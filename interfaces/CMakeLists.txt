@@ -28,6 +28,7 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module NumPy)
 
 set(msg_files
   msg/Cylinder.msg
+  msg/ObjectPart.msg
   msg/Handle.msg
   msg/HandleArray.msg
   msg/HandTarget.msg

@@ -13,6 +13,7 @@ from ar601m_grasp_interfaces.srv import ComputeHandTarget, SolveFingers
 from conftest import spin_until
 from geometry_msgs.msg import Point, Quaternion, Vector3
 from rclpy.parameter import Parameter
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from ar601m_grasp.errors import InvalidInputError
@@ -20,6 +21,7 @@ from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import default_palm_pose
 from ar601m_grasp.paths import config_path, urdf_path
+from ar601m_grasp.perception.handles import ObjectPart
 from ar601m_grasp.ros.conversions import (
     matrix_to_pose_stamped,
     pose_stamped_to_matrix,
@@ -117,7 +119,11 @@ def test_handle_message_round_trip():
     for original in (handle_from_msg(handle_msg(*BOTTLE), base_frame='base_link'),
                      handle_from_msg(box, base_frame='base_link')):
         if original.kind == 'cylinder':
-            original = replace(original, shells=shells, object_span=(-0.07, 0.135))
+            bowl = ObjectPart(center=np.array([0.42, -0.25, -0.1]),
+                              rotation=Rotation.from_euler('z', 0.4).as_matrix(),
+                              size=np.array([0.07, 0.085, 0.033]))
+            original = replace(original, shells=shells, object_span=(-0.07, 0.135),
+                               object_parts=(bowl,))
         again = handle_from_msg(handle_to_msg(original, Header(frame_id='base_link')),
                                 base_frame='base_link')
         assert again.kind == original.kind
@@ -127,6 +133,22 @@ def test_handle_message_round_trip():
             assert (a is None and b is None) or np.allclose(a, b, atol=1e-12), name
         np.testing.assert_allclose(again.shells.center, original.shells.center)
         np.testing.assert_allclose(again.shells.radius, original.shells.radius)
+        assert len(again.object_parts) == len(original.object_parts)
+        for a, b in zip(original.object_parts, again.object_parts):
+            for name in ('center', 'rotation', 'size'):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=1e-12)
+
+
+@pytest.mark.parametrize('size', [(0.0, 0.08, 0.03), (0.07, -0.01, 0.03),
+                                  (0.07, 0.08, math.nan)])
+def test_a_handle_part_without_a_positive_size_is_refused(size):
+    from ar601m_grasp_interfaces.msg import ObjectPart as ObjectPartMsg
+
+    msg = handle_msg(*BOTTLE)
+    msg.object_parts = [ObjectPartMsg(size=Vector3(x=size[0], y=size[1], z=size[2]))]
+    msg.object_parts[0].pose.orientation.w = 1.0
+    with pytest.raises(InvalidInputError, match='object_parts'):
+        handle_from_msg(msg, base_frame='base_link')
 
 
 def test_finger_solver_node_takes_another_hand(ros_context, ros_executor, client_node):

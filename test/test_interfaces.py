@@ -62,7 +62,9 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         'num_points': 'uint32',
         'object_span_min': 'double',
         'object_span_max': 'double',
+        'object_parts': f'sequence<{PACKAGE}/ObjectPart>',
     },
+    'ObjectPart': {'pose': 'geometry_msgs/Pose', 'size': 'geometry_msgs/Vector3'},
     'HandleArray': {'header': 'std_msgs/Header', 'handles': f'sequence<{PACKAGE}/Handle>'},
     'HandTarget': {
         'palm_target': 'geometry_msgs/PoseStamped',

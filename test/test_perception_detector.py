@@ -301,3 +301,31 @@ def test_float32_and_list_clouds_are_accepted():
     handles = detect_handles(cloud.astype(np.float32), CONFIG)
     assert abs(_cylinders(handles)[0].radius - 0.03) <= RADIUS_TOL
     assert detect_handles([[0.5, 0.0, 0.0], [0.5, 0.01, 0.0]], CONFIG) == []
+
+
+def test_what_stands_out_beyond_a_handles_end_is_boxed_below_it():
+    from ar601m_grasp.perception.handles import wide_parts
+
+    rng = np.random.default_rng(3)
+    centre, axis, radius = np.array([0.0, 0.0, 0.04]), np.array([1.0, 0.0, 0.0]), 0.009
+    # A lying handle 0.2 m long continued 0.03 m thinly at one end; at the other, beyond
+    # x = 0.1, a bowl 0.08 m wide that rises from the table (z = 0) to 0.035 m.
+    angle = rng.uniform(0.0, np.pi, 3000)  # the upper half, as a camera above sees it
+    x = rng.uniform(-0.13, 0.12, 3000)
+    handle = np.column_stack([x, radius * np.cos(angle), 0.04 + radius * np.sin(angle)])
+    bowl = np.column_stack([rng.uniform(0.12, 0.2, 2000), rng.uniform(-0.04, 0.04, 2000),
+                            rng.uniform(0.0, 0.035, 2000)])
+    parts = wide_parts(np.vstack([handle, bowl]), centre, axis, radius, 0.0, 0.1)
+    assert len(parts) == 1
+    part = parts[0]
+    low = part.center - 0.5 * np.abs(part.rotation) @ part.size
+    high = part.center + 0.5 * np.abs(part.rotation) @ part.size
+    np.testing.assert_allclose(low, [0.12, -0.04, 0.0], atol=0.002)
+    np.testing.assert_allclose(high, [0.2, 0.04, 0.035], atol=0.002)
+    np.testing.assert_allclose(part.rotation[:, 0], axis)
+    np.testing.assert_allclose(part.rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-12)
+    # The handle alone, and a cone whose points follow its taper, stand out nowhere.
+    assert wide_parts(handle, centre, axis, radius, 0.0, 0.1) == ()
+    cone = handle.copy()
+    cone[:, 1:] = centre[1:] + (cone[:, 1:] - centre[1:]) * (1.0 + 2.0 * cone[:, :1])
+    assert wide_parts(cone, centre, axis, radius, 2.0 * radius, 0.1) == ()

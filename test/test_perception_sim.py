@@ -275,6 +275,19 @@ def test_round_handles_are_accurate_on_noisy_sim_clouds(name, pose_id, world, ki
         ends = [handle.center[2] + along * handle.axis[2] for along in handle.object_span]
         assert -OBJECT_TOP_TOLERANCE <= max(ends) - top <= 0.005, \
             f'{summary}; object points end {1e3 * (max(ends) - top):+.1f} mm from its top'
+    # What stands out of the handle's cylinder beyond its ends, boxed for the planner: the
+    # ladle's bowl, below the handle's top (where the palm goes); nothing on the others.
+    parts = handle.object_parts
+    if name != 'ladle':
+        assert parts == (), f'{summary}; parts {[p.center.tolist() for p in parts]}'
+        return
+    bowl_centre = (T_base_object @ np.array([0.0, 0.0, 0.02, 1.0]))[:3]
+    assert any(np.all(np.abs((bowl_centre - p.center) @ p.rotation) <= p.size / 2)
+               for p in parts), f'{summary}; no part holds the bowl centre {bowl_centre}'
+    for part in parts:
+        top = part.center[2] + 0.5 * np.abs(part.rotation[2]) @ part.size
+        assert top <= handle.center[2] + handle.radius, \
+            f'{summary}; a part reaches {1e3 * (top - handle.center[2]):.1f} mm above the axis'
 
 
 @pytest.mark.parametrize('pose_id', POSES)

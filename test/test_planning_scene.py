@@ -287,3 +287,29 @@ def test_a_cylinder_obstacle_spans_the_whole_object_where_it_is_known():
     # A span inside the handle's extent never shortens it.
     short = scene_object_from_handle(handle((0.0, 0.0, 1.0), (-0.01, 0.01)))
     assert float(short.size[2]) == pytest.approx(0.06)
+
+
+def test_a_handles_wide_parts_are_obstacles_like_the_object_itself(robot_model, random_states):
+    from ar601m_grasp.perception.handles import Handle, ObjectPart
+    from ar601m_grasp.planning.geometry import scene_object_from_handle
+
+    far = SceneObject.cylinder([0.3, 0.4, TABLE.top_z + 0.05], [1, 0, 0], 0.01, 0.1)
+    plain = PlanningScene(robot_model, SceneConfig(), target_object=far)
+    q = next(q for q in random_states if plain.is_valid(q))
+    palm = robot_model.frame_poses(q, [robot_model.palm_frame])[robot_model.palm_frame]
+    # A ladle-like handle far from the arm, whose bowl (a part) is boxed around the palm.
+    bowl = ObjectPart(center=palm[:3, 3], rotation=np.eye(3), size=np.array([0.05] * 3))
+    handle = Handle(kind='cylinder', center=far.center, axis=np.array([1.0, 0.0, 0.0]),
+                    radius=0.01, extent=0.1, score=1.0, shells=None, cluster_id=0,
+                    num_points=100, object_parts=(bowl,))
+    obstacle = scene_object_from_handle(handle)
+    assert len(obstacle.parts) == 1 and obstacle.parts[0].kind == 'box'
+    np.testing.assert_allclose(obstacle.parts[0].center, palm[:3, 3])
+    scene = plain.with_object(obstacle)
+    assert 'object_part_1' in scene.body_names
+    assert not scene.is_valid(q)
+    assert any('object_part_1' in pair for pair in scene.colliding_pairs(q))
+    # The object moves with the hand in the lift: none of its shapes is checked then.
+    assert scene.is_valid(q, CollisionMode.LIFT)
+    with pytest.raises(InvalidInputError, match='single shape'):
+        far.with_parts([obstacle])

@@ -26,6 +26,10 @@ _STEEP = 0.5  # |axis . z| from which an axis is signed to point up (within 60 d
 _EXTENT_PERCENTILES = (1.0, 99.0)  # the inlier points' axial range, robust to strays
 _SPAN_PERCENTILES = (0.5, 99.5)    # the object's points' axial range, robust to strays
 _FIT_MIN_POINTS = 12
+# An object part beyond a handle's end: points wider than the handle's surface by this [m]
+# (well above the Kinect's noise at the table, a few mm), at least this many of them.
+_PART_WIDER_BY = 0.01
+_PART_MIN_POINTS = 20
 _REGATHER_ROUNDS = 2
 
 
@@ -48,6 +52,16 @@ def canonical_axis(axis: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class ObjectPart:
+    """A box around part of an object, in base_link: center (3,) [m], rotation (3, 3)
+    R_base_part (first column along the handle's axis), size (3,) full sides [m]."""
+
+    center: np.ndarray
+    rotation: np.ndarray
+    size: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class Handle:
     """A graspable handle in base_link: the hand's fingers wrap around axis at center.
 
@@ -62,6 +76,8 @@ class Handle:
     points end along axis, from center (lo <= -extent/2 <= extent/2 <= hi), or None
     (unknown: the handle's own extent). The handle is the part the fingers can wrap, often
     a third of the object; the planner needs the whole object as its obstacle.
+    object_parts: boxes around what lies beyond the handle's ends and is wider than it (the
+    ladle's bowl), for the planner's obstacle too (see wide_parts).
     """
 
     kind: HandleKind
@@ -76,6 +92,7 @@ class Handle:
     box_size: np.ndarray | None = None
     box_rotation: np.ndarray | None = None
     object_span: tuple[float, float] | None = None
+    object_parts: tuple[ObjectPart, ...] = ()
 
     @property
     def diameter(self) -> float:
@@ -252,10 +269,46 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     shells = dataclasses.replace(shells, axis=signed)
     object_lo, object_hi = np.percentile((points - center) @ axis, _SPAN_PERCENTILES)
     half = (hi - lo) / 2
+    taper = -fit.taper if flipped else fit.taper  # radius change per metre along axis
     return Handle('cylinder', frozen_array(center), frozen_array(axis), radius, hi - lo,
                   float(support * quality), shells, cluster_id,
                   int(np.count_nonzero(fit.inliers)),
-                  object_span=(min(float(object_lo), -half), max(float(object_hi), half)))
+                  object_span=(min(float(object_lo), -half), max(float(object_hi), half)),
+                  object_parts=wide_parts(points, center, axis, radius, taper, half))
+
+
+def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius: float,
+               taper: float, half: float) -> tuple[ObjectPart, ...]:
+    """Boxes around the object's points (N, 3) [m] beyond each end of a handle (centre,
+    unit axis, radius and taper at the centre, half its extent) that stand out of the
+    handle's surface continued (the ladle's bowl, the hook at its handle's end).
+
+    The handle's cylinder continued over the object's span models a bottle's other thirds,
+    not the ladle's bowl, 8.5 cm wide, which the planner would otherwise let the arm pass
+    through. A box is fitted, not a wider cylinder about the handle's axis: the bowl lies
+    below the axis, and such a cylinder would fill the space above the handle where the palm
+    goes. Box axes: the handle's axis, the horizontal across it and the third, so
+    a lying handle's parts are boxes flat on the table.
+    """
+    offsets = points - center
+    along = offsets @ axis
+    across = np.linalg.norm(offsets - along[:, None] * axis, axis=1)
+    up = np.array([0.0, 0.0, 1.0]) - axis[2] * axis
+    if np.linalg.norm(up) < 0.3:  # a nearly upright axis: any direction across it
+        up = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    up /= np.linalg.norm(up)
+    rotation = np.column_stack([axis, np.cross(up, axis), up])
+    parts = []
+    for side in (-1.0, 1.0):
+        wide = (side * along > half) & (across > radius + taper * along + _PART_WIDER_BY)
+        if np.count_nonzero(wide) < _PART_MIN_POINTS:
+            continue
+        local = offsets[wide] @ rotation
+        low, high = np.percentile(local, _SPAN_PERCENTILES, axis=0)
+        parts.append(ObjectPart(frozen_array(center + rotation @ ((low + high) / 2)),
+                                frozen_array(rotation), frozen_array(np.maximum(high - low,
+                                                                                1e-3))))
+    return tuple(parts)
 
 
 def suppress_duplicates(handles: list[Handle], *, distance: float, orientation: float,

@@ -47,12 +47,28 @@ class SceneObject:
     kind: 'cylinder' (axis = third column of ``rotation``, ``size`` = (2 r, 2 r, length)) or
     'box' (``size`` = full sizes along the box's own x, y, z); center (3,) [m];
     rotation (3, 3) R_base_object; size (3,) [m]. Build with ``cylinder`` or ``box``.
+    parts: more shapes of the same object (the ladle's bowl beside its handle), treated like
+    this one; add with ``with_parts``.
     """
 
     kind: ObjectKind
     center: np.ndarray
     rotation: np.ndarray
     size: np.ndarray
+    parts: tuple[SceneObject, ...] = ()
+
+    def with_parts(self, parts: Iterable[SceneObject]) -> SceneObject:
+        """This shape with ``parts`` (single shapes) as further parts of the object."""
+        parts = tuple(parts)
+        if any(part.parts for part in parts):
+            raise InvalidInputError('an object part must be a single shape (no parts)')
+        return SceneObject(self.kind, self.center, self.rotation, self.size,
+                           self.parts + parts)
+
+    def shapes(self) -> tuple[SceneObject, ...]:
+        """This shape and its parts, each a single shape."""
+        single = SceneObject(self.kind, self.center, self.rotation, self.size)
+        return (single, *self.parts)
 
     @classmethod
     def cylinder(cls, center: np.ndarray, axis: np.ndarray, radius: float,
@@ -97,7 +113,7 @@ class SceneObject:
 def scene_object_from_handle(handle, *, floor: float | None = None) -> SceneObject:
     """The collision shape of a detected handle (perception's Handle): its box, or its
     cylinder over the whole object's span along the axis (``handle.object_span``, where
-    known).
+    known), with a box part for each of ``handle.object_parts`` (wider than the handle).
 
     floor: the table top's height [m] in the handle's frame, or None. An upright cylinder
     then reaches down to it (ar601m_grasp.scene.down_to_floor): arm paths through the part
@@ -116,7 +132,9 @@ def scene_object_from_handle(handle, *, floor: float | None = None) -> SceneObje
         extent = hi - lo
     if floor is not None:
         center, extent = down_to_floor(center, handle.axis, extent, floor)
-    return SceneObject.cylinder(center, handle.axis, float(handle.radius), extent)
+    return SceneObject.cylinder(center, handle.axis, float(handle.radius), extent).with_parts(
+        SceneObject.box(part.center, part.rotation, part.size)
+        for part in getattr(handle, 'object_parts', ()))
 
 
 def table_top(config: SceneConfig) -> float | None:

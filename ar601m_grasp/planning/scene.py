@@ -13,7 +13,7 @@ Collision pairs (each checked by coal with a positive security margin, the paddi
   - arm body vs arm body, torso, head and camera: ``self_padding`` (the robot's own links are
     known better than the table; at the zero pose the shoulder roll link is only 11 mm from
     the torso);
-  - robot vs target object: ``object_padding``.
+  - robot vs target object (each of its shapes: ``SceneObject.shapes``): ``object_padding``.
 Excluded: bodies on the same joint or on parent and child joints (adjacent: they meet at the
 joint; this also drops the first shoulder link against the torso, which it turns inside),
 and robot-robot pairs already in collision in the reference pose (the zero pose clipped to
@@ -134,8 +134,10 @@ class PlanningScene:
             bodies.append(_Body(TABLE_NAME, _Role.STATIC,
                                 pin.GeometryObject(TABLE_NAME, 0, placement, shape)))
         if self.target_object is not None:
-            bodies.append(_Body(OBJECT_NAME, _Role.OBJECT, pin.GeometryObject(
-                OBJECT_NAME, 0, self.target_object.placement, self.target_object.shape())))
+            for index, part in enumerate(self.target_object.shapes()):
+                name = OBJECT_NAME if index == 0 else f'{OBJECT_NAME}_part_{index}'
+                bodies.append(_Body(name, _Role.OBJECT, pin.GeometryObject(
+                    name, 0, part.placement, part.shape())))
         self.geometry_model = pin.GeometryModel()
         for body in bodies:
             self.geometry_model.addGeometryObject(body.geometry)

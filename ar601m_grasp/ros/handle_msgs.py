@@ -8,12 +8,13 @@ import numpy as np
 from ar601m_grasp_interfaces.msg import Cylinder as CylinderMsg
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from ar601m_grasp_interfaces.msg import HandleArray
-from geometry_msgs.msg import Point
+from ar601m_grasp_interfaces.msg import ObjectPart as ObjectPartMsg
+from geometry_msgs.msg import Point, Pose
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.perception.handles import Handle, HandleKind
+from ar601m_grasp.perception.handles import Handle, HandleKind, ObjectPart
 from ar601m_grasp.perception.shells import ShellArray
 from ar601m_grasp.ros.conversions import (
     array_to_point,
@@ -45,6 +46,11 @@ def handle_to_msg(handle: Handle, header: Header) -> HandleMsg:
     if handle.box_size is not None and handle.box_rotation is not None:
         msg.box_size = array_to_vector3(handle.box_size)
         msg.box_orientation = matrix_to_quaternion(handle.box_rotation)
+    msg.object_parts = [
+        ObjectPartMsg(pose=Pose(position=array_to_point(part.center),
+                                orientation=matrix_to_quaternion(part.rotation)),
+                      size=array_to_vector3(part.size))
+        for part in handle.object_parts]
     shells = handle.shells
     if shells is not None:
         msg.cylinders = [
@@ -138,9 +144,23 @@ def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
     if not np.all(np.isfinite(span)) or span[0] > 0.0 or span[1] < 0.0:
         raise InvalidInputError(f'handle object_span [{span[0]}, {span[1]}] m must be finite '
                                 'with min <= 0 <= max (both 0: unknown)')
+    parts = tuple(_part_from_msg(index, part) for index, part in enumerate(msg.object_parts))
     return Handle(kind=kind, center=point_to_array(msg.center), axis=vector3_to_array(msg.axis),
                   radius=float(msg.radius), extent=float(msg.extent), score=float(msg.score),
                   shells=shells, cluster_id=int(msg.cluster_id), num_points=int(msg.num_points),
                   box_size=vector3_to_array(msg.box_size) if box else None,
                   box_rotation=quaternion_to_matrix(msg.box_orientation) if box else None,
-                  object_span=None if span == (0.0, 0.0) else span)
+                  object_span=None if span == (0.0, 0.0) else span, object_parts=parts)
+
+
+def _part_from_msg(index: int, msg: ObjectPartMsg) -> ObjectPart:
+    try:
+        size = vector3_to_array(msg.size)
+        part = ObjectPart(center=point_to_array(msg.pose.position),
+                          rotation=quaternion_to_matrix(msg.pose.orientation), size=size)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f'handle object_parts[{index}]: {exc}') from exc
+    if not np.all(size > 0.0):
+        raise InvalidInputError(f'handle object_parts[{index}]: its size must be > 0 m on '
+                                f'every side, got {size.tolist()}')
+    return part

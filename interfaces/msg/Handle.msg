@@ -32,3 +32,6 @@ uint32 num_points
 # max >= extent/2): the planner's obstacle. Both 0: unknown (the handle's extent is used).
 float64 object_span_min
 float64 object_span_max
+# Boxes around what lies beyond the handle's ends and is wider than it (the ladle's bowl):
+# the planner's obstacle too. Empty: none seen.
+ObjectPart[] object_parts
