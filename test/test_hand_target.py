@@ -303,3 +303,27 @@ def test_palm_target_formula(hand):
     R *= np.linalg.det(R)
     T = palm_target(A, R, hand.B_palm)
     np.testing.assert_allclose(T[:3, :3] @ hand.B_palm + T[:3, 3], A, atol=1e-12)
+
+
+def test_a_lying_handle_is_taken_nearest_the_middle_of_its_object(hand):
+    from ar601m_grasp.grasp.candidates import balance_shift
+
+    # The ladle: its points reach 0.20 m beyond the handle's centre on the bowl's side and
+    # 0.13 m on the other; the middle of that span lies 0.035 m towards the bowl.
+    ladle = replace(LADLE, object_span=(-0.13, 0.20))
+    assert balance_shift(ladle, TARGET) == pytest.approx(0.035)
+    # Inside the handle's grasp points; the handle's centre without a span, on upright
+    # handles and on boxes (their object hangs below the grasp).
+    half = 0.5 * LADLE.extent - TARGET.axial_margin
+    assert balance_shift(replace(LADLE, object_span=(-0.1, 0.5)), TARGET) == \
+        pytest.approx(half)
+    assert balance_shift(LADLE, TARGET) == 0.0
+    assert balance_shift(replace(SHELF_BOTTLE, object_span=(-0.07, 0.2)), TARGET) == 0.0
+    assert balance_shift(replace(JUICE_BOX, object_span=(-0.05, 0.2)), TARGET) == 0.0
+    # The prior then ranks the grasp point nearest that middle first.
+    surface = surface_from_handle(ladle, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    for centre in (0.0, 0.04, -0.06):
+        candidates, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
+                                               finger_config=FINGERS, axial_centre=centre)
+        assert candidates.axial_shift[0] == pytest.approx(centre)

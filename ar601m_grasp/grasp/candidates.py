@@ -45,7 +45,7 @@ from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import Pinch, preshape
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.surfaces import BoxSurface, Surface
+from ar601m_grasp.grasp.surfaces import BoxSurface, HandleLike, Surface
 from ar601m_grasp.scene import is_upright
 
 _UP = np.array([0.0, 0.0, 1.0])
@@ -155,14 +155,31 @@ def axial_shifts(extent: float, config: HandTargetConfig) -> np.ndarray:
     return np.concatenate([[0.0], np.column_stack([steps, -steps]).ravel()])
 
 
+def balance_shift(handle: HandleLike, config: HandTargetConfig) -> float:
+    """The shift [m] along a lying round handle to the middle of its object's span
+    (``object_span``), inside the handle's grasp points; 0 for other handles.
+
+    A handle's centre need not be its object's balance point: the ladle's handle centre lies
+    4.9 cm from its centre of mass, away from the bowl, and a grasp there let the bowl pivot
+    down out of the hand (bench seed 19). The span's middle is 1.1 cm from it.
+    Upright handles and boxes keep their centre: their object hangs below the grasp.
+    """
+    span = getattr(handle, 'object_span', None)
+    if span is None or handle.kind != 'cylinder' or is_upright(np.asarray(handle.axis)):
+        return 0.0
+    half = max(0.5 * float(handle.extent) - config.axial_margin, 0.0)
+    return float(np.clip(0.5 * (float(span[0]) + float(span[1])), -half, half))
+
+
 def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch, *,
                            config: HandTargetConfig, finger_config: FingerSolverConfig,
-                           approach_shape: np.ndarray | None = None
-                           ) -> tuple[CandidateSet, int]:
+                           approach_shape: np.ndarray | None = None,
+                           axial_centre: float = 0.0) -> tuple[CandidateSet, int]:
     """Direction- and table-filtered candidates sorted by prior (best first), and how many
     (orientation, axial shift) pairs were generated. approach_shape: (n_fingers,) active
     angles the hand approaches with [rad] (default: ``preshape`` with
-    config.preshape_clearance)."""
+    config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
+    handle's centre; see balance_shift)."""
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
@@ -229,7 +246,8 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
         ok[ok] = ~_thumb_sweeps_through(hand, surface, shape, R, v, positions, ok,
                                         config.pregrasp_distance)
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
-             - tilt_penalty)[:, None] - config.weight_axial * np.abs(shifts) / halves[:, None]
+             - tilt_penalty)[:, None] \
+        - config.weight_axial * np.abs(shifts - axial_centre) / halves[:, None]
     k, j = np.nonzero(ok)
     order = np.argsort(-prior[k, j], kind='stable')
     k, j = k[order], j[order]

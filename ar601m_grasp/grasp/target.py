@@ -24,6 +24,7 @@ from ar601m_grasp.errors import UnreachableError, check_finite
 from ar601m_grasp.grasp.candidates import (
     CandidateSet,
     TargetCandidate,
+    balance_shift,
     candidate_orientations,
 )
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
@@ -128,7 +129,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                      config=finger_config)
     candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
                                                     finger_config=finger_config,
-                                                    approach_shape=shape)
+                                                    approach_shape=shape,
+                                                    axial_centre=balance_shift(handle, config))
     if not candidates:
         raise UnreachableError(
             f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '
