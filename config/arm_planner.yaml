@@ -71,6 +71,9 @@ arm_planner:
       goal_separation: 0.2
       # pre-grasp back-off along the palm normal when none is given [m]; range [0.0, 0.5]
       approach_distance: 0.06
+      # the straight final approach may start closer to the grasp than the pre-grasp, where
+      # IK meets a joint limit or a singularity, but not closer than this [m]; range [0.0, 0.5]
+      min_approach_distance: 0.06
       # palm step of the straight approach and lift [m]; range [0.0005, 0.1]
       cartesian_step: 0.01
       # palm rotation step of the straight approach [rad]; range [0.001, 1.0]

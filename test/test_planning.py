@@ -277,3 +277,20 @@ def test_hand_measures_face_the_object(planner):
         R_palm = before[model.palm_frame][:3, :3]
         moved = R_palm.T @ (after[finger.tip_frame][:3, 3] - before[finger.tip_frame][:3, 3])
         assert moved @ normal > 0.0, finger.name
+
+
+def test_an_approach_the_arm_cannot_make_whole_starts_nearer_the_grasp(planner, problems):
+    name, start, T, obj, lift = problems[0]
+    T_pregrasp = T.copy()
+    T_pregrasp[2, 3] += 0.5  # straight up from the grasp, beyond the arm's reach
+    plan = planner.plan_to_pose(start, T, T_pregrasp=T_pregrasp, lift_height=lift,
+                                target_object=obj)
+    assert plan.success, f'{name}: {plan.message}'
+    approach = next(s for s in plan.segments if s.name == 'approach')
+    model = planner.model
+    begin = model.forward_kinematics(plan.trajectory.positions[approach.first_sample])[:3, 3]
+    end = model.forward_kinematics(plan.trajectory.positions[approach.last_sample])[:3, 3]
+    np.testing.assert_allclose(end, T[:3, 3], atol=1e-3)
+    height = begin[2] - T[2, 3]
+    assert PlannerConfig().min_approach_distance - 1e-3 <= height < 0.5
+    np.testing.assert_allclose(begin[:2], T[:2, 3], atol=1e-3)  # on the approach line

@@ -113,6 +113,35 @@ def test_cartesian_path_reports_a_jump_or_no_solution(robot_model, scene, ik):
                        deadline=time.perf_counter() - 1.0)
 
 
+def test_a_cartesian_path_given_a_minimum_distance_ends_where_the_arm_cannot_go_on(
+        robot_model, scene, ik):
+    T_start = robot_model.forward_kinematics(Q_OVER_TABLE)
+    T_far = T_start.copy()
+    T_far[:3, 3] += [0.6, 0.0, 0.0]  # beyond the reach
+    kwargs = dict(mode=CollisionMode.LIFT, step=STEP, rotation_step=ROTATION_STEP,
+                  max_joint_jump=0.15, resolution=0.02)
+    path = cartesian_path(ik, scene, Q_OVER_TABLE, T_far, min_distance=0.05,
+                          deadline=time.perf_counter() + 2.0, **kwargs)
+    ends = [robot_model.forward_kinematics(q)[:3, 3] for q in (path[0], path[-1])]
+    gone = float(np.linalg.norm(ends[1] - ends[0]))
+    assert 0.05 <= gone < 0.6
+    # On the line, in bounded joint steps, collision-free: a straight motion cut short.
+    assert np.linalg.norm(np.cross(ends[1] - T_start[:3, 3], [1.0, 0.0, 0.0])) < 1e-3
+    assert np.abs(np.diff(path, axis=0)).max() <= 0.15
+    assert scene.first_invalid(path, CollisionMode.LIFT, resolution=0.01) is None
+    # Further than the arm goes before it stops: the motion fails as without a minimum.
+    with pytest.raises(PlanningError, match='no IK solution|jump'):
+        cartesian_path(ik, scene, Q_OVER_TABLE, T_far, min_distance=gone + 0.02,
+                       deadline=time.perf_counter() + 2.0, **kwargs)
+    # A collision is no place to stop.
+    T_down = T_start.copy()
+    T_down[2, 3] = scene.config.table.top_z - 0.05
+    with pytest.raises(PlanningError, match='table'):
+        cartesian_path(ik, scene, Q_OVER_TABLE, T_down, min_distance=0.01,
+                       deadline=time.perf_counter() + 2.0,
+                       **{**kwargs, 'mode': CollisionMode.APPROACH})
+
+
 def test_rrt_path_is_valid_and_ends_exactly_at_a_goal(robot_model, scene):
     rng = np.random.default_rng(2)
     checker = scene.state_checker(CollisionMode.TRANSIT)

@@ -84,7 +84,8 @@ class _StepSolver:
 def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
                    T_to: np.ndarray, *, mode: CollisionMode, step: float, rotation_step: float,
                    max_joint_jump: float, resolution: float, deadline: float,
-                   rng: np.random.Generator | None = None) -> np.ndarray:
+                   rng: np.random.Generator | None = None,
+                   min_distance: float | None = None) -> np.ndarray:
     """Joint waypoints (K, n_arm) [rad] moving the IK frame straight from where ``q_start``
     puts it to ``T_to`` (4x4, base_link), collision-checked in ``mode``.
 
@@ -97,8 +98,12 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
         resolution: joint step between collision checks along the path [rad].
         deadline: ``time.perf_counter()`` value by which the motion must be found.
         rng: the IK's restart seeds (default: the IK solver's own, seeded per pose).
+        min_distance: if given, the motion may end short of ``T_to``: where IK fails or the
+            joints jump once the palm has gone at least this far [m], the path ends at the
+            last step reached (a collision still fails it).
     Raises:
-        PlanningError: IK fails at a step, the joints jump, a collision, or the deadline.
+        PlanningError: IK fails at a step, the joints jump (before ``min_distance``), a
+            collision, or the deadline.
     """
     q_start = check_finite('q_start', q_start, shape=(scene.model.n_arm,))
     T_from = scene.model.forward_kinematics(q_start, ik.frame)
@@ -115,12 +120,16 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
             # Off the branch (a joint limit, a singularity): the full IK, with restarts.
             result = ik.solve(T, seed=waypoints[-1], rng=rng,
                               time_budget=min(remaining, ik.config.time_budget))
+            jump = float(np.abs(result.q - waypoints[-1]).max())
+            if not result.success or jump > max_joint_jump:
+                gone = float(np.linalg.norm(poses[k - 1][:3, 3] - T_from[:3, 3]))
+                if min_distance is not None and gone >= min_distance:
+                    break  # far enough: the motion ends where the branch does
             if not result.success:
                 raise PlanningError(
                     f'{mode.value}: no IK solution {travelled * 1e3:.0f} mm along the straight '
                     f'motion (step {k} of {len(poses) - 1}; error '
                     f'{result.position_error * 1e3:.2f} mm)')
-            jump = float(np.abs(result.q - waypoints[-1]).max())
             if jump > max_joint_jump:
                 raise PlanningError(
                     f'{mode.value}: the joints jump {jump:.2f} rad (> max_joint_jump '

@@ -125,6 +125,10 @@ class PlannerConfig:
     approach_distance: float = field(default=0.06, metadata={
         'description': 'pre-grasp back-off along the palm normal when none is given [m]',
         'range': (0.0, 0.5)})
+    min_approach_distance: float = field(default=0.06, metadata={
+        'description': 'the straight final approach may start closer to the grasp than the '
+                       'pre-grasp, where IK meets a joint limit or a singularity, but not '
+                       'closer than this [m]', 'range': (0.0, 0.5)})
     cartesian_step: float = field(default=0.01, metadata={
         'description': 'palm step of the straight approach and lift [m]',
         'range': (0.0005, 0.1)})

@@ -284,7 +284,8 @@ class ArmPlanner:
             for q in sorted(batch, key=lambda q: float(np.linalg.norm(q - start_q))):
                 try:
                     approach = self._straight(scene, q, T_pregrasp, CollisionMode.APPROACH,
-                                              deadline, rng)[::-1]
+                                              deadline, rng,
+                                              min_distance=config.min_approach_distance)[::-1]
                     if not scene.is_valid(approach[0], CollisionMode.TRANSIT):
                         raise PlanningError('pre-grasp in '
                                             + scene.describe_collision(approach[0]))
@@ -317,9 +318,11 @@ class ArmPlanner:
                             'feasible approach and lift: ' + '; '.join(dict.fromkeys(reasons)))
 
     def _straight(self, scene: PlanningScene, q_start: np.ndarray, T_to: np.ndarray,
-                  mode: CollisionMode, deadline: float, rng: np.random.Generator) -> np.ndarray:
+                  mode: CollisionMode, deadline: float, rng: np.random.Generator,
+                  min_distance: float | None = None) -> np.ndarray:
         config = self.config
         return cartesian_path(self.ik, scene, q_start, T_to, mode=mode, rng=rng,
+                              min_distance=min_distance,
                               step=config.cartesian_step,
                               rotation_step=config.cartesian_rotation_step,
                               max_joint_jump=config.max_joint_jump,
