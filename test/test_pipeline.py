@@ -208,3 +208,19 @@ def test_an_open_hand_lifts_nothing_and_the_failure_is_blamed_on_close_or_lift(
     assert outcome.failed_stage in ('close', 'lift')
     assert outcome.object_rise < LiftCriterion().min_lift <= outcome.palm_rise + 1e-3
     assert outcome.pushed <= pipeline.config.push_tolerance
+
+
+def test_the_planners_of_the_latest_hand_shapes_are_kept(robot_model):
+    from ar601m_grasp.planning.planner import MAX_HAND_SHAPES
+
+    pipeline = GraspPipeline(robot_model)
+    shapes = [np.full(len(robot_model.fingers), 0.01 * k) for k in range(MAX_HAND_SHAPES + 1)]
+    first = pipeline.planner_for(shapes[0])
+    np.testing.assert_allclose(first.scene.finger_active, shapes[0])
+    assert pipeline.planner_for(shapes[0]) is first  # the same shape: the same planner
+    for shape in shapes[1:]:
+        planner = pipeline.planner_for(shape)
+        np.testing.assert_allclose(planner.scene.finger_active, shape)
+    assert pipeline.planner_for(shapes[-1]) is planner
+    # The oldest shape was dropped: a server seeing many handles does not grow without end.
+    assert pipeline.planner_for(shapes[0]) is not first

@@ -4,6 +4,7 @@ docstring for the stages)."""
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from ar601m_grasp.planning import ArmPlanner
 from ar601m_grasp.planning.config import PlannerConfig
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
-from ar601m_grasp.planning.planner import PlanResult
+from ar601m_grasp.planning.planner import MAX_HAND_SHAPES, PlanResult
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.scene import is_upright
 
@@ -138,23 +139,23 @@ class GraspPipeline:
         self.hand = HandKinematics.from_model(self.model)
         self.scene_config = scene or PlanningSceneConfig()
         self.planner_config = planner or PlannerConfig()
-        self._planners: dict[tuple[float, ...], ArmPlanner] = {}
+        self._planners: OrderedDict[tuple[float, ...], ArmPlanner] = OrderedDict()
 
     def planner_for(self, finger_active: np.ndarray) -> ArmPlanner:
-        """An ArmPlanner whose hand is shaped by ``finger_active`` (5,) [rad] (cached).
+        """An ArmPlanner whose hand is shaped by ``finger_active`` (5,) [rad].
 
-        ArmPlanner's own scene holds the open hand; the hand moves in its preshape here, whose
-        thumb lies closer to the palm (the open thumb's hull hit the table under the ladle's
-        handle). ArmPlanner has no argument for the hand's shape, so its scene is replaced.
+        The hand moves in its preshape, not open: the open thumb's hull hit the table under
+        the ladle's handle. The preshape follows each handle's diameter, so the planners of
+        the last MAX_HAND_SHAPES shapes are kept (a long-running server sees many).
         """
-        from ar601m_grasp.planning.scene import PlanningScene
-
         key = tuple(np.round(np.asarray(finger_active, dtype=float), 6).tolist())
-        if key not in self._planners:
-            planner = ArmPlanner(self.model, self.scene_config, self.planner_config)
-            planner.scene = PlanningScene(self.model, self.scene_config,
-                                          finger_active=np.array(key))
-            self._planners[key] = planner
+        if key in self._planners:
+            self._planners.move_to_end(key)
+        else:
+            self._planners[key] = ArmPlanner(self.model, self.scene_config, self.planner_config,
+                                             finger_active=np.array(key))
+            while len(self._planners) > MAX_HAND_SHAPES:
+                self._planners.popitem(last=False)
         return self._planners[key]
 
     def plan(self, points_base, q_arm: np.ndarray, selection: HandleSelection | None = None,

@@ -47,6 +47,8 @@ ROTATION_TOLERANCE = 1e-6
 # A smoothed segment in collision is densified (a midpoint in every piece) at most this many
 # times, 16 times the waypoints: the spline then hugs the collision-checked polyline.
 MAX_DENSIFY = 4
+# Planners kept per hand shape (each has its own scene, ~25 ms to build) by their users.
+MAX_HAND_SHAPES = 8
 
 
 @dataclass(frozen=True)
@@ -104,18 +106,21 @@ class ArmPlanner:
         scene_config: table, paddings and hand hulls.
         planner_config: planner, approach, lift and timing parameters.
         ik_config: the IK solver's tolerances and budget.
+        finger_active: the hand's active finger angles while the arm moves (5,) [rad]
+            (its scene's hand hulls); default: the open hand.
     """
 
     def __init__(self, model: RobotModel, scene_config: SceneConfig | None = None,
                  planner_config: PlannerConfig | None = None, *,
-                 ik_config: IkConfig | None = None) -> None:
+                 ik_config: IkConfig | None = None,
+                 finger_active: np.ndarray | None = None) -> None:
         self.model = model
         self.config = planner_config or PlannerConfig()
         if len(self.config.acceleration_limits) != model.n_arm:
             raise InvalidInputError(
                 f'acceleration_limits must have {model.n_arm} values (one per arm joint '
                 f'{list(model.arm_joint_names)}), got {len(self.config.acceleration_limits)}')
-        self.scene = PlanningScene(model, scene_config)
+        self.scene = PlanningScene(model, scene_config, finger_active=finger_active)
         self.ik = IkSolver(model, config=ik_config)
         self.palm_normal = palm_normal(model, self.scene.config.palm_hull_fingers)
         self.pinch_palm = pinch_point(model)

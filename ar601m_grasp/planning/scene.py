@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import copy
 import enum
+import functools
 import itertools
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -360,9 +362,9 @@ def _arm_model(model: RobotModel, finger_active: np.ndarray
     mimic map gives (RobotModel.expand_fingers).
     """
     try:
-        full = pin.buildModelFromUrdf(str(model.path))
-        geometry = pin.buildGeomFromUrdf(full, str(model.path), pin.GeometryType.COLLISION)
-    except (RuntimeError, ValueError) as exc:
+        stat = os.stat(model.path)
+        full, geometry = _parsed_urdf(str(model.path), stat.st_mtime_ns, stat.st_size)
+    except (OSError, RuntimeError, ValueError) as exc:
         raise UrdfError(f'{model.path}: Pinocchio could not build the collision model: '
                         f'{exc}') from exc
     q = pin.neutral(full)
@@ -375,6 +377,15 @@ def _arm_model(model: RobotModel, finger_active: np.ndarray
         raise UrdfError(f'{model.path}: the arm model has joints {names}, expected '
                         f'{model.arm_joint_names} (a joint that is neither arm nor finger?)')
     return arm, arm_geometry
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed_urdf(path: str, mtime_ns: int, size: int) -> tuple[pin.Model, pin.GeometryModel]:
+    """The full model and collision geometry of a URDF, parsed once per file version (a
+    scene per hand shape is built per handle; parsing is half of that). Read-only: only
+    buildReducedModel reads them."""
+    full = pin.buildModelFromUrdf(path)
+    return full, pin.buildGeomFromUrdf(full, path, pin.GeometryType.COLLISION)
 
 
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:

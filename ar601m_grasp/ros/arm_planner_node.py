@@ -34,7 +34,7 @@ from sensor_msgs.msg import JointState
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
-from ar601m_grasp.planning.scene import PlanningScene
+from ar601m_grasp.planning.planner import MAX_HAND_SHAPES
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     JointTrajectoryArrays,
@@ -49,9 +49,8 @@ from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'arm_planner'
 # Hand shapes are told apart to this many decimals of a radian (measured finger angles jitter
-# in the fourth); each shape has a planner of its own (~0.1 s to build), at most this many.
+# in the fourth); each shape has a planner of its own, at most MAX_HAND_SHAPES.
 HAND_SHAPE_DECIMALS = 2
-MAX_HAND_SHAPES = 8
 
 
 @dataclass(frozen=True)
@@ -173,11 +172,8 @@ class ArmPlannerNode(Node):
         if planner is None:
             if len(self._planners) >= MAX_HAND_SHAPES:
                 self._planners = {self._shape_key(self.model.open_hand()): self.planner}
-            planner = ArmPlanner(self.model, self.config.scene, self.config.planner)
-            # ArmPlanner has no argument for the hand's shape: its (open-hand) scene is
-            # replaced, as ar601m_grasp.pipeline's GraspPipeline.planner_for does.
-            planner.scene = PlanningScene(self.model, self.config.scene,
-                                          finger_active=np.array(key))
+            planner = ArmPlanner(self.model, self.config.scene, self.config.planner,
+                                 finger_active=np.array(key))
             self._planners[key] = planner
         return planner
 
