@@ -375,3 +375,28 @@ def test_an_upright_cylinder_goes_on_down_to_the_table_for_the_fingers():
     cone = ConeSurface(center=fitted.center, axis=fitted.axis, radius=0.033, slope=0.1,
                        extent=0.08)
     assert standing_on(lying, table) is lying and standing_on(cone, table) is cone
+
+
+def test_an_upright_cylinder_goes_on_up_to_the_top_of_its_objects_points():
+    table = -0.13
+    fitted = ConeSurface(center=np.array([0.3, -0.2, -0.04]), axis=np.array([0.0, 0.0, 1.0]),
+                         radius=0.033, slope=0.0, extent=0.08)
+    # The bottle's points reach 0.115 m above the handle's centre (its cap).
+    whole = standing_on(fitted, table, (-0.09, 0.115))
+    assert whole.center[2] - whole.extent / 2 == pytest.approx(table)
+    assert whole.center[2] + whole.extent / 2 == pytest.approx(-0.04 + 0.115)
+    above = np.array([[0.3 + 0.05, -0.2, 0.03]])  # beside the bottle, above the handle
+    assert np.isinf(fitted.query(above).distance[0])
+    assert whole.query(above).distance[0] == pytest.approx(0.05 - 0.033)
+    # The axis signed down: its top is the span's lower end.
+    flipped = ConeSurface(center=fitted.center, axis=-fitted.axis, radius=0.033, slope=0.0,
+                          extent=0.08)
+    again = standing_on(flipped, table, (-0.115, 0.09))
+    assert again.center[2] == pytest.approx(whole.center[2])
+    assert again.extent == pytest.approx(whole.extent)
+    # A span inside the handle changes nothing above it; a lying handle is left alone.
+    assert standing_on(fitted, table, (-0.01, 0.01)).extent == \
+        pytest.approx(standing_on(fitted, table).extent)
+    lying = ConeSurface(center=fitted.center, axis=np.array([0.0, 1.0, 0.0]), radius=0.009,
+                        slope=0.0, extent=0.2)
+    assert standing_on(lying, table, (-0.1, 0.3)) is lying

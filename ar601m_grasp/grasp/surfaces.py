@@ -20,7 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError, check_finite
-from ar601m_grasp.scene import down_to_floor
+from ar601m_grasp.scene import down_to_floor, is_upright
 
 HANDLE_KINDS = ('cylinder', 'box')
 _ZERO_NORM = 1e-9
@@ -217,18 +217,30 @@ def surface_from_handle(handle: HandleLike, *, taper_threshold: float) -> Surfac
     return ConeSurface(center=center, axis=axis, radius=radius, slope=slope, extent=extent)
 
 
-def standing_on(surface: Surface, floor: float) -> Surface:
+def standing_on(surface: Surface, floor: float,
+                span: tuple[float, float] | None = None) -> Surface:
     """An upright cylindrical handle's surface continued down to height ``floor`` [m] (the
-    table top, ar601m_grasp.scene.down_to_floor); any other surface unchanged.
+    table top, ar601m_grasp.scene.down_to_floor) and, given the object's ``span`` (lo, hi)
+    [m] along the axis from the handle's centre (Handle.object_span), up to the span's end
+    above; any other surface unchanged.
 
     A finger below the detected extent found no surface and was commanded fully closed, into
     the object's unfitted part: the pinky at 1.5 rad turned the bottle and the cup in the
-    hand. Only cylinders: their radius, and so the pinch diameter, does not change along the
-    axis.
+    hand. Above it the same: with the hand's little finger up, the ring and little fingers
+    flexed beyond the bottle's handle, on its body, fully closed. Only cylinders: their
+    radius, and so the pinch diameter, does not change along the axis. Where the object
+    narrows above (a bottle's neck), a finger stops on the continued surface, in the air.
     """
     if not isinstance(surface, ConeSurface) or surface.slope != 0.0:
         return surface
     center, extent = down_to_floor(surface.center, surface.axis, surface.extent, floor)
+    if span is not None and is_upright(surface.axis):
+        # The axis end that is up, and how far the object's points reach beyond it.
+        up = 1.0 if surface.axis[2] > 0.0 else -1.0
+        beyond = (span[1] if up > 0.0 else -span[0]) - 0.5 * surface.extent
+        if beyond > 0.0:
+            center = center + 0.5 * beyond * up * surface.axis
+            extent += beyond
     if extent == surface.extent:
         return surface
     return ConeSurface(center=center, axis=surface.axis, radius=surface.radius, slope=0.0,

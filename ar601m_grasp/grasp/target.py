@@ -163,8 +163,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                                f'{np.round(A, 3).tolist()}: {summary}')
     fingers = None
     if config.check_fingers:
-        checked, fingers = _rank_by_fingers(hand, standing_on(surface, config.table_height),
-                                            checked, finger_config)
+        whole = standing_on(surface, config.table_height, getattr(handle, 'object_span', None))
+        checked, fingers = _rank_by_fingers(hand, whole, checked, finger_config)
     best = checked[0]
     verdict = '' if fingers is None else (
         f', fingers {"" if fingers.force_closure else "NOT "}force closure (epsilon '

@@ -234,7 +234,7 @@ class GraspPipeline:
     def _fingers(self, handle: Handle, candidate: TargetCandidate) -> FingerSolution:
         surface = standing_on(surface_from_handle(
             handle, taper_threshold=self.finger_config.taper_threshold),
-            self.target_config.table_height)
+            self.target_config.table_height, handle.object_span)
         return solve_fingers(self.hand, surface, np.asarray(candidate.T_base_palm),
                              config=self.finger_config)
 

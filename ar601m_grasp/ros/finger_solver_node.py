@@ -80,7 +80,7 @@ class FingerSolverNode(Node):
             # An upright handle's object goes on down to the table (grasp.surfaces).
             surface = standing_on(surface_from_handle(
                 handle, taper_threshold=config.fingers.taper_threshold),
-                config.target.table_height)
+                config.target.table_height, handle.object_span)
             solution = solve_fingers(self.hand, surface, T_base_palm, config=config.fingers,
                                      friction=friction)
         except GraspError as exc:
