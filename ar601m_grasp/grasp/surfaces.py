@@ -247,6 +247,14 @@ def standing_on(surface: Surface, floor: float,
                        extent=extent)
 
 
+def finger_surface(handle: HandleLike, *, taper_threshold: float, floor: float) -> Surface:
+    """The surface the fingers close on: the handle's (surface_from_handle), an upright
+    cylinder's continued down to ``floor`` [m] and up to the top of its object's points
+    (``handle.object_span``, see standing_on)."""
+    return standing_on(surface_from_handle(handle, taper_threshold=taper_threshold), floor,
+                       getattr(handle, 'object_span', None))
+
+
 def _shell_arrays(shells: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres (S, 3) [m], radii (S,) [m], weights (S,) of shells given as a ShellArray
     (arrays) or as a sequence of shell objects (each with center, radius, num_points)."""

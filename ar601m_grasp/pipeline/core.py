@@ -23,7 +23,7 @@ from ar601m_grasp.grasp.fingers import (
     solve_fingers,
 )
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.surfaces import standing_on, surface_from_handle
+from ar601m_grasp.grasp.surfaces import finger_surface
 from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle, HandleDetectorConfig, detect_handles
 from ar601m_grasp.pipeline.config import (
@@ -232,9 +232,8 @@ class GraspPipeline:
             raise StageError('target', str(exc)) from exc
 
     def _fingers(self, handle: Handle, candidate: TargetCandidate) -> FingerSolution:
-        surface = standing_on(surface_from_handle(
-            handle, taper_threshold=self.finger_config.taper_threshold),
-            self.target_config.table_height, handle.object_span)
+        surface = finger_surface(handle, taper_threshold=self.finger_config.taper_threshold,
+                                 floor=self.target_config.table_height)
         return solve_fingers(self.hand, surface, np.asarray(candidate.T_base_palm),
                              config=self.finger_config)
 

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import FingerSolverNodeConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, solve_fingers
-from ar601m_grasp.grasp.surfaces import standing_on, surface_from_handle
+from ar601m_grasp.grasp.surfaces import finger_surface
 from ar601m_grasp.grasp.target import default_palm_pose
 from ar601m_grasp.ros.conversions import (
     array_to_point,
@@ -77,10 +77,9 @@ class FingerSolverNode(Node):
                 T_base_palm = default_palm_pose(self.hand, handle, config=config.target,
                                                 finger_config=config.fingers)
             friction = request.friction if request.friction != 0.0 else None
-            # An upright handle's object goes on down to the table (grasp.surfaces).
-            surface = standing_on(surface_from_handle(
-                handle, taper_threshold=config.fingers.taper_threshold),
-                config.target.table_height, handle.object_span)
+            # An upright handle's object goes on down to the table and up to its top.
+            surface = finger_surface(handle, taper_threshold=config.fingers.taper_threshold,
+                                     floor=config.target.table_height)
             solution = solve_fingers(self.hand, surface, T_base_palm, config=config.fingers,
                                      friction=friction)
         except GraspError as exc:
