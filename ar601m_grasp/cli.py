@@ -109,7 +109,7 @@ def _detect(args: argparse.Namespace) -> int:
 def _trial(args: argparse.Namespace) -> int:
     import json
 
-    from ar601m_grasp.pipeline import run_trial
+    from ar601m_grasp.experiments.trial import run_trial
     from ar601m_grasp.sim.objects import ObjectUrdfError
     from ar601m_grasp.sim.placement import TablePose
 
@@ -138,7 +138,7 @@ def _trial(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     import json
 
-    from ar601m_grasp.pipeline.bench import BenchRecord, progress_line, run_bench
+    from ar601m_grasp.experiments.bench import BenchRecord, progress_line, run_bench
 
     if args.min_success is not None and not 0.0 <= args.min_success <= 1.0:
         raise InvalidInputError(f'--min-success must be a fraction in [0, 1] (0.8 = 80 %), '

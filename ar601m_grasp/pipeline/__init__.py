@@ -1,15 +1,11 @@
-"""The whole grasp as one ROS-free composition of the stages (issue 7).
+"""The grasp sequence, once, and the interfaces it drives (no ROS, no simulator in here).
 
-cloud -> handles ('perceive') -> the handle to grasp ('select') -> hand target and palm
-orientation candidates ('target') -> fingers ('fingers') -> IK + arm plan ('plan'), then in
-simulation: hand to its preshape and arm transit + approach ('approach') -> fingers closed
-('close') -> arm lift ('lift') -> OBJECTS.md's lift check ('hold'). Every stage's wall time is
-recorded [s]; a failure raises StageError naming its stage and why (run_trial turns it into a
-TrialResult).
-
-``GraspPipeline.plan`` needs only a cloud in base_link and the arm's configuration;
-``execute_in_sim`` runs a plan in a SimWorld; ``run_trial`` does both on a fresh world with
-one object at a given, seeded random or default pose, seen by one simulated Kinect frame.
+``GraspSequence(model, solvers, config).run(robot, selection)`` runs perceive, select,
+target, fingers, plan, approach, close, lift and hold on any ``GraspRobot`` (pipeline.robot:
+the latest cloud, the joints, motions, the fingers' sense) with any ``GraspSolvers``
+(pipeline.solvers: ``LocalSolvers`` in this process, or the ROS nodes' services). The
+PyBullet robot is ``ar601m_grasp.sim.robot.SimRobot``, the ROS 2 graph's
+``ar601m_grasp.ros.graph_robot``; trials and the bench are in ``ar601m_grasp.experiments``.
 """
 
 from ar601m_grasp.pipeline.config import (
@@ -18,11 +14,19 @@ from ar601m_grasp.pipeline.config import (
     PipelineConfig,
     pipeline_target_config,
 )
-from ar601m_grasp.pipeline.core import GraspPipeline, GraspPlan, SimExecution
+from ar601m_grasp.pipeline.robot import Cloud, FingerState, GraspRobot, MotionResult
 from ar601m_grasp.pipeline.selection import PLAN_STAGES, STAGES, HandleSelection, StageError
-from ar601m_grasp.pipeline.trial import TrialResult, capture_cloud_base, run_trial
+from ar601m_grasp.pipeline.sequence import GraspOutcome, GraspSequence, StageRecord
+from ar601m_grasp.pipeline.solvers import (
+    ArmPlan,
+    GraspSolvers,
+    LocalSolvers,
+    PalmCandidate,
+    TargetAnswer,
+)
 
-__all__ = ['PLAN_STAGES', 'PREGRASP_DISTANCE_M', 'PRESHAPE_CLEARANCES_M',
-           'STAGES', 'GraspPipeline', 'GraspPlan',
-           'HandleSelection', 'PipelineConfig', 'SimExecution', 'StageError', 'TrialResult',
-           'capture_cloud_base', 'pipeline_target_config', 'run_trial']
+__all__ = ['PLAN_STAGES', 'PREGRASP_DISTANCE_M', 'PRESHAPE_CLEARANCES_M', 'STAGES', 'ArmPlan',
+           'Cloud', 'FingerState', 'GraspOutcome', 'GraspRobot', 'GraspSequence',
+           'GraspSolvers', 'HandleSelection', 'LocalSolvers', 'MotionResult', 'PalmCandidate',
+           'PipelineConfig', 'StageError', 'StageRecord', 'TargetAnswer',
+           'pipeline_target_config']

@@ -93,5 +93,14 @@ class PipelineConfig:
     push_tolerance: float = field(default=0.01, metadata={
         'description': 'a failed grasp whose object had moved more than this when the hand '
                        'arrived is blamed on the approach [m]', 'range': (0.0, 1.0)})
+    hold_time: float = field(default=2.0, metadata={
+        'description': "time the arm holds the lifted object still before the verdict "
+                       "(OBJECTS.md), in the robot's time [s]", 'range': (0.0, 60.0)})
+    check_contact: bool = field(default=True, metadata={
+        'description': 'fail at close when the pinch fingers did not stop on something'})
+    contact_margin: float = field(default=0.02, metadata={
+        'description': "a finger that stopped at least this short of its command is held by "
+                       "the object (the robot's own contact and hold sense) [rad]",
+        'range': (0.0, 1.5)})
     require_force_closure: bool = field(default=False, metadata={
         'description': 'fail at the fingers stage unless the solver predicts force closure'})

@@ -8,7 +8,7 @@ import numpy as np
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from sensor_msgs.msg import JointState
 
-from ar601m_grasp.pipeline.core import squeezed, wrap_squeeze_for
+from ar601m_grasp.pipeline.sequence import squeezed, wrap_squeeze_for
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     arrays_to_joint_state,

@@ -20,63 +20,21 @@ is what a grasp is. After the last point the arm gets ``goal_time`` to arrive wi
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ar601m_grasp.errors import InvalidInputError, check_finite
+from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.sim.config import ExecutionConfig
+
 from ar601m_grasp.sim.world import SimWorld
+
+__all__ = ['ExecutionResult', 'Trajectory', 'TrajectoryFollower', 'cancel_all', 'execute',
+           'start_following']
 
 # A finger moving slower than this has stopped (on the object or at its target) [rad/s].
 FINGER_STOPPED_SPEED = 0.05
-
-
-@dataclass(frozen=True, eq=False)
-class Trajectory:
-    """A joint trajectory: names (n), times (K,) [s] from its start, positions (K, n) [rad].
-
-    velocities (K, n) [rad/s] are optional (with them the path is cubic Hermite, without it
-    is linear between points).
-    """
-
-    joint_names: tuple[str, ...]
-    times: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray | None = field(default=None)
-
-    def __post_init__(self) -> None:
-        names = tuple(self.joint_names)
-        if not names or not all(isinstance(n, str) and n for n in names):
-            raise InvalidInputError(f'a trajectory needs joint names (non-empty strings), got '
-                                    f'{list(names)}')
-        repeated = sorted({n for n in names if names.count(n) > 1})
-        if repeated:
-            raise InvalidInputError(f'trajectory joint names repeat: {repeated}')
-        times = check_finite('trajectory times', self.times, shape=(-1,))
-        if times.size == 0:
-            raise InvalidInputError('a trajectory needs at least one point, got none')
-        if times[0] < 0.0:
-            raise InvalidInputError(f'trajectory times must be >= 0 s, got {times[0]}')
-        steps = np.diff(times)
-        if np.any(steps <= 0.0):
-            k = int(np.argmax(steps <= 0.0))
-            raise InvalidInputError(
-                f'trajectory times must increase strictly: point {k + 1} at {times[k + 1]} s '
-                f'does not come after point {k} at {times[k]} s')
-        shape = (times.size, len(names))
-        positions = check_finite('trajectory positions', self.positions, shape=shape)
-        velocities = None if self.velocities is None else check_finite(
-            'trajectory velocities', self.velocities, shape=shape)
-        object.__setattr__(self, 'joint_names', names)
-        object.__setattr__(self, 'times', times)
-        object.__setattr__(self, 'positions', positions)
-        object.__setattr__(self, 'velocities', velocities)
-
-    @property
-    def duration(self) -> float:
-        """Time of the last point [s]."""
-        return float(self.times[-1])
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ reachable pose and Kinect noise). The arm planner seeds OMPL for every plan
 (PlannerConfig.seed), so two runs of the same bench give the same trials unless a time
 budget (IK, planning) runs out on a busier machine. Trials are spread over worker
 processes (the 'spawn' start method: PyBullet and OMPL do not survive a fork after use); each
-worker builds ONE GraspPipeline (planners, IK seed table) and reuses it. A trial that raises,
+worker builds ONE LocalSolvers (planners, IK seed table) and reuses it. A trial that raises,
 or whose worker dies, is recorded as a failure at stage 'error' with its message: nothing is
 lost. ``BenchReport`` aggregates: success rate and failures by stage per object, median time
 per stage, and the cloud-to-trajectory latency (perceive + select + target + fingers + plan).
@@ -32,8 +32,8 @@ from ar601m_grasp.pipeline.selection import PLAN_STAGES, STAGES
 from ar601m_grasp.sim.objects import OBJECT_NAMES
 
 if TYPE_CHECKING:  # the workers import the simulator, the parent need not
-    from ar601m_grasp.pipeline.core import GraspPipeline
-    from ar601m_grasp.pipeline.trial import TrialResult
+    from ar601m_grasp.experiments.trial import TrialResult
+    from ar601m_grasp.pipeline.solvers import LocalSolvers
     from ar601m_grasp.sim.placement import TablePose
 
 ERROR_STAGE = 'error'  # a trial that raised or whose worker process died
@@ -45,7 +45,7 @@ SINGLE_THREAD_ENV = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS
 START_METHOD = 'spawn'
 MESSAGE_CHARS = 160  # a failure's message in the table's list
 
-_worker_pipeline: GraspPipeline | None = None  # one per worker process, see _init_worker
+_worker_solvers: LocalSolvers | None = None  # one per worker process, see _init_worker
 _worker_error = ''  # why the worker's pipeline could not be built
 
 
@@ -189,7 +189,7 @@ class BenchReport:
     """Every trial of a bench (in submission order) and its aggregates.
 
     objects: the objects' row order; jobs: worker processes; wall_seconds: the bench's wall
-    time [s]; graspable: the poses were checked for a grasp pose (pipeline.poses).
+    time [s]; graspable: the poses were checked for a grasp pose (experiments.poses).
     """
 
     records: tuple[BenchRecord, ...]
@@ -225,7 +225,7 @@ class BenchReport:
                   for r in rows]
         lines += ['', 'poses rejected: random draws from the reachable region at which no '
                       'collision-free grasp pose exists or part of the object is out of '
-                      "the camera's view (pipeline.poses), drawn again"
+                      "the camera's view (experiments.poses), drawn again"
                   if self.graspable else "poses: the reachable region's draws, unchecked"]
         lines += ['', 'median time per stage [ms] over the trials that ran it; cloud->traj = '
                   f'{" + ".join(PLAN_STAGES)} over the planned trials', '',
@@ -398,25 +398,25 @@ def _run_pool(queue: deque[_Task], workers: int, finish: Callable[[_Task, BenchR
 
 def _init_worker() -> None:
     """Build the worker's one GraspPipeline; a failure is kept and reported per trial."""
-    global _worker_pipeline, _worker_error
+    global _worker_solvers, _worker_error
     try:
-        from ar601m_grasp.pipeline.core import GraspPipeline
+        from ar601m_grasp.pipeline.solvers import LocalSolvers
 
-        _worker_pipeline = GraspPipeline()
+        _worker_solvers = LocalSolvers()
     except Exception as exc:  # noqa: BLE001 - reported as every trial's 'error' verdict
         _worker_error = f'the worker could not build its pipeline: {type(exc).__name__}: {exc}'
 
 
 def _run_task(task: _Task) -> BenchRecord:
     """One trial in a worker; whatever it raises becomes an 'error' record."""
-    from ar601m_grasp.pipeline.trial import run_trial
+    from ar601m_grasp.experiments.trial import run_trial
 
     _, name, seed, graspable = task
-    if _worker_pipeline is None:
+    if _worker_solvers is None:
         return BenchRecord.error(name, seed, _worker_error or 'the worker has no pipeline')
     started = time.perf_counter()
     try:
-        result = run_trial(name, seed=seed, noise_seed=seed, pipeline=_worker_pipeline,
+        result = run_trial(name, seed=seed, noise_seed=seed, solvers=_worker_solvers,
                            graspable=graspable)
     except Exception as exc:  # noqa: BLE001 - a bench records every failure and goes on
         return BenchRecord.error(name, seed, f'{type(exc).__name__}: {exc}',

@@ -24,8 +24,8 @@ import numpy as np
 from ar601m_grasp.errors import UnreachableError
 from ar601m_grasp.grasp.fingers import HandleTooLargeError, HandleTooSmallError
 from ar601m_grasp.perception import detect_handles
-from ar601m_grasp.pipeline.core import GraspPipeline
 from ar601m_grasp.pipeline.selection import HandleSelection, StageError
+from ar601m_grasp.pipeline.solvers import LocalSolvers
 from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.sim.placement import TablePose
 
@@ -43,23 +43,23 @@ class GraspableCheck:
     """A test of poses of ``source`` (accept= of sim.scene.reset_scene), in a SimWorld of
     its own; ``rejected`` counts the poses it turned down."""
 
-    def __init__(self, pipeline: GraspPipeline, source: str) -> None:
-        self.pipeline, self.source = pipeline, source
+    def __init__(self, solvers: LocalSolvers, source: str) -> None:
+        self.solvers, self.source = solvers, source
         self.configs = tuple(replace(c, seed_neighbours=SEARCH_SEED_NEIGHBOURS,
                                      retry_seed_neighbours=0, max_reachable=1,
                                      check_fingers=False)
-                             for c in pipeline.target_configs)
+                             for c in solvers.target_configs)
         self.rejected = 0
         self.reasons: list[str] = []
 
     def __call__(self, pose: TablePose) -> bool:
-        from ar601m_grasp.pipeline.trial import capture_cloud_base
         from ar601m_grasp.sim.kinect import KinectConfig, SimulatedKinect
+        from ar601m_grasp.sim.robot import capture_cloud_base
         from ar601m_grasp.sim.scene import place
         from ar601m_grasp.sim.world import SimWorld
 
-        pipeline = self.pipeline
-        with SimWorld(pipeline.model) as world:
+        solvers = self.solvers
+        with SimWorld(solvers.model) as world:
             place(world, self.source, pose)
             kinect = SimulatedKinect(KinectConfig(noise=False))
             points = capture_cloud_base(world, None, kinect)
@@ -75,11 +75,11 @@ class GraspableCheck:
                                       "(its corners halfway to the centre) outside the "
                                       "camera's view")
         try:
-            handle = HandleSelection().choose(detect_handles(points, pipeline.detector_config,
+            handle = HandleSelection().choose(detect_handles(points, solvers.detector_config,
                                                              rng=np.random.default_rng(0)))
-            checked_hand_target(pipeline.hand, handle, q_arm, configs=self.configs,
-                                finger_config=pipeline.finger_config,
-                                scene_for=lambda shape: pipeline.planner_for(shape).scene)
+            checked_hand_target(solvers.hand, handle, q_arm, configs=self.configs,
+                                finger_config=solvers.finger_config,
+                                scene_for=lambda shape: solvers.planner_for(shape).scene)
         except StageError:  # no handle seen: perception's failure, the trial keeps it
             return True
         except (UnreachableError, HandleTooSmallError, HandleTooLargeError) as exc:

@@ -1,0 +1,79 @@
+"""Trajectory: the one joint trajectory type of the package (named joints, timed points).
+
+The planner's timed arm motion, the grasp sequence's hand and arm commands, the simulator's
+controllers and the ROS conversions all hand this type around; ``segment`` cuts a part of
+it (the approach, the lift) with its times starting at 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ar601m_grasp.errors import InvalidInputError, check_finite
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A joint trajectory: names (n), times (K,) [s] from its start, positions (K, n) [rad].
+
+    velocities (K, n) [rad/s] are optional (with them the path is cubic Hermite, without it
+    is linear between points).
+    """
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        names = tuple(self.joint_names)
+        if not names or not all(isinstance(n, str) and n for n in names):
+            raise InvalidInputError(f'a trajectory needs joint names (non-empty strings), got '
+                                    f'{list(names)}')
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise InvalidInputError(f'trajectory joint names repeat: {repeated}')
+        times = check_finite('trajectory times', self.times, shape=(-1,))
+        if times.size == 0:
+            raise InvalidInputError('a trajectory needs at least one point, got none')
+        if times[0] < 0.0:
+            raise InvalidInputError(f'trajectory times must be >= 0 s, got {times[0]}')
+        steps = np.diff(times)
+        if np.any(steps <= 0.0):
+            k = int(np.argmax(steps <= 0.0))
+            raise InvalidInputError(
+                f'trajectory times must increase strictly: point {k + 1} at {times[k + 1]} s '
+                f'does not come after point {k} at {times[k]} s')
+        shape = (times.size, len(names))
+        positions = check_finite('trajectory positions', self.positions, shape=shape)
+        velocities = None if self.velocities is None else check_finite(
+            'trajectory velocities', self.velocities, shape=shape)
+        object.__setattr__(self, 'joint_names', names)
+        object.__setattr__(self, 'times', times)
+        object.__setattr__(self, 'positions', positions)
+        object.__setattr__(self, 'velocities', velocities)
+
+    @property
+    def duration(self) -> float:
+        """Time of the last point [s]."""
+        return float(self.times[-1])
+
+    def segment(self, first: int, last: int) -> Trajectory:
+        """Points ``first``..``last`` (inclusive) as a trajectory of their own, its times from
+        0 [s]."""
+        if not 0 <= first <= last < len(self.times):
+            raise InvalidInputError(f"segment {first}..{last} is outside the trajectory's "
+                                    f'points 0..{len(self.times) - 1}')
+        rows = slice(first, last + 1)
+        return Trajectory(self.joint_names, self.times[rows] - self.times[first],
+                          self.positions[rows],
+                          None if self.velocities is None else self.velocities[rows])
+
+    @classmethod
+    def hold(cls, joint_names: tuple[str, ...] | list[str], positions: np.ndarray,
+             seconds: float) -> Trajectory:
+        """One point: ``positions`` (n,) [rad] reached (and held) at ``seconds`` [s]."""
+        return cls(tuple(joint_names), np.array([float(seconds)]),
+                   np.asarray(positions, dtype=float)[None, :])
