@@ -10,7 +10,6 @@ Both hand back the same values (below), so the sequence cannot tell them apart.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -28,10 +27,11 @@ from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_
 from ar601m_grasp.pipeline.robot import Cloud
 from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.planning import ArmPlanner
+from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.config import PlannerConfig
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
-from ar601m_grasp.planning.planner import MAX_HAND_SHAPES, PlanResult
+from ar601m_grasp.planning.planner import PlanResult
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.trajectory import Trajectory
 
@@ -151,26 +151,13 @@ class LocalSolvers:
             pipeline_target_config(c) for c in PRESHAPE_CLEARANCES_M)
         self.finger_config = fingers or FingerSolverConfig()
         self.hand = HandKinematics.from_model(self.model)
-        self.scene_config = scene or PlanningSceneConfig()
-        self.planner_config = planner or PlannerConfig()
-        self._planners: OrderedDict[tuple[float, ...], ArmPlanner] = OrderedDict()
+        self.planners = PlannerCache(self.model, scene, planner)
+        self.scene_config = self.planners.scene_config
+        self.planner_config = self.planners.planner_config
 
     def planner_for(self, finger_active: np.ndarray) -> ArmPlanner:
-        """An ArmPlanner whose hand is shaped by ``finger_active`` (n,) [rad].
-
-        The hand moves in its preshape, not open (the open thumb's hull hit the table under
-        the ladle's handle); the preshape follows each handle's diameter, so the planners of
-        the last MAX_HAND_SHAPES shapes are kept.
-        """
-        key = tuple(np.round(np.asarray(finger_active, dtype=float), 6).tolist())
-        if key in self._planners:
-            self._planners.move_to_end(key)
-        else:
-            self._planners[key] = ArmPlanner(self.model, self.scene_config, self.planner_config,
-                                             finger_active=np.array(key))
-            while len(self._planners) > MAX_HAND_SHAPES:
-                self._planners.popitem(last=False)
-        return self._planners[key]
+        """The ArmPlanner whose hand is shaped by ``finger_active`` (n,) [rad] (cached)."""
+        return self.planners.for_shape(finger_active)
 
     # --- GraspSolvers ---------------------------------------------------------------------
     def detect(self, cloud: Cloud, *, rng: np.random.Generator | None = None,

@@ -33,13 +33,14 @@ from sensor_msgs.msg import JointState
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
+from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
-from ar601m_grasp.planning.planner import MAX_HAND_SHAPES
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
     JointTrajectoryArrays,
     arrays_to_joint_state,
     joint_state_to_arrays,
+    pick_joint_positions,
     pose_stamped_to_matrix,
     trajectory_to_msg,
 )
@@ -48,9 +49,9 @@ from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'arm_planner'
-# Hand shapes are told apart to this many decimals of a radian (measured finger angles jitter
-# in the fourth); each shape has a planner of its own, at most MAX_HAND_SHAPES.
-HAND_SHAPE_DECIMALS = 2
+# A hand shape read from joint_states is rounded to this many decimals of a radian (measured
+# finger angles jitter in the fourth), so that it does not build a planner per message.
+MEASURED_SHAPE_DECIMALS = 2
 
 
 @dataclass(frozen=True)
@@ -85,9 +86,8 @@ class ArmPlannerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.config = declare_from_dataclass(self, ArmPlannerNodeConfig)
         self.model = RobotModel()
-        self.planner = ArmPlanner(self.model, self.config.scene, self.config.planner)
-        self._planners: dict[tuple[float, ...], ArmPlanner] = {
-            self._shape_key(self.model.open_hand()): self.planner}
+        self._planners = PlannerCache(self.model, self.config.scene, self.config.planner)
+        self.planner = self._planners.for_shape(self.model.open_hand())
         self._joint_state: JointState | None = None
         self._objects: list[SceneObject] = []
         self.create_subscription(JointState, self.config.joint_states_topic,
@@ -126,12 +126,19 @@ class ArmPlannerNode(Node):
                           pose_stamped_to_matrix(request.pregrasp, expected_frame=frame))
             start, hand = self._start(request.start_state)
             planner = self._planner_for(hand)
-            target_object = planner.nearest_object(
-                self._objects, T_target, max_distance=self.config.object_match_distance)
+            if request.use_handle:
+                target_object = scene_object_from_handle(
+                    handle_from_msg(request.handle, base_frame=frame),
+                    floor=table_top(planner.scene.config))
+            else:
+                target_object = planner.nearest_object(
+                    self._objects, T_target, max_distance=self.config.object_match_distance)
+            seeds = ((pick_joint_positions(request.ik_seed, self.model.arm_joint_names),)
+                     if request.ik_seed.name else ())
             result = planner.plan_to_pose(
                 start, T_target, T_pregrasp=T_pregrasp, lift_height=request.lift_height,
                 timeout=None if request.timeout == 0.0 else request.timeout,
-                target_object=target_object)
+                target_object=target_object, ik_seeds=seeds)
         except GraspError as exc:
             response.success = False
             response.message = f'{type(exc).__name__}: {exc}'
@@ -154,28 +161,16 @@ class ArmPlannerNode(Node):
         return response
 
     def _update_config(self) -> None:
-        """Rebuild the planner when a parameter changed since the last request."""
+        """Rebuild the planners when a parameter changed since the last request."""
         config = read_config(self, ArmPlannerNodeConfig)
         if config != self.config:
-            self.planner = ArmPlanner(self.model, config.scene, config.planner)
-            self._planners = {self._shape_key(self.model.open_hand()): self.planner}
+            self._planners = PlannerCache(self.model, config.scene, config.planner)
+            self.planner = self._planners.for_shape(self.model.open_hand())
             self.config = config
-
-    def _shape_key(self, finger_active: np.ndarray) -> tuple[float, ...]:
-        return tuple(np.round(np.asarray(finger_active, dtype=float),
-                              HAND_SHAPE_DECIMALS).tolist())
 
     def _planner_for(self, finger_active: np.ndarray) -> ArmPlanner:
         """The planner whose scene holds the hand shaped by ``finger_active`` (5,) [rad]."""
-        key = self._shape_key(finger_active)
-        planner = self._planners.get(key)
-        if planner is None:
-            if len(self._planners) >= MAX_HAND_SHAPES:
-                self._planners = {self._shape_key(self.model.open_hand()): self.planner}
-            planner = ArmPlanner(self.model, self.config.scene, self.config.planner,
-                                 finger_active=np.array(key))
-            self._planners[key] = planner
-        return planner
+        return self._planners.for_shape(finger_active)
 
     def _start(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
         """The arm's start joints and the hand's active finger angles (5,) [rad]: the
@@ -193,9 +188,10 @@ class ArmPlannerNode(Node):
                 'message has them; give them in start_state or publish the joint states')
         fingers = self.model.finger_active_names
         hand = self.model.open_hand()
-        for source in (current, given):  # the request's hand wins over the measured one
-            if all(name in source for name in fingers):
-                hand = np.array([source[name] for name in fingers], dtype=float)
+        if all(name in current for name in fingers):
+            hand = np.round([current[name] for name in fingers], MEASURED_SHAPE_DECIMALS)
+        if all(name in given for name in fingers):  # the request's hand wins, exact
+            hand = np.array([given[name] for name in fingers], dtype=float)
         hand = np.clip(hand, self.model.finger_lower, self.model.finger_upper)
         return np.array([given[name] for name in names], dtype=float), hand
 

@@ -24,6 +24,7 @@ import numpy as np
 from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
 from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import (
@@ -36,6 +37,7 @@ from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
 from ar601m_grasp.pipeline.target import checked_hand_target, collision_free_seed_table
+from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.scene import PlanningScene
 from ar601m_grasp.robot.model import RobotModel
@@ -51,10 +53,6 @@ from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'hand_target'
 SERVICE_NAME = 'compute_hand_target'
-# Hand shapes [rad] told apart to this many decimals, each with a planning scene of its own
-# (at most MAX_SCENES kept).
-HAND_SHAPE_DECIMALS = 2
-MAX_SCENES = 8
 
 
 @dataclass(frozen=True)
@@ -84,11 +82,17 @@ def load_hand(config: RobotConfig) -> HandKinematics:
     return HandKinematics.from_model(model)
 
 
-def target_to_msgs(result: HandTarget, *, frame_id: str, stamp) -> list[HandTargetMsg]:
-    """One HandTarget message per candidate, best first."""
+def target_to_msgs(result: HandTarget, *, frame_id: str, stamp,
+                   arm_joint_names: tuple[str, ...] = ()) -> list[HandTargetMsg]:
+    """One HandTarget message per candidate, best first (with its IK solution over
+    ``arm_joint_names`` where it has one)."""
     messages = []
     for candidate in result.candidates:
-        messages.append(HandTargetMsg(
+        ik = JointState()
+        if candidate.q_target is not None and arm_joint_names:
+            ik = arrays_to_joint_state(arm_joint_names, np.asarray(candidate.q_target),
+                                       stamp=stamp)
+        messages.append(HandTargetMsg(ik_solution=ik,
             palm_target=matrix_to_pose_stamped(candidate.T_base_palm, frame_id=frame_id,
                                                stamp=stamp),
             palm_pregrasp=matrix_to_pose_stamped(candidate.T_base_pregrasp, frame_id=frame_id,
@@ -111,7 +115,7 @@ class HandTargetNode(Node):
         self.hand = load_hand(self.robot_config)
         # Built now (~1 s), not on the first request.
         collision_free_seed_table(self.hand, config.target)
-        self._scenes: dict[tuple, PlanningScene] = {}  # by (scene config, hand shape)
+        self._planners: dict[PlanningSceneConfig, PlannerCache] = {}  # by scene config
         self.service = self.create_service(ComputeHandTarget, SERVICE_NAME, self._on_request)
         self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
 
@@ -129,7 +133,8 @@ class HandTargetNode(Node):
             self.get_logger().warning(response.message)
             return response
         stamp = self.get_clock().now().to_msg()
-        response.candidates = target_to_msgs(result, frame_id=frame, stamp=stamp)
+        response.candidates = target_to_msgs(result, frame_id=frame, stamp=stamp,
+                                             arm_joint_names=self.hand.model.arm_joint_names)
         response.best = response.candidates[0]
         response.preshape = arrays_to_joint_state(self.hand.model.finger_active_names,
                                                   np.asarray(result.preshape_active),
@@ -149,15 +154,11 @@ class HandTargetNode(Node):
                                    scene_for=lambda shape: self._scene(config.scene, shape))
 
     def _scene(self, scene_config: PlanningSceneConfig, shape: np.ndarray) -> PlanningScene:
-        """The planner's collision scene with the hand shaped by ``shape`` (5,) [rad] (cached;
-        ~0.03 s to build)."""
-        key = (scene_config, tuple(np.round(shape, HAND_SHAPE_DECIMALS).tolist()))
-        if key not in self._scenes:
-            if len(self._scenes) >= MAX_SCENES:
-                self._scenes.clear()
-            self._scenes[key] = PlanningScene(self.hand.model, scene_config,
-                                              finger_active=np.array(key[1]))
-        return self._scenes[key]
+        """The planner's collision scene with the hand shaped by ``shape`` (5,) [rad], from
+        the planner cache the in-process solvers use too (the same shape, the same scene)."""
+        if scene_config not in self._planners:
+            self._planners = {scene_config: PlannerCache(self.hand.model, scene_config)}
+        return self._planners[scene_config].for_shape(shape).scene
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,3 +11,6 @@ geometry_msgs/Vector3 displacement
 float64 score
 # True if the arm's inverse kinematics reaches palm_target.
 bool reachable
+# The arm's IK solution at palm_target (positions [rad]; empty when not reachable), a seed
+# for the planner's IK so that it plans to the configuration the checks accepted.
+sensor_msgs/JointState ik_solution
