@@ -72,6 +72,7 @@ def run_demo(*, object_name: str, out: Path, gui: bool = False) -> int:
             outcome = client.grasp(Grasp.Goal(mode=Grasp.Goal.MODE_BEST, lift=True),
                                    timeout=GOAL_TIMEOUT, on_feedback=progress.feedback)
             progress.finish(outcome.result)
+            truth = client.ground_truth(timeout=VIEW_TIMEOUT)  # the sim's, for the report
             after = views.after(progress.hold_began or _now(node), VIEW_TIMEOUT)
             if gui:
                 time.sleep(GUI_LINGER)
@@ -79,7 +80,7 @@ def run_demo(*, object_name: str, out: Path, gui: bool = False) -> int:
         print(f'error: {type(exc).__name__}: {exc}')
         return EXIT_ERROR
     result = outcome.result
-    for line in report_lines(object_name, reset, result, outcome.seconds):
+    for line in report_lines(object_name, reset, result, outcome.seconds, truth):
         print(f'  {line}')
     record = {'cloud_before': before, 'cloud_after': after, 'handles': handles,
               'result': result}
@@ -159,9 +160,10 @@ class _Progress:
 
 # --- the report ------------------------------------------------------------------------------
 
-def report_lines(object_name: str, reset, result, seconds: float) -> list[str]:
-    """The demo's report from a ResetScene answer and a Grasp result: handle, target, plan,
-    fingers, force closure, lift, time per stage."""
+def report_lines(object_name: str, reset, result, seconds: float, truth=None) -> list[str]:
+    """The demo's report from a ResetScene answer, a Grasp result and the sim's ground truth
+    after it (GetGroundTruth, or None): handle, target, plan, fingers, force closure, the
+    robot's verdict, the lift as the sim saw it, time per stage."""
     from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 
     from ar601m_grasp.ros.conversions import (
@@ -201,9 +203,10 @@ def report_lines(object_name: str, reset, result, seconds: float) -> list[str]:
                      f'{fingers.epsilon:.3f}')
     lines.append(('LIFTED: ' if result.success else f'FAILED at {result.failed_stage}: ')
                  + result.message)
-    if 'hold' in timings:
-        lines.append(f'lift: {result.lift_height * 1e3:.0f} mm, slip {result.slip * 1e3:.1f} mm '
-                     '(OBJECTS.md: >= 100 mm, < 20 mm)')
+    if 'hold' in timings and truth is not None:
+        lines.append(f"the sim's ground truth: lift {truth.lift_height * 1e3:.0f} mm, slip "
+                     f'{truth.slip * 1e3:.1f} mm, lifted: {truth.lifted} (OBJECTS.md: '
+                     '>= 100 mm, < 20 mm)')
     lines.append('time per stage: ' + ', '.join(
         f'{t.stage} {t.seconds:.2f} s' for t in result.timings) + f'; the goal {seconds:.1f} s')
     return lines

@@ -1,8 +1,5 @@
-# Parameters of the grasp_server node (ar601m_grasp/ros/grasp_server_node.py): the fields of
-# GraspServerConfig (ar601m_grasp/ros/grasp_goal.py), with their descriptions, units and
-# ranges there; the grasp's execution parameters default to the pipeline's
-# (ar601m_grasp.pipeline.PipelineConfig). Waits are wall time; motions (hold_time too) are
-# the robot's time.
+# Parameters of the grasp_server node: the fields of GraspServerConfig (ar601m_grasp.ros.grasp_server_node),
+# with their descriptions, units and ranges there (written by scripts/write_params_yaml.py).
 grasp_server:
   ros__parameters:
     # name of the Grasp action served; read-only
@@ -17,10 +14,10 @@ grasp_server:
     plan_service: 'plan_arm'
     # ExecuteTrajectory action; read-only
     execute_action: 'execute_trajectory'
-    # GetGroundTruth service; read-only
-    ground_truth_service: 'get_ground_truth'
     # JointState topic of the current joints; read-only
     joint_states_topic: 'joint_states'
+    # the robot's base frame; read-only
+    base_frame: 'base_link'
     # wait for a service or action server to appear [s]; range [0.0, 60.0]
     server_wait: 2.0
     # wait for a first joint_states message [s]; range [0.0, 60.0]
@@ -31,52 +28,50 @@ grasp_server:
     target_timeout: 10.0
     # wait for the finger solver to answer [s]; range [0.1, 600.0]
     fingers_timeout: 10.0
-    # the planner's time budget per palm candidate (PlanArm.timeout; PipelineConfig.plan_timeout)
-    # [s]; range [0.01, 600.0]
-    plan_budget: 2.0
-    # reachable palm candidates of the hand target planned in turn, best first, until one plans
-    # (PipelineConfig.max_plan_candidates); range [1, 100]
-    max_plan_candidates: 16
-    # the pre-grasp's back-offs from the palm target along the approach, tried in turn (each over
-    # all candidates); 0: the hand target's own (ar601m_grasp.pipeline.PREGRASP_DISTANCE_M, whose
-    # comment gives the measurement) [m]; range [0.0, 0.5]
-    pregrasp_distances: [0.12]
-    # longest arm trajectory accepted from the planner; a longer one counts as a failed candidate
-    # (PipelineConfig.max_trajectory_duration) [s]; range [1.0, 3600.0]
-    max_motion_time: 20.0
     # wait for the planner to answer [s]; range [0.1, 600.0]
     plan_timeout: 30.0
     # wall seconds allowed per second of a motion: the sim drops steps and runs slower than real
-    # time when the CPU is short (measured ~2.5x on 2 busy cores) [-]; range [1.0, 100.0]
+    # time when the CPU is short [-]; range [1.0, 100.0]
     execute_slowdown: 3.0
     # wait for a motion beyond its (slowed) duration [s]; range [0.1, 600.0]
     execute_margin: 10.0
-    # wait for the ground truth [s]; range [0.1, 600.0]
-    ground_truth_timeout: 5.0
     # wait for a cancelled motion to stop [s]; range [0.1, 60.0]
     cancel_timeout: 3.0
     # the whole grasp's budget when the goal gives 0 [s]; range [1.0, 3600.0]
     default_timeout: 180.0
-    # palm rise after the grasp (PlanArm.lift_height; PipelineConfig.lift_height) [m]; range [0.0,
-    # 0.5]
-    lift_height: 0.13
-    # time to shape the hand before the approach (PipelineConfig.preshape_time) [s]; range [0.01,
-    # 10.0]
-    preshape_time: 0.5
-    # time to close the fingers on the handle (PipelineConfig.close_time) [s]; range [0.01, 10.0]
-    close_time: 1.0
-    # added to the thumb's and index's solved angles: the sim's position servos press only as far
-    # as the target lies past the contact (PipelineConfig.squeeze, whose description gives the
-    # measurement) [rad]; range [0.0, 1.5]
-    squeeze: 0.3
-    # added to the other fingers' solved angles on an upright round handle
-    # (PipelineConfig.wrap_squeeze, whose description gives the measurement) [rad]; range [0.0,
-    # 1.5]
-    wrap_squeeze: 0.15
-    # time the arm holds the lifted object still before the verdict (OBJECTS.md), in the robot's
-    # time (a trajectory: the sim's simulated time) [s]; range [0.0, 60.0]
-    hold_time: 2.0
-    # least object rise that counts as lifted (OBJECTS.md) [m]; range [0.0, 1.0]
-    min_lift: 0.1
-    # largest slip in the hand (OBJECTS.md) [m]; range [0.0, 1.0]
-    max_slip: 0.02
+    sequence:
+      # how far the palm rises after the grasp; above OBJECTS.md's 0.10 m so that a little sag in
+      # the hand still passes [m]; range [0.0, 0.5]
+      lift_height: 0.13
+      # planning budget per palm candidate [s]; range [0.01, 60.0]
+      plan_timeout: 2.0
+      # reachable palm candidates tried, best first, until one plans; range [1, 100]
+      max_plan_candidates: 16
+      # added to the thumb's and index's commanded angles beyond the finger solver's: a position
+      # servo presses only as hard as its target lies past the contact. Measured (default poses,
+      # bottle seeds 1-6): 0.2 and 0.25 let the ladle slip, 0.35 let the cup and two bottles slip,
+      # 0.3 held all of them [rad]; range [0.0, 1.5]
+      squeeze: 0.3
+      # added to the middle, ring and little fingers' commanded angles on an upright round handle
+      # (none on a box or a lying handle). Measured (trial seeds 0-19): the cup, pinched at its
+      # rim, turned about the pinch in 6 of 20 without it and in 0 of 20 with 0.15 (seeds 0-9: 2 of
+      # 10 with 0.08), the bottle slipped in 2 and 1; on the vitamin box 0.15 let 2 of 10 slip, on
+      # the lying ladle 1 of 10, against none without [rad]; range [0.0, 1.5]
+      wrap_squeeze: 0.15
+      # time to move the fingers to their preshape [s]; range [0.01, 10.0]
+      preshape_time: 0.5
+      # time to close the fingers on the handle [s]; range [0.01, 10.0]
+      close_time: 1.0
+      # an arm plan that lasts longer is rejected and the next candidate planned (measured: TOPP-RA
+      # timed one bottle plan at 149 s, the usual being 3-6 s) [s]; range [0.1, 3600.0]
+      max_trajectory_duration: 20.0
+      # time the arm holds the lifted object still before the verdict (OBJECTS.md), in the robot's
+      # time [s]; range [0.0, 60.0]
+      hold_time: 2.0
+      # fail at close when the pinch fingers did not stop on something
+      check_contact: true
+      # a finger that stopped at least this short of its command is held by the object (the robot's
+      # own contact and hold sense) [rad]; range [0.0, 1.5]
+      contact_margin: 0.02
+      # fail at the fingers stage unless the solver predicts force closure
+      require_force_closure: false

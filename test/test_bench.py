@@ -8,11 +8,6 @@ import time
 
 import numpy as np
 import pytest
-
-from ar601m_grasp.cli import main
-from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.pipeline import PLAN_STAGES, STAGES
-from ar601m_grasp.pipeline import bench as bench_module
 from ar601m_grasp.pipeline.bench import (
     ERROR_STAGE,
     BenchRecord,
@@ -20,6 +15,11 @@ from ar601m_grasp.pipeline.bench import (
     progress_line,
     run_bench,
 )
+
+from ar601m_grasp.cli import main
+from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.pipeline import PLAN_STAGES, STAGES
+from ar601m_grasp.pipeline import bench as bench_module
 
 CRASH_SEED = 1  # of the stand-in trial below
 STAND_IN_SECONDS = 0.3  # long enough to be in flight when the other worker dies

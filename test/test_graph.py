@@ -50,6 +50,7 @@ def test_every_parameter_file_holds_its_nodes_defaults():
 
 def test_grasp_execution_defaults_are_the_pipelines():
     from ar601m_grasp.ros.grasp_goal import GraspServerConfig
+
     from ar601m_grasp.ros.hand_target_node import HandTargetParameters
 
     server, pipeline = GraspServerConfig(), PipelineConfig()

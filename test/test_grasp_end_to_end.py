@@ -7,7 +7,8 @@ ar601m_grasp/<node>, so the installed copy of the package runs: reinstall after 
 with this process as the client. One graph per mode serves all five objects, so start-up is
 paid once per mode. For each object: ResetScene puts it at its default pose, the client waits
 until the detector has seen a cloud of the new scene, and a Grasp goal (best handle, lift)
-must succeed with OBJECTS.md's lift (>= 0.10 m) and slip (< 0.02 m).
+must succeed by the robot's own verdict, and the sim's ground truth afterwards must agree:
+OBJECTS.md's lift (>= 0.10 m) and slip (< 0.02 m).
 
 Each object gets at most GOALS_PER_OBJECT goals: the physics lets a held object slip past
 0.02 m now and then (the bench: 6 % of grasps over 200 seeded trials), and a second goal
@@ -37,6 +38,7 @@ from ar601m_grasp_interfaces.msg import Handle as HandleMsg  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 
+from ar601m_grasp.pipeline import STAGES  # noqa: E402
 from ar601m_grasp.ros.conversions import msg_to_trajectory  # noqa: E402
 from ar601m_grasp.ros.graph import (  # noqa: E402
     NODES,
@@ -46,7 +48,6 @@ from ar601m_grasp.ros.graph import (  # noqa: E402
     start_in_process,
 )
 from ar601m_grasp.ros.grasp_client import GraspClient, GraspOutcome, NoAnswerError  # noqa: E402
-from ar601m_grasp.ros.grasp_goal import STAGES  # noqa: E402
 from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -95,19 +96,24 @@ def grasp_at_default_pose(client: GraspClient, name: str) -> GraspOutcome:
         client.wait_for_view(reset, timeout=VIEW_TIMEOUT)
         outcome = client.grasp(Grasp.Goal(mode=Grasp.Goal.MODE_BEST, lift=True),
                                timeout=GOAL_TIMEOUT)
-        print(describe(name, outcome))
+        truth = client.ground_truth(timeout=VIEW_TIMEOUT)  # the sim's, to score the goal
+        print(describe(name, outcome), f'| ground truth: lift {truth.lift_height:.3f} m, '
+              f'slip {truth.slip:.4f} m')
         check_ended_cleanly(outcome)
         messages.append(outcome.result.message)
-        if outcome.result.success:
+        held = truth.lifted and truth.lift_height >= MIN_LIFT and truth.slip < MAX_SLIP
+        # The robot's own verdict must agree with the ground truth's.
+        assert outcome.result.success == held, (outcome.result.message, truth)
+        if held:
             break
     assert outcome.result.success, f'{name}: {GOALS_PER_OBJECT} goals failed: {messages}'
     return outcome
 
 
 def check_lifted(name: str, outcome: GraspOutcome) -> None:
-    """OBJECTS.md's success, and a result that reports what was done."""
+    """A result that reports what was done (the lift itself is scored by the ground truth
+    in grasp_at_default_pose)."""
     result = outcome.result
-    assert result.lift_height >= MIN_LIFT and result.slip < MAX_SLIP, result.message
     kind = HandleMsg.KIND_BOX if name in BOX_OBJECTS else HandleMsg.KIND_CYLINDER
     assert result.handle.kind == kind
     trajectory = msg_to_trajectory(result.arm_trajectory)

@@ -19,29 +19,26 @@ pytest.importorskip('ar601m_grasp_interfaces')
 import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
 from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
-from ar601m_grasp_interfaces.msg import Handle as HandleMsg  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
-from geometry_msgs.msg import Point, Vector3  # noqa: E402
+from geometry_msgs.msg import Point  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from ar601m_grasp.errors import GraspError  # noqa: E402
 from ar601m_grasp.paths import config_path  # noqa: E402
+from ar601m_grasp.pipeline import HandleSelection, PipelineConfig  # noqa: E402
 from ar601m_grasp.ros.conversions import (  # noqa: E402
-    JointTrajectoryArrays,
     pick_joint_positions,
     point_to_array,
 )
 from ar601m_grasp.ros.graph import UNWATCHED_PARAMETERS, start_in_process  # noqa: E402
 from ar601m_grasp.ros.grasp_client import GraspClient, GraspOutcome  # noqa: E402
-from ar601m_grasp.ros.grasp_goal import (  # noqa: E402
+from ar601m_grasp.ros.grasp_server_node import (  # noqa: E402
     GraspServerConfig,
-    GraspStageError,
-    choose_handle,
-    split_at_goal,
+    GraspServerNode,
+    selection_of,
 )
-from ar601m_grasp.ros.grasp_hand import close_angles, start_state  # noqa: E402
-from ar601m_grasp.ros.grasp_server_node import GraspServerNode  # noqa: E402
 from ar601m_grasp.ros.parameters import load_yaml_config  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -61,83 +58,22 @@ def test_the_parameter_file_holds_the_defaults():
                             GraspServerConfig) == GraspServerConfig()
 
 
-def _handle(x: float, y: float, z: float) -> HandleMsg:
-    return HandleMsg(center=Point(x=x, y=y, z=z))
+def test_the_server_runs_the_sequence_with_the_pipelines_own_config():
+    # One config: the sequence's parameters are PipelineConfig itself, not a restatement.
+    assert GraspServerConfig().sequence == PipelineConfig()
 
 
-def test_choose_handle_by_mode():
-    handles = [_handle(0.3, -0.2, 0.0), _handle(0.5, 0.1, 0.0)]
-    assert choose_handle(Grasp.Goal(mode=Grasp.Goal.MODE_BEST), handles)[0] == 0
-    assert choose_handle(Grasp.Goal(mode=Grasp.Goal.MODE_INDEX, handle_index=1), handles)[0] == 1
-    region = Grasp.Goal(mode=Grasp.Goal.MODE_REGION, region_center=Point(x=0.48, y=0.1),
-                        region_radius=0.05)
-    assert choose_handle(region, handles)[0] == 1
-    with pytest.raises(GraspStageError, match='handle_index 2 asked, but 2 handle'):
-        choose_handle(Grasp.Goal(mode=Grasp.Goal.MODE_INDEX, handle_index=2), handles)
-    region.region_radius = 0.01
-    with pytest.raises(GraspStageError, match='no handle centre within 0.010 m') as caught:
-        choose_handle(region, handles)
-    assert caught.value.stage == 'select'
-    with pytest.raises(GraspStageError, match='no handle was detected'):
-        choose_handle(Grasp.Goal(), [])
+def test_a_goal_selects_its_handle_as_the_in_process_sequence_does():
+    assert selection_of(Grasp.Goal(mode=Grasp.Goal.MODE_BEST)) == HandleSelection()
+    assert selection_of(Grasp.Goal(mode=Grasp.Goal.MODE_INDEX, handle_index=2)) == \
+        HandleSelection(index=2)
+    region = selection_of(Grasp.Goal(mode=Grasp.Goal.MODE_REGION,
+                                     region_center=Point(x=0.3, y=-0.2, z=0.0),
+                                     region_radius=0.04))
+    assert region == HandleSelection(point=(0.3, -0.2, 0.0), radius=0.04)
+    with pytest.raises(GraspError, match='goal mode 7 is unknown'):
+        selection_of(Grasp.Goal(mode=7))
 
-
-def test_split_at_goal_cuts_where_the_plan_rests_at_the_grasp():
-    rng = np.random.default_rng(0)
-    positions = np.cumsum(rng.normal(size=(9, 2)), axis=0)
-    positions[5] = positions[4]  # at rest at the grasp: two equal samples
-    trajectory = JointTrajectoryArrays(('a', 'b'), np.arange(9) * 0.5, positions)
-    approach, lift = split_at_goal(trajectory, ['b', 'a'], positions[4][::-1])
-    np.testing.assert_array_equal(approach.positions, positions[:5])
-    np.testing.assert_array_equal(approach.times, trajectory.times[:5])
-    assert lift is not None
-    np.testing.assert_array_equal(lift.positions, positions[4:])
-    assert lift.times[0] == 0.0 and lift.times[-1] == pytest.approx(2.0)
-    approach, lift = split_at_goal(trajectory, ['a', 'b'], positions[-1])
-    assert lift is None and approach.times.size == 9
-    with pytest.raises(GraspStageError, match='no sample of the plan equals its goal_state'):
-        split_at_goal(trajectory, ['a', 'b'], positions[4] + 0.1)
-
-
-def _cylinder_handle(radius: float) -> HandleMsg:
-    """An upright cylinder handle on the table at (0.3, -0.2), in base_link."""
-    msg = HandleMsg(kind=HandleMsg.KIND_CYLINDER, center=Point(x=0.3, y=-0.2, z=-0.06),
-                    axis=Vector3(z=1.0), radius=radius, extent=0.1, score=1.0)
-    msg.header.frame_id = 'base_link'
-    return msg
-
-
-def test_the_closing_command_presses_the_pinch_and_on_an_upright_round_handle_the_others(
-        robot_model):
-    pinch = [robot_model.finger_names.index(f) for f in ('thumb', 'index')]
-    solved = np.array([0.2, 0.2, 0.3, 0.3, 0.3])
-    upright = _cylinder_handle(0.033)
-    lying = _cylinder_handle(0.009)
-    lying.axis = Vector3(y=1.0)
-    box = _cylinder_handle(0.02)
-    box.kind = HandleMsg.KIND_BOX
-    for handle, wrap in ((upright, 0.15), (lying, 0.0), (box, 0.0)):
-        closed = close_angles(robot_model, solved, 0.3, handle, 0.15)
-        np.testing.assert_allclose(closed[pinch], solved[pinch] + 0.3)
-        np.testing.assert_allclose(np.delete(closed, pinch), np.delete(solved, pinch) + wrap)
-    assert np.all(close_angles(robot_model, solved, 1.5, upright, 1.5)
-                  <= robot_model.finger_upper)
-    with pytest.raises(GraspStageError, match='3 active angles; 5 are needed'):
-        close_angles(robot_model, solved[:3], 0.3, upright, 0.15)
-
-
-def test_the_planner_gets_the_arm_measured_and_the_hand_as_it_will_move(robot_model):
-    measured = JointState(name=[*robot_model.finger_joint_names, *robot_model.arm_joint_names],
-                          position=[0.0] * 13 + [0.1 * k for k in range(7)])
-    shape = np.array([0.26, 0.26, 0.0, 0.0, 0.0])
-    state = start_state(robot_model, measured, shape)
-    np.testing.assert_allclose(pick_joint_positions(state, robot_model.arm_joint_names),
-                               0.1 * np.arange(7))
-    np.testing.assert_allclose(pick_joint_positions(state, robot_model.finger_active_names),
-                               shape)
-
-
-# --- ROS --------------------------------------------------------------------------------------
 
 def _send(executor, client_node, goal: Grasp.Goal, *, timeout: float = GRASP_TIMEOUT):
     """Send a goal, spinning ``executor`` here; (status, result, feedbacks, seconds from

@@ -1,5 +1,6 @@
-"""The whole grasp, ROS-free: the bottle is seen, grasped and lifted end to end; failures name
-their stage; the `trial` command's JSON and exit codes."""
+"""The whole grasp in one process: the sequence on the PyBullet robot with the in-process
+solvers. The bottle is seen, grasped and lifted end to end (by the robot's own verdict and by
+the ground truth); failures name their stage; the `trial` command's JSON and exit codes."""
 
 import dataclasses
 import json
@@ -10,17 +11,18 @@ import pytest
 
 from ar601m_grasp.cli import main
 from ar601m_grasp.errors import InvalidInputError, UnreachableError
+from ar601m_grasp.experiments.trial import run_trial
 from ar601m_grasp.perception.handles import Handle
 from ar601m_grasp.pipeline import (
     STAGES,
-    GraspPipeline,
+    GraspSequence,
     HandleSelection,
-    StageError,
-    capture_cloud_base,
-    run_trial,
+    LocalSolvers,
+    PipelineConfig,
 )
 from ar601m_grasp.sim.config import LiftCriterion
 from ar601m_grasp.sim.placement import TablePose, default_pose
+from ar601m_grasp.sim.robot import SimRobot
 from ar601m_grasp.sim.world import SimWorld
 
 pytestmark = pytest.mark.slow
@@ -28,24 +30,32 @@ pytestmark = pytest.mark.slow
 # Far beyond the right arm's reach (0.82 m from the shoulder; the arm reaches ~0.70 m), on the
 # table and in the camera's view.
 OUT_OF_REACH = TablePose(0.70, 0.20, 0.0)
-JSON_KEYS = {'success', 'failed_stage', 'message', 'object', 'pose', 'handle', 'lift_height',
-             'slip', 'force_closure', 'epsilon', 'stage_times'}
+JSON_KEYS = {'success', 'failed_stage', 'message', 'robot_verdict', 'object', 'pose', 'handle',
+             'lift_height', 'slip', 'force_closure', 'epsilon', 'stage_times'}
 HANDLE_KEYS = {'kind', 'center', 'axis', 'radius', 'extent'}
 
 
 @pytest.fixture(scope='module')
 def pipeline(robot_model):
-    return GraspPipeline(robot_model)
+    """The in-process solvers (planners, IK seed table), built once."""
+    return LocalSolvers(robot_model)
 
 
 @pytest.fixture(scope='module')
 def bottle_trial(pipeline):
-    return run_trial('bottle', pipeline=pipeline)
+    return run_trial('bottle', solvers=pipeline)
+
+
+def _run(solvers, world, selection=None):
+    """The sequence on ``world`` with noise seed 0."""
+    robot = SimRobot(world, np.random.default_rng(0))
+    return GraspSequence(solvers.model, solvers).run(robot, selection)
 
 
 def test_the_bottle_at_its_default_pose_is_grasped_lifted_and_held(bottle_trial):
     result, criterion = bottle_trial, LiftCriterion()
     assert result.success, result.message
+    assert result.robot_verdict and not result.verdicts_disagree
     assert result.failed_stage == ''
     assert result.lift_height >= criterion.min_lift
     assert 0.0 <= result.slip < criterion.max_slip
@@ -64,18 +74,16 @@ def test_the_bottle_at_its_default_pose_is_grasped_lifted_and_held(bottle_trial)
 
 def test_an_empty_table_fails_at_perception_or_selection_with_a_reason(pipeline, robot_model):
     with SimWorld(robot_model) as world:
-        points = capture_cloud_base(world, np.random.default_rng(0))
-        times: dict = {}
-        with pytest.raises(StageError) as caught:
-            pipeline.plan(points, world.arm_positions(), stage_times=times)
-    assert caught.value.stage in ('perceive', 'select')
-    assert 'no handle' in str(caught.value)
-    assert caught.value.stage in times  # the failed stage was timed too
-    assert 'plan' not in times
+        outcome = _run(pipeline, world)
+    assert not outcome.success and outcome.failed_stage in ('perceive', 'select')
+    assert 'no handle' in outcome.message
+    assert outcome.failed_stage in outcome.stage_times  # the failed stage was timed too
+    assert 'plan' not in outcome.stage_times
+    assert outcome.records[-1].stage == outcome.failed_stage and not outcome.records[-1].success
 
 
 def test_an_object_out_of_reach_fails_at_the_hand_target(pipeline):
-    result = run_trial('bottle', pose=OUT_OF_REACH, pipeline=pipeline)
+    result = run_trial('bottle', pose=OUT_OF_REACH, solvers=pipeline)
     assert not result.success
     assert result.failed_stage in ('target', 'plan')
     assert 'reach' in result.message
@@ -87,14 +95,11 @@ def test_an_object_out_of_reach_fails_at_the_hand_target(pipeline):
 def test_a_region_with_no_handle_fails_the_selection(pipeline, robot_model):
     with SimWorld(robot_model) as world:
         world.place_object('bottle', default_pose('bottle'))
-        points = capture_cloud_base(world, np.random.default_rng(0))
         far = HandleSelection(point=(0.6, 0.2, 0.0), radius=0.05)
-        with pytest.raises(StageError) as caught:
-            pipeline.plan(points, world.arm_positions(), far)
-        assert caught.value.stage == 'select'
-        with pytest.raises(StageError) as caught:
-            pipeline.plan(points, world.arm_positions(), HandleSelection(index=5))
-        assert caught.value.stage == 'select' and 'index 5' in str(caught.value)
+        outcome = _run(pipeline, world, far)
+        assert outcome.failed_stage == 'select'
+        outcome = _run(pipeline, world, HandleSelection(index=5))
+        assert outcome.failed_stage == 'select' and 'index 5' in outcome.message
 
 
 @pytest.mark.parametrize('radius', [0.0015, 0.08])
@@ -105,9 +110,14 @@ def test_a_seen_handle_the_hand_cannot_take_fails_the_target_stage(pipeline, rob
     handle = Handle(kind='cylinder', center=np.array([0.3, -0.2, -0.06]),
                     axis=np.array([0.0, 0.0, 1.0]), radius=radius, extent=0.1, score=1.0,
                     shells=None, cluster_id=0, num_points=100)
-    with pytest.raises(StageError) as caught:
-        pipeline._hand_target(handle, np.zeros(robot_model.n_arm))
-    assert caught.value.stage == 'target' and 'diameter' in str(caught.value)
+    class OneHandle(LocalSolvers):
+        def detect(self, cloud, **_):
+            return [handle]
+
+    solvers = OneHandle(robot_model)
+    with SimWorld(robot_model) as world:
+        outcome = _run(solvers, world)
+    assert outcome.failed_stage == 'target' and 'diameter' in outcome.message
 
 
 def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, robot_model):
@@ -119,12 +129,13 @@ def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, 
                  shells=None, cluster_id=0, num_points=100)
     with SimWorld(robot_model) as world:
         q_start = world.arm_positions()
-    one_pass = GraspPipeline(robot_model)
+    one_pass = LocalSolvers(robot_model)
     one_pass.target_configs = tuple(dataclasses.replace(c, retry_seed_neighbours=0)
                                     for c in pipeline.target_configs)
     with pytest.raises(UnreachableError, match='no palm orientation'):
-        one_pass._hand_target(cup, q_start)
-    target = pipeline._hand_target(cup, q_start)
+        one_pass.hand_target(cup, q_start)
+    answer = pipeline.hand_target(cup, q_start)
+    target = answer.detail
     reachable = [c for c in target.candidates if c.reachable]
     assert reachable
     scene = pipeline.planner_for(np.asarray(target.preshape_active)).scene
@@ -132,7 +143,7 @@ def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, 
 
 
 def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
-    from ar601m_grasp.pipeline.poses import GraspableCheck
+    from ar601m_grasp.experiments.poses import GraspableCheck
 
     check = GraspableCheck(pipeline, 'cup')
     # The cup near the body's midline: in the reachable region and in view, but no
@@ -149,9 +160,10 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     bottle = GraspableCheck(pipeline, 'bottle')
     assert not bottle(TablePose(0.359, -0.536, 2.819))
     assert "outside the camera's view" in bottle.reasons[0]
-    seeded = run_trial('cup', seed=11, noise_seed=11, pipeline=pipeline)
+    seeded = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline)
     assert seeded.rejected_draws >= 1
-    unchecked = run_trial('cup', seed=11, noise_seed=11, pipeline=pipeline, graspable=False)
+    unchecked = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline,
+                          graspable=False)
     assert unchecked.rejected_draws == 0 and unchecked.pose != seeded.pose
 
 
@@ -196,24 +208,26 @@ def test_trial_bad_input_exits_2(capsys, argv):
     assert captured.err.startswith('error:') and captured.out == ''
 
 
-def test_an_open_hand_lifts_nothing_and_the_failure_is_blamed_on_close_or_lift(
-        pipeline, robot_model):
-    with SimWorld(robot_model) as world:
-        world.place_object('bottle', default_pose('bottle'))
-        points = capture_cloud_base(world, np.random.default_rng(0))
-        plan = pipeline.plan(points, world.arm_positions())
-        open_plan = dataclasses.replace(plan, close_active=plan.preshape_active)
-        outcome = pipeline.execute_in_sim(world, open_plan)
-    assert not outcome.success
-    assert outcome.failed_stage in ('close', 'lift')
-    assert outcome.object_rise < LiftCriterion().min_lift <= outcome.palm_rise + 1e-3
-    assert outcome.pushed <= pipeline.config.push_tolerance
+def test_an_open_hand_closes_on_nothing_and_the_robot_says_so(pipeline, robot_model):
+    # Fingers "solved" to stay open: they reach their command, so the robot's own sense says
+    # the hand closed on nothing, and the ground truth agrees.
+    class OpenFingers(LocalSolvers):
+        def solve_fingers(self, handle, T_base_palm):
+            solution = super().solve_fingers(handle, T_base_palm)
+            return dataclasses.replace(solution, active=robot_model.open_hand())
+
+    solvers = OpenFingers(robot_model)
+    result = run_trial('bottle', solvers=solvers,
+                       config=dataclasses.replace(PipelineConfig(), squeeze=0.0,
+                                                  wrap_squeeze=0.0))
+    assert not result.success and not result.robot_verdict and not result.verdicts_disagree
+    assert result.failed_stage == 'close' and 'closed on nothing' in result.message
 
 
 def test_the_planners_of_the_latest_hand_shapes_are_kept(robot_model):
     from ar601m_grasp.planning.planner import MAX_HAND_SHAPES
 
-    pipeline = GraspPipeline(robot_model)
+    pipeline = LocalSolvers(robot_model)
     shapes = [np.full(len(robot_model.fingers), 0.01 * k) for k in range(MAX_HAND_SHAPES + 1)]
     first = pipeline.planner_for(shapes[0])
     np.testing.assert_allclose(first.scene.finger_active, shapes[0])

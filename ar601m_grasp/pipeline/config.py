@@ -87,12 +87,6 @@ class PipelineConfig:
         'description': 'an arm plan that lasts longer is rejected and the next candidate '
                        'planned (measured: TOPP-RA timed one bottle plan at 149 s, the usual '
                        'being 3-6 s) [s]', 'range': (0.1, 3600.0)})
-    motion_wall_timeout: float = field(default=30.0, metadata={
-        'description': 'wall time after which a simulated motion is cancelled and its stage '
-                       'fails [s]', 'range': (0.1, 3600.0)})
-    push_tolerance: float = field(default=0.01, metadata={
-        'description': 'a failed grasp whose object had moved more than this when the hand '
-                       'arrived is blamed on the approach [m]', 'range': (0.0, 1.0)})
     hold_time: float = field(default=2.0, metadata={
         'description': "time the arm holds the lifted object still before the verdict "
                        "(OBJECTS.md), in the robot's time [s]", 'range': (0.0, 60.0)})

@@ -15,7 +15,12 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ar601m_grasp.errors import GraspError
 from ar601m_grasp.robot.trajectory import Trajectory
+
+
+class RobotError(GraspError):
+    """The robot could not give what the sequence asked (no frame, no joint state)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +72,7 @@ class GraspRobot(Protocol):
     base_frame: str
 
     def latest_cloud(self) -> Cloud:
-        """The newest depth frame (raises SensorError when the robot has none)."""
+        """The newest depth frame (raises RobotError when the robot has none)."""
         ...
 
     def arm_positions(self) -> np.ndarray:

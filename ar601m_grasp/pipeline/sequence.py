@@ -180,11 +180,9 @@ class _Run:
             yield note
         except (StageError, _CanceledError):
             raise
-        except InvalidInputError as exc:
-            if name in ('perceive', 'select'):  # a bad cloud or selection is this stage's
-                raise StageError(name, str(exc)) from exc
-            raise
-        except GraspError as exc:
+        except GraspError as exc:  # a bad cloud, a handle the hand cannot take, no answer
+            if self.should_cancel():  # a wait that ended because of the cancel
+                raise _CanceledError(name) from exc
             raise StageError(name, str(exc)) from exc
         finally:
             seconds = time.perf_counter() - begin

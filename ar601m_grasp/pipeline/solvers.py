@@ -52,12 +52,14 @@ class PalmCandidate:
 @dataclass(frozen=True, eq=False)
 class TargetAnswer:
     """The 'target' stage's answer: candidates best first, the hand's approach shape (n,)
-    [rad] that the candidates' collision checks assumed, a summary, and the core HandTarget
-    when computed in this process (None from a remote solver)."""
+    [rad] that the candidates' collision checks assumed, the paper's displacement A - B (3,)
+    [m], a summary, and the core HandTarget when computed in this process (None from a remote
+    solver)."""
 
     candidates: tuple[PalmCandidate, ...]
     preshape_active: np.ndarray
     message: str
+    displacement: np.ndarray | None = None
     detail: HandTarget | None = None
 
     @property
@@ -178,7 +180,8 @@ class LocalSolvers:
             for c in target.candidates)
         return TargetAnswer(candidates=candidates,
                             preshape_active=np.asarray(target.preshape_active, dtype=float),
-                            message=target.message, detail=target)
+                            message=target.message,
+                            displacement=np.asarray(target.displacement), detail=target)
 
     def solve_fingers(self, handle: Handle, T_base_palm: np.ndarray) -> FingerSolution:
         surface = finger_surface(handle, taper_threshold=self.finger_config.taper_threshold,

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from action_msgs.msg import GoalStatus
 from ar601m_grasp_interfaces.action import Grasp
 from ar601m_grasp_interfaces.msg import HandleArray
-from ar601m_grasp_interfaces.srv import DetectHandles, ResetScene
+from ar601m_grasp_interfaces.srv import DetectHandles, GetGroundTruth, ResetScene
 from rclpy.action import ActionClient
 from rclpy.client import Client
 from rclpy.node import Node
@@ -81,9 +81,11 @@ class GraspClient:
     """
 
     def __init__(self, node: Node, *, action: str = 'grasp', reset_service: str = 'reset_scene',
-                 detect_service: str = 'detect_handles') -> None:
+                 detect_service: str = 'detect_handles',
+                 ground_truth_service: str = 'get_ground_truth') -> None:
         self.node = node
         self._reset: Client = node.create_client(ResetScene, reset_service)
+        self._truth: Client = node.create_client(GetGroundTruth, ground_truth_service)
         self._detect: Client = node.create_client(DetectHandles, detect_service)
         self._action: ActionClient = ActionClient(node, Grasp, action)
 
@@ -91,6 +93,7 @@ class GraspClient:
         """Release the clients (the node stays)."""
         self._action.destroy()
         self.node.destroy_client(self._reset)
+        self.node.destroy_client(self._truth)
         self.node.destroy_client(self._detect)
 
     def wait_for_servers(self, timeout: float) -> None:
@@ -109,6 +112,17 @@ class GraspClient:
                    f"the service '{self._reset.srv_name}' did not appear (is the sim running?)")
         response = wait_future(self._reset.call_async(request), timeout,
                                f"the service '{self._reset.srv_name}'")
+        if not response.success:
+            raise SimulationError(response.message)
+        return response
+
+    def ground_truth(self, *, timeout: float) -> GetGroundTruth.Response:
+        """The sim's ground truth now (lift height, slip, lifted), for evaluating a grasp:
+        the grasp itself never asks for it."""
+        wait_until(self._truth.service_is_ready, timeout,
+                   f"the service '{self._truth.srv_name}' did not appear (is the sim running?)")
+        response = wait_future(self._truth.call_async(GetGroundTruth.Request()), timeout,
+                               f"the service '{self._truth.srv_name}'")
         if not response.success:
             raise SimulationError(response.message)
         return response

@@ -27,7 +27,6 @@ import numpy as np
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.sim.config import ExecutionConfig
-
 from ar601m_grasp.sim.world import SimWorld
 
 __all__ = ['ExecutionResult', 'Trajectory', 'TrajectoryFollower', 'cancel_all', 'execute',
