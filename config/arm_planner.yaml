@@ -52,8 +52,11 @@ arm_planner:
       planner_range: 2.0
       # joint-space step (L2) between collision checks along an edge [rad]; range [0.001, 0.5]
       collision_resolution: 0.04
-      # time for shortcutting the RRTConnect path [s]; range [0.0, 5.0]
-      simplify_time: 0.01
+      # most shortcutting passes over the RRTConnect path (bounded by work, not by the clock, so
+      # a busy machine plans the same path); range [0, 100]
+      shortcut_passes: 6
+      # wall-time cap of the shortcutting, a guard only [s]; range [0.0, 5.0]
+      simplify_time: 0.2
       # largest joint step between checks of the final smooth path [rad]; range [0.001, 0.1]
       verify_resolution: 0.02
       # fraction of each padding the final smooth path must keep (below 1: edges checked every

@@ -164,6 +164,7 @@ class _Run:
         self.chosen: dict[str, Any] = {}
         self.records: list[StageRecord] = []
         self.times: dict[str, float] = {}
+        self.fraction = 0.0  # of the whole grasp, reported in the feedback
 
     @contextmanager
     def stage(self, name: str, detail: str) -> Iterator[dict[str, str]]:
@@ -172,8 +173,9 @@ class _Run:
             raise _CanceledError(name)
         if self.deadline is not None and time.monotonic() > self.deadline:
             raise StageError(name, 'the grasp ran out of time before this stage began')
+        self.fraction = max(self.fraction, STAGES.index(name) / len(STAGES))
         if self.on_stage is not None:
-            self.on_stage(name, detail, STAGES.index(name) / len(STAGES))
+            self.on_stage(name, detail, self.fraction)
         note = {'message': ''}
         begin = time.perf_counter()
         try:
@@ -321,10 +323,13 @@ class _Run:
         on_stage = self.on_stage
 
         def progress(fraction: float) -> None:
-            if on_stage is not None:
-                on_stage(stage, f'{fraction:.0%} of the motion done',
-                         (STAGES.index(stage) + float(np.clip(fraction, 0.0, 1.0)))
-                         / len(STAGES))
+            if on_stage is None:
+                return
+            done = (STAGES.index(stage) + float(np.clip(fraction, 0.0, 1.0))) / len(STAGES)
+            # A stage of two motions (the hand, then the arm) reports its progress once more
+            # from the start of the second: the grasp's fraction never goes back.
+            self.fraction = max(self.fraction, done)
+            on_stage(stage, f'{fraction:.0%} of the motion done', self.fraction)
 
         result: MotionResult = self.robot.execute(trajectory, progress=progress,
                                                   should_cancel=self.should_cancel)

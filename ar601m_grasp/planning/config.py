@@ -99,8 +99,13 @@ class PlannerConfig:
     collision_resolution: float = field(default=0.04, metadata={
         'description': 'joint-space step (L2) between collision checks along an edge [rad]',
         'range': (0.001, 0.5)})
-    simplify_time: float = field(default=0.01, metadata={
-        'description': 'time for shortcutting the RRTConnect path [s]', 'range': (0.0, 5.0)})
+    shortcut_passes: int = field(default=6, metadata={
+        'description': 'most shortcutting passes over the RRTConnect path (bounded by work, '
+                       'not by the clock, so a busy machine plans the same path)',
+        'range': (0, 100)})
+    simplify_time: float = field(default=0.2, metadata={
+        'description': 'wall-time cap of the shortcutting, a guard only [s]',
+        'range': (0.0, 5.0)})
     verify_resolution: float = field(default=0.02, metadata={
         'description': 'largest joint step between checks of the final smooth path [rad]',
         'range': (0.001, 0.1)})

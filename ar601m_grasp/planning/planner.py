@@ -201,6 +201,7 @@ class ArmPlanner:
             transit = planner.plan(start_q, np.array([c.q_pregrasp for c in candidates]),
                                    timeout=remaining,
                                    simplify_time=min(self.config.simplify_time, remaining),
+                                   shortcut_passes=self.config.shortcut_passes,
                                    seed=self.config.seed)
             timings['rrt'] = transit.planning_time
             timings['simplify'] = transit.simplify_time

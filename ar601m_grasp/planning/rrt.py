@@ -90,7 +90,8 @@ class JointSpacePlanner:
         self._si.setup()
 
     def plan(self, start: np.ndarray, goals: np.ndarray, *, timeout: float,
-             simplify_time: float, seed: int | None = None) -> JointPath:
+             simplify_time: float, shortcut_passes: int = 6,
+             seed: int | None = None) -> JointPath:
         """A collision-free path from ``start`` (n,) to the nearest reachable row of ``goals``
         (K, n) [rad], shortcut for ``simplify_time`` [s].
 
@@ -128,8 +129,8 @@ class JointSpacePlanner:
                                 f'goal configuration(s) within {timeout:.3f} s ({status})')
         path = problem.getSolutionPath()
         began = time.perf_counter()
-        if simplify_time > 0.0:
-            self._shortcut(path, began + simplify_time)
+        if simplify_time > 0.0 and shortcut_passes > 0:
+            self._shortcut(path, began + simplify_time, shortcut_passes)
         simplify_seconds = time.perf_counter() - began
         waypoints = np.array([[state[i] for i in range(self.n)]
                               for state in (path.getState(k)
@@ -141,8 +142,11 @@ class JointSpacePlanner:
         return JointPath(waypoints=waypoints, goal_index=goal_index,
                          planning_time=planning_time, simplify_time=simplify_seconds)
 
-    def _shortcut(self, path: og.PathGeometric, deadline: float) -> None:
-        """Shortcut ``path`` in place until no pass helps or ``deadline`` (perf_counter) passes.
+    def _shortcut(self, path: og.PathGeometric, deadline: float, max_passes: int) -> None:
+        """Shortcut ``path`` in place until no pass helps, ``max_passes`` passes ran, or
+        ``deadline`` (perf_counter, a guard) passes. Bench paths converged in 3-13 passes
+        (3.5-23 ms); a 10 ms wall budget cut them at a load-dependent pass, so the same
+        request planned different paths in and out of process.
 
         OMPL's own ``simplify`` ends with B-spline smoothing, which adds many waypoints; the
         time parameterisation smooths the path instead, so only the shortcutting passes run
@@ -150,7 +154,9 @@ class JointSpacePlanner:
         paths here about 20 % shorter than one pass of each, for about 20 % more checks.
         """
         simplifier = og.PathSimplifier(self._si)
-        while time.perf_counter() < deadline:
+        for _ in range(max_passes):
+            if time.perf_counter() >= deadline:
+                break
             improved = simplifier.reduceVertices(path)
             if time.perf_counter() >= deadline:
                 break

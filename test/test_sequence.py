@@ -1,0 +1,126 @@
+"""The grasp sequence on a fake robot: no simulator, every call checked.
+
+The sequence runs with the real in-process solvers on a synthetic Kinect frame of a bottle;
+the robot is test/fakes.py's FakeRobot. A separate interpreter checks that the sequence and
+its solvers never import pybullet or rclpy.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fakes import FakeRobot, bottle_cloud
+
+from ar601m_grasp.pipeline import STAGES, GraspSequence, LocalSolvers, PipelineConfig
+
+pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope='module')
+def solvers(robot_model):
+    return LocalSolvers(robot_model)
+
+
+@pytest.fixture(scope='module')
+def points():
+    return bottle_cloud()
+
+
+def _run(robot_model, solvers, robot, **kwargs):
+    feedback = []
+    outcome = GraspSequence(robot_model, solvers, PipelineConfig(**kwargs)).run(
+        robot, on_stage=lambda stage, detail, fraction: feedback.append((stage, fraction)))
+    return outcome, feedback
+
+
+def test_the_whole_sequence_drives_the_robot_stage_by_stage(robot_model, solvers, points):
+    robot = FakeRobot(robot_model, points)
+    outcome, feedback = _run(robot_model, solvers, robot)
+    assert outcome.success, outcome.message
+    assert [r.stage for r in outcome.records] == list(STAGES)
+    # One frame, read first; the arm read for the target; five motions; the fingers sensed
+    # after the close and after the hold.
+    assert robot.calls[0] == 'latest_cloud' and robot.calls.count('latest_cloud') == 1
+    assert robot.calls.count('execute') == 5 and robot.calls.count('finger_state') == 2
+    preshape, approach, close, lift, hold = robot.motions
+    hand, arm = robot_model.finger_active_names, robot_model.arm_joint_names
+    assert preshape.joint_names == hand and close.joint_names == hand
+    np.testing.assert_allclose(preshape.positions[-1], outcome.target.preshape_active)
+    np.testing.assert_allclose(close.positions[-1], outcome.close_active)
+    assert approach.joint_names == arm and lift.joint_names == arm and hold.joint_names == arm
+    np.testing.assert_allclose(approach.positions[0], np.clip(
+        np.zeros(robot_model.n_arm), robot_model.arm_lower, robot_model.arm_upper), atol=1e-6)
+    # The approach ends at the plan's grasp, the lift starts there, the hold stays at its end.
+    grasp = outcome.plan.trajectory.positions[outcome.plan.grasp_index]
+    np.testing.assert_allclose(approach.positions[-1], grasp)
+    np.testing.assert_allclose(lift.positions[0], grasp)
+    np.testing.assert_allclose(hold.positions[-1], lift.positions[-1])
+    assert hold.duration == pytest.approx(PipelineConfig().hold_time)
+    # The closing command is the solution plus the squeeze, and the handle is the bottle.
+    assert np.all(outcome.close_active >= np.asarray(outcome.fingers.active) - 1e-9)
+    assert outcome.handle.kind == 'cylinder' and abs(outcome.handle.radius - 0.033) < 0.003
+    # Feedback: every stage in order, and the motions' progress in between.
+    stages_seen = list(dict.fromkeys(s for s, _ in feedback))
+    assert stages_seen == list(STAGES)
+    fractions = [f for _, f in feedback]
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
+    assert outcome.hold.holding and max(outcome.hold.short_after_hold) > 0.2
+
+
+def test_fingers_that_reach_their_command_closed_on_nothing(robot_model, solvers, points):
+    robot = FakeRobot(robot_model, points, finger_block=0.0)
+    outcome, _ = _run(robot_model, solvers, robot)
+    assert not outcome.success and outcome.failed_stage == 'close'
+    assert 'closed on nothing' in outcome.message
+    assert robot.calls.count('execute') == 3  # no lift after an empty hand
+
+
+def test_an_object_that_falls_out_during_the_hold_fails_the_hold(robot_model, solvers, points):
+    robot = FakeRobot(robot_model, points, drop_after=4)  # after the lift
+    outcome, _ = _run(robot_model, solvers, robot)
+    assert not outcome.success and outcome.failed_stage == 'hold'
+    assert 'left the hand' in outcome.message
+    assert outcome.hold.short_after_close and not outcome.hold.holding
+
+
+def test_a_failed_motion_fails_its_stage_and_nothing_runs_after(robot_model, solvers, points):
+    robot = FakeRobot(robot_model, points, fail_on='execute:2')  # the arm's approach
+    outcome, _ = _run(robot_model, solvers, robot)
+    assert outcome.failed_stage == 'approach' and 'collision' in outcome.message
+    assert robot.calls.count('execute') == 2
+
+
+def test_a_cancel_ends_the_grasp_canceled(robot_model, solvers, points):
+    robot = FakeRobot(robot_model, points)
+    def cancel_after_plan() -> bool:
+        return 'execute' in robot.calls
+
+    outcome = GraspSequence(robot_model, solvers).run(robot, should_cancel=cancel_after_plan)
+    assert outcome.canceled and not outcome.success
+    assert outcome.failed_stage in ('approach', 'close')
+
+
+def test_the_sequence_imports_no_simulator_and_no_ros():
+    code = (
+        'import sys\n'
+        'sys.path.insert(0, "test")\n'
+        'import numpy as np\n'
+        'from fakes import FakeRobot, bottle_cloud\n'
+        'from ar601m_grasp.pipeline import GraspSequence, LocalSolvers\n'
+        'solvers = LocalSolvers()\n'
+        'outcome = GraspSequence(solvers.model, solvers).run(\n'
+        '    FakeRobot(solvers.model, bottle_cloud()))\n'
+        'assert outcome.success, outcome.message\n'
+        'bad = sorted(m for m in sys.modules if m.split(".")[0] in\n'
+        '             ("pybullet", "rclpy", "ar601m_grasp_interfaces")\n'
+        '             or m.startswith(("ar601m_grasp.sim", "ar601m_grasp.ros",\n'
+        '                              "ar601m_grasp.experiments")))\n'
+        'print("imported:", bad)\n'
+        'assert not bad, bad\n')
+    done = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'imported: []' in done.stdout
