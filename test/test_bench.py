@@ -8,18 +8,18 @@ import time
 
 import numpy as np
 import pytest
-from ar601m_grasp.pipeline.bench import (
+
+from ar601m_grasp.cli import main
+from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.experiments import bench as bench_module
+from ar601m_grasp.experiments.bench import (
     ERROR_STAGE,
     BenchRecord,
     BenchReport,
     progress_line,
     run_bench,
 )
-
-from ar601m_grasp.cli import main
-from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.pipeline import PLAN_STAGES, STAGES
-from ar601m_grasp.pipeline import bench as bench_module
 
 CRASH_SEED = 1  # of the stand-in trial below
 STAND_IN_SECONDS = 0.3  # long enough to be in flight when the other worker dies
@@ -96,9 +96,9 @@ def test_markdown_has_a_row_per_object_and_lists_every_failure(report):
     for name, failures, rejected in (('bottle', 'plan 1', 2),
                                      ('cup', 'target 1, hold 1, error 1', 1)):
         assert any(line.startswith(f'| {name} |')
-                   and line.endswith(f'| {failures} | {rejected} |') for line in lines)
+                   and line.endswith(f'| {failures} | {rejected} | 0 |') for line in lines)
     assert sum(line.startswith('| all |') for line in lines) == 2  # outcomes and times
-    assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 | 2 |' in lines
+    assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 | 2 | 0 |' in lines
     assert '| all | 7 | 4 | 4 | 43 % | target 1, plan 1, hold 1, error 1 | 3 |' in lines
     assert sum(line.startswith('- ') for line in lines) == 4
     assert 'median 430 ms' in text and 'NOT met' in text  # (0.33 + 0.53) / 2 > 0.3 s
@@ -156,10 +156,10 @@ def test_a_dead_worker_is_blamed_alone_and_a_raising_trial_keeps_its_own_message
 
 
 def test_a_trial_that_raises_in_the_worker_is_an_error_record(monkeypatch):
-    from ar601m_grasp.pipeline import trial
+    from ar601m_grasp.experiments import trial
 
-    assert 'no pipeline' in bench_module._run_task((0, 'cup', 4, True)).message
-    monkeypatch.setattr(bench_module, '_worker_pipeline', object())
+    assert 'no solvers' in bench_module._run_task((0, 'cup', 4, True)).message
+    monkeypatch.setattr(bench_module, '_worker_solvers', object())
 
     def broken_trial(*args, **kwargs):
         raise ValueError('a broken simulator')

@@ -49,16 +49,12 @@ def test_every_parameter_file_holds_its_nodes_defaults():
 
 
 def test_grasp_execution_defaults_are_the_pipelines():
-    from ar601m_grasp.ros.grasp_goal import GraspServerConfig
-
+    from ar601m_grasp.ros.grasp_server_node import GraspServerConfig
     from ar601m_grasp.ros.hand_target_node import HandTargetParameters
 
-    server, pipeline = GraspServerConfig(), PipelineConfig()
-    assert server.pregrasp_distances == (PREGRASP_DISTANCE_M,)
-    assert (server.squeeze, server.lift_height, server.preshape_time, server.close_time,
-            server.max_plan_candidates, server.plan_budget, server.max_motion_time) == (
-        pipeline.squeeze, pipeline.lift_height, pipeline.preshape_time, pipeline.close_time,
-        pipeline.max_plan_candidates, pipeline.plan_timeout, pipeline.max_trajectory_duration)
+    # The server runs the sequence with PipelineConfig itself; the hand target aims with the
+    # in-process solvers' target settings.
+    assert GraspServerConfig().sequence == PipelineConfig()
     target = HandTargetParameters().target
     assert target == pipeline_target_config()
     assert target.pregrasp_distance == PREGRASP_DISTANCE_M

@@ -72,6 +72,7 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         'displacement': 'geometry_msgs/Vector3',
         'score': 'double',
         'reachable': 'boolean',
+        'ik_solution': 'sensor_msgs/JointState',
     },
     'FingerSolution': {
         'finger_joints': 'sensor_msgs/JointState',
@@ -100,7 +101,8 @@ EXPECTED_PARTS: dict[str, tuple[str, ...]] = {
     'ComputeHandTarget.Response': ('success', 'message', 'candidates', 'best', 'preshape'),
     'SolveFingers.Request': ('handle', 'friction', 'palm_pose'),
     'SolveFingers.Response': ('success', 'message', 'solution'),
-    'PlanArm.Request': ('target', 'pregrasp', 'start_state', 'timeout', 'lift_height'),
+    'PlanArm.Request': ('target', 'pregrasp', 'start_state', 'timeout', 'lift_height',
+                        'use_handle', 'handle', 'ik_seed'),
     'PlanArm.Response': ('success', 'message', 'trajectory', 'goal_state', 'planning_time'),
     'ResetScene.Request': ('object', 'random_pose', 'seed', 'use_pose', 'x', 'y', 'yaw'),
     'ResetScene.Response': ('success', 'message', 'object_pose'),

@@ -71,6 +71,7 @@ class BenchRecord:
     pose: TablePose | None = None
     seconds: float = math.nan
     rejected_draws: int = 0
+    robot_verdict: bool | None = None  # the sequence's own verdict (None: the trial raised)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'stage_times', MappingProxyType(dict(self.stage_times)))
@@ -87,7 +88,8 @@ class BenchRecord:
                    failed_stage=result.failed_stage, message=result.message,
                    stage_times=result.stage_times,
                    lift_height=result.lift_height, slip=result.slip, pose=result.pose,
-                   seconds=seconds, rejected_draws=result.rejected_draws)
+                   seconds=seconds, rejected_draws=result.rejected_draws,
+                   robot_verdict=result.robot_verdict)
 
     @classmethod
     def error(cls, object_name: str, seed: int, message: str,
@@ -108,6 +110,11 @@ class BenchRecord:
         return self.success or self.failed_stage == 'hold'
 
     @property
+    def verdicts_disagree(self) -> bool:
+        """The robot's own verdict differs from the ground truth's."""
+        return self.robot_verdict is not None and self.robot_verdict != self.success
+
+    @property
     def latency(self) -> float:
         """Cloud to planned arm trajectory [s]: the planning stages' sum (NaN if none planned)."""
         return sum(self.stage_times[s] for s in PLAN_STAGES) if self.planned else math.nan
@@ -121,6 +128,7 @@ class BenchRecord:
                 'pose': pose, 'lift_height': _number(self.lift_height),
                 'slip': _number(self.slip), 'latency': _number(self.latency),
                 'seconds': _number(self.seconds), 'rejected_draws': self.rejected_draws,
+                'robot_verdict': self.robot_verdict,
                 'stage_times': {k: round(v, 5) for k, v in self.stage_times.items()}}
 
 
@@ -144,6 +152,7 @@ class BenchRow:
     latency_median: float
     latency_p95: float
     rejected_draws: int = 0
+    disagreements: int = 0  # trials whose robot verdict differs from the ground truth's
 
     @classmethod
     def of(cls, name: str, records: Sequence[BenchRecord]) -> BenchRow:
@@ -162,7 +171,8 @@ class BenchRow:
                    latency_median=float(np.median(latencies)) if latencies else math.nan,
                    latency_p95=float(np.percentile(latencies, LATENCY_PERCENTILE))
                    if latencies else math.nan,
-                   rejected_draws=sum(r.rejected_draws for r in records))
+                   rejected_draws=sum(r.rejected_draws for r in records),
+                   disagreements=sum(r.verdicts_disagree for r in records))
 
     @property
     def success_rate(self) -> float:
@@ -181,7 +191,7 @@ class BenchRow:
                 'stage_medians': {k: round(v, 5) for k, v in self.stage_medians.items()},
                 'latency_median': _number(self.latency_median),
                 'latency_p95': _number(self.latency_p95),
-                'rejected_draws': self.rejected_draws}
+                'rejected_draws': self.rejected_draws, 'disagreements': self.disagreements}
 
 
 @dataclass(frozen=True)
@@ -219,14 +229,18 @@ class BenchReport:
         lines = [f'{len(self.records)} trial(s) of {len(self.objects)} object(s), {span}, '
                  f'{self.jobs} worker(s), wall {self.wall_seconds:.1f} s', '',
                  '| object | trials | planned | lifted | success | failures by stage | '
-                 'poses rejected |', '|---|---:|---:|---:|---:|---|---:|']
+                 'poses rejected | robot verdict wrong |',
+                 '|---|---:|---:|---:|---:|---|---:|---:|']
         lines += [f'| {r.object} | {r.trials} | {r.planned} | {r.lifted} | '
-                  f'{_percent(r.success_rate)} | {r.failures_text()} | {r.rejected_draws} |'
-                  for r in rows]
+                  f'{_percent(r.success_rate)} | {r.failures_text()} | {r.rejected_draws} | '
+                  f'{r.disagreements} |' for r in rows]
         lines += ['', 'poses rejected: random draws from the reachable region at which no '
                       'collision-free grasp pose exists or part of the object is out of '
                       "the camera's view (experiments.poses), drawn again"
-                  if self.graspable else "poses: the reachable region's draws, unchecked"]
+                  if self.graspable else "poses: the reachable region's draws, unchecked",
+                  '', "success: the simulator's ground truth (OBJECTS.md's lift and slip); "
+                      "robot verdict wrong: trials where the grasp's own verdict, from the "
+                      "robot's senses, said otherwise"]
         lines += ['', 'median time per stage [ms] over the trials that ran it; cloud->traj = '
                   f'{" + ".join(PLAN_STAGES)} over the planned trials', '',
                   '| object | ' + ' | '.join(TIMED_STAGES) + ' | cloud->traj median | '
@@ -413,7 +427,7 @@ def _run_task(task: _Task) -> BenchRecord:
 
     _, name, seed, graspable = task
     if _worker_solvers is None:
-        return BenchRecord.error(name, seed, _worker_error or 'the worker has no pipeline')
+        return BenchRecord.error(name, seed, _worker_error or 'the worker has no solvers')
     started = time.perf_counter()
     try:
         result = run_trial(name, seed=seed, noise_seed=seed, solvers=_worker_solvers,

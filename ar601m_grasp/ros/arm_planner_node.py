@@ -126,6 +126,7 @@ class ArmPlannerNode(Node):
                           pose_stamped_to_matrix(request.pregrasp, expected_frame=frame))
             start, hand = self._start(request.start_state)
             planner = self._planner_for(hand)
+            target_object: SceneObject | None
             if request.use_handle:
                 target_object = scene_object_from_handle(
                     handle_from_msg(request.handle, base_frame=frame),

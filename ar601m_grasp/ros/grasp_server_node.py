@@ -27,6 +27,7 @@ from ar601m_grasp_interfaces.msg import StageTiming
 from ar601m_grasp_interfaces.srv import ComputeHandTarget, DetectHandles, PlanArm, SolveFingers
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.client import Client
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -141,7 +142,7 @@ class GraspServerNode(Node):
         self._joints = LatestJointState()
         self.create_subscription(JointState, config.joint_states_topic, self._joints, 10,
                                  callback_group=group)
-        self._clients_by_stage = {
+        self._clients_by_stage: dict[str, Client] = {
             'perceive': self.create_client(DetectHandles, config.detect_service,
                                            callback_group=group),
             'target': self.create_client(ComputeHandTarget, config.target_service,
@@ -149,7 +150,7 @@ class GraspServerNode(Node):
             'fingers': self.create_client(SolveFingers, config.fingers_service,
                                           callback_group=group),
             'plan': self.create_client(PlanArm, config.plan_service, callback_group=group)}
-        self._execute = ActionClient(self, ExecuteTrajectory, config.execute_action,
+        self._execute: ActionClient = ActionClient(self, ExecuteTrajectory, config.execute_action,
                                      callback_group=group)
         self._action = ActionServer(
             self, Grasp, config.action_name, execute_callback=self._on_goal,
