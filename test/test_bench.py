@@ -99,7 +99,7 @@ def test_markdown_has_a_row_per_object_and_lists_every_failure(report):
                    and line.endswith(f'| {failures} | {rejected} | 0 |') for line in lines)
     assert sum(line.startswith('| all |') for line in lines) == 2  # outcomes and times
     assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 | 2 | 0 |' in lines
-    assert '| all | 7 | 4 | 4 | 43 % | target 1, plan 1, hold 1, error 1 | 3 |' in lines
+    assert '| all | 7 | 4 | 4 | 43 % | target 1, plan 1, hold 1, error 1 | 3 | 0 |' in lines
     assert sum(line.startswith('- ') for line in lines) == 4
     assert 'median 430 ms' in text and 'NOT met' in text  # (0.33 + 0.53) / 2 > 0.3 s
     assert not any(line.startswith('- ') for line in report.markdown(failures=False).split('\n'))
