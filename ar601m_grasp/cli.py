@@ -6,8 +6,11 @@ Exit status: 0 success, 1 the task ran and failed, 2 bad input.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -42,68 +45,124 @@ def _workspace(args: argparse.Namespace) -> int:
     return 0
 
 
-def load_cloud_file(path: Path) -> np.ndarray:
-    """Points (N, 3) [m] from a PCD or PLY file (open3d) or a .npy array (N, 3) or (H, W, 3).
+def load_cloud_file(path: Path, *, max_points: int | None = None) -> np.ndarray:
+    """x, y, z [m] of a .npy, .pcd or .ply file (perception.files, imported when needed)."""
+    from ar601m_grasp.perception.files import MAX_FILE_POINTS
+    from ar601m_grasp.perception.files import load_cloud_file as load
 
-    Raises:
-        InvalidInputError: the file is missing, of another kind, or not a cloud of x, y, z.
-    """
-    if not path.is_file():
-        raise InvalidInputError(f'cloud file not found: {path}')
-    suffix = path.suffix.lower()
-    if suffix == '.npy':
-        try:
-            points = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise InvalidInputError(f'{path}: not a numpy array file ({exc})') from exc
-        if points.ndim not in (2, 3) or points.shape[-1] != 3 or \
-                not np.issubdtype(points.dtype, np.number):
-            raise InvalidInputError(f'{path}: need an (N, 3) or (H, W, 3) array of x, y, z in '
-                                    f'metres, got shape {points.shape} of {points.dtype}')
-        return points.reshape(-1, 3).astype(np.float64)
-    if suffix in ('.pcd', '.ply'):
-        import open3d as o3d
+    return load(path, max_points=MAX_FILE_POINTS if max_points is None else max_points)
 
-        cloud = o3d.io.read_point_cloud(path, format='auto', remove_nan_points=False,
-                                        remove_infinite_points=False)
-        points = np.asarray(cloud.points, dtype=np.float64)
-        if len(points) == 0:
-            raise InvalidInputError(f'{path}: no points could be read (a {suffix} point cloud '
-                                    'with x, y, z fields is needed)')
-        return points
-    raise InvalidInputError(f'{path}: unknown cloud format {suffix!r}; valid: .pcd, .ply, .npy')
+
+@contextmanager
+def _stdout_to_stderr(active: bool) -> Iterator[None]:
+    """Send what libraries print on fd 1 (open3d writes its warnings there) to stderr, so
+    that --json leaves nothing but the JSON on stdout."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _rounded(values, digits: int = 5) -> list:
+    return np.round(np.asarray(values, dtype=float), digits).tolist()
+
+
+def _handle_row(handle) -> dict:
+    """Every field of a Handle but its shells (their count), JSON-ready, lengths [m]."""
+    span = None if handle.object_span is None else _rounded(handle.object_span)
+    return {
+        'kind': handle.kind, 'center': _rounded(handle.center), 'axis': _rounded(handle.axis),
+        'radius': round(float(handle.radius), 5), 'extent': round(float(handle.extent), 5),
+        'object_span': span, 'num_points': int(handle.num_points),
+        'box_size': None if handle.box_size is None else _rounded(handle.box_size),
+        'box_rotation': None if handle.box_rotation is None else _rounded(handle.box_rotation),
+        'object_parts': [{'center': _rounded(part.center), 'rotation': _rounded(part.rotation),
+                          'size': _rounded(part.size)} for part in handle.object_parts],
+        'score': round(float(handle.score), 4), 'cluster_id': int(handle.cluster_id),
+        'num_shells': len(handle.shells),
+    }
 
 
 def _detect(args: argparse.Namespace) -> int:
     import json
 
     from ar601m_grasp.errors import PerceptionError
-    from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
-    from ar601m_grasp.ros.parameter_schema import load_yaml_config
+    from ar601m_grasp.perception import HandleDetectorConfig
+    from ar601m_grasp.perception.frames import (
+        camera_pose_argument,
+        detect_in_frame,
+        pose_from_transform,
+        stage_counts,
+    )
 
-    config = (load_yaml_config(Path(args.config), 'handle_detector', HandleDetectorConfig)
-              if args.config else HandleDetectorConfig())
-    points = load_cloud_file(Path(args.cloud))
-    timings: dict = {}
-    try:
-        handles = detect_handles(points, config, timings=timings)
-    except PerceptionError as exc:
-        raise InvalidInputError(f'{args.cloud}: {exc}') from exc
-    rows = [{'kind': h.kind, 'center': np.round(h.center, 5).tolist(),
-             'axis': np.round(h.axis, 5).tolist(), 'radius': round(float(h.radius), 5),
-             'extent': round(float(h.extent), 5), 'score': round(float(h.score), 4)}
-            for h in handles]
-    if args.json:
-        print(json.dumps({'cloud': args.cloud, 'points': len(points), 'handles': rows,
-                          'seconds': round(timings.get('total_s', 0.0), 4)}))
+    if args.config:
+        from ar601m_grasp.ros.parameter_schema import load_yaml_config
+
+        config = load_yaml_config(Path(args.config), 'handle_detector', HandleDetectorConfig)
     else:
-        print(f'{len(handles)} handle(s) in {args.cloud} ({len(points):,} points, '
-              f'{timings.get("total_s", 0.0) * 1e3:.0f} ms), base_link frame:')
-        for i, row in enumerate(rows):
-            print(f'  {i}: {row["kind"]:8s} centre {row["center"]} axis {row["axis"]} '
-                  f'radius {row["radius"] * 1e3:.1f} mm extent {row["extent"] * 1e3:.0f} mm '
-                  f'score {row["score"]:.2f}')
-    return 0 if handles else 1
+        config = HandleDetectorConfig()
+    T_base_camera = None if args.camera_pose is None else camera_pose_argument(args.camera_pose)
+    if args.frame == 'camera' and T_base_camera is None and not args.level_on_table:
+        raise InvalidInputError('--frame camera needs the camera pose: --camera-pose x y z qx '
+                                'qy qz qw or --level-on-table')
+    with _stdout_to_stderr(args.json):
+        started = time.perf_counter()
+        points = load_cloud_file(Path(args.cloud), max_points=args.max_file_points)
+        read_s = time.perf_counter() - started
+        try:
+            found = detect_in_frame(points, config, T_base_camera=T_base_camera,
+                                    level=args.level_on_table, frame=args.frame)
+        except PerceptionError as exc:
+            raise InvalidInputError(f'{args.cloud}: {exc}') from exc
+    count = points.size // 3
+    source = ('levelled' if found.levelling is not None else
+              'given' if T_base_camera is not None else 'identity (the cloud is in base_link)')
+    position, quaternion = pose_from_transform(found.T_base_cloud)
+    rows = [_handle_row(h) for h in found.handles]
+    seconds = float(found.timings.get('total_s', 0.0))
+    if args.json:
+        levelling = found.levelling
+        print(json.dumps({
+            'cloud': args.cloud, 'points': count, 'shape': list(points.shape),
+            'frame': found.frame,
+            'camera_pose': {'source': source, 'position': _rounded(position),
+                            'quaternion_xyzw': _rounded(quaternion, 6)},
+            'levelling': None if levelling is None else {
+                'normal_camera': _rounded(levelling.normal_camera, 6),
+                'inliers': levelling.inliers, 'scored': levelling.scored,
+                'objects_median': _rounded(levelling.objects_median),
+                'message': levelling.describe()},
+            'handles': rows, 'stages': stage_counts(found.timings),
+            'empty': None if found.handles else {'stage': found.empty_stage,
+                                                 'reason': found.empty_reason},
+            'seconds': round(seconds, 4), 'read_seconds': round(read_s, 4)}))
+        return 0 if rows else 1
+    if found.levelling is not None:
+        print(found.levelling.describe())
+    print(f'{len(rows)} handle(s) in {args.cloud} ({count:,} points, read {read_s * 1e3:.0f} '
+          f'ms, detected {seconds * 1e3:.0f} ms), {found.frame} frame:')
+    for i, row in enumerate(rows):
+        span = row['object_span']
+        print(f'  {i}: {row["kind"]:8s} centre {row["center"]} axis {row["axis"]} '
+              f'radius {row["radius"] * 1e3:.1f} mm extent {row["extent"] * 1e3:.0f} mm '
+              + ('' if span is None else
+                 f'object span [{span[0] * 1e3:.0f}, {span[1] * 1e3:.0f}] mm ')
+              + f'points {row["num_points"]} score {row["score"]:.2f}'
+              + ('' if row['box_size'] is None else
+                 f' box {np.round(np.array(row["box_size"]) * 1e3).astype(int).tolist()} mm'))
+    if not rows:
+        print(f'  nothing after stage {found.empty_stage}: {found.empty_reason}')
+        print('  left after each stage: ' + ', '.join(
+            f'{key[2:]} {value:,}' for key, value in stage_counts(found.timings).items()))
+    return 0 if rows else 1
 
 
 def _trial(args: argparse.Namespace) -> int:
@@ -179,11 +238,27 @@ def build_parser() -> argparse.ArgumentParser:
                       help='open the PyBullet window and run in real time (needs a display)')
     demo.set_defaults(run=_demo)
 
-    detect = sub.add_parser('detect', help='find handles in a point cloud file (base_link, m)')
-    detect.add_argument('cloud', help='a .pcd, .ply or .npy (N x 3) cloud in base_link [m]')
+    detect = sub.add_parser('detect', help='find handles in a point cloud file [m]')
+    detect.add_argument('cloud', help='a .pcd (ascii, binary, binary_compressed), .ply (ascii, '
+                                      'binary) or .npy (N x 3, H x W x 3) cloud [m], in '
+                                      'base_link unless a camera pose or levelling is given')
     detect.add_argument('--json', action='store_true', help='machine-readable output')
     detect.add_argument('--config', default=None,
                         help='a handle_detector parameter file [the defaults]')
+    pose = detect.add_mutually_exclusive_group()
+    pose.add_argument('--camera-pose', type=float, nargs=7, default=None,
+                      metavar=('X', 'Y', 'Z', 'QX', 'QY', 'QZ', 'QW'),
+                      help="the cloud is in a camera's frame: its pose in base_link, position "
+                           '[m] and unit quaternion in the order x, y, z, w')
+    pose.add_argument('--level-on-table', action='store_true',
+                      help="the cloud is in a camera's frame: estimate its pose from the "
+                           'dominant plane (the table: its normal +z, its top at z = '
+                           f'{TABLE_TOP_Z_M} m, x the view direction, objects mid-workspace)')
+    detect.add_argument('--frame', choices=('base_link', 'camera'), default='base_link',
+                        help='the frame of the handles printed [base_link]')
+    detect.add_argument('--max-file-points', type=int, default=None, metavar='N',
+                        help='refuse a file declaring more points, before reading it '
+                             '[perception.files.MAX_FILE_POINTS]')
     detect.set_defaults(run=_detect)
 
     trial = sub.add_parser('trial', help='one grasp in simulation: detect, plan, close, lift')
