@@ -69,7 +69,7 @@ def test_bad_files_exit_2_with_the_reason(tmp_path, capsys):
     garbage = tmp_path / 'garbage.ply'
     garbage.write_text('this is not a ply file')
     status, captured = _run(capsys, str(garbage))
-    assert status == 2 and 'no points' in captured.err
+    assert status == 2 and 'not a PLY file' in captured.err
     nan = tmp_path / 'nan.npy'
     np.save(nan, np.full((100, 3), np.nan))
     status, captured = _run(capsys, str(nan))

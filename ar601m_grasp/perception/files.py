@@ -20,6 +20,7 @@ import ast
 import math
 import re
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,13 +74,16 @@ def load_cloud_file(path: Path | str, *, max_points: int = MAX_FILE_POINTS) -> n
     if max_points < 1:
         raise CloudFileError(f'max_points must be >= 1, got {max_points}')
     readers = {'.npy': _read_npy, '.pcd': _read_pcd, '.ply': _read_ply}
+    size = path.stat().st_size
     suffix = path.suffix.lower()
     if suffix not in readers:
         raise CloudFileError(f'{path}: unknown cloud format {suffix!r}; valid: '
                              + ', '.join(SUFFIXES))
+    if size == 0:
+        raise CloudFileError(f'{path}: the file is empty (0 bytes)')
     try:
         with open(path, 'rb') as handle:
-            points = readers[suffix](handle, path.stat().st_size, max_points)
+            points = readers[suffix](handle, size, max_points)
     except CloudFileError as exc:
         raise CloudFileError(f'{path}: {exc}') from None
     except OSError as exc:
@@ -95,7 +99,7 @@ def _check_count(count: int, max_points: int, what: str) -> None:
         raise CloudFileError(f'{what} declares {count} points; a cloud needs at least one')
     if count > max_points:
         raise CloudFileError(f'{what} declares {count:,} points, more than the maximum of '
-                             f'{max_points:,} (raise it with --max-file-points)')
+                             f'{max_points:,} (max_points, --max-file-points)')
 
 
 def _check_float(name: str, dtype: np.dtype, what: str) -> None:
@@ -143,8 +147,9 @@ def _read_npy(handle, file_size: int, max_points: int) -> np.ndarray:
         if missing:
             raise CloudFileError(f'structured array without field(s) {missing}; it has '
                                  f'{list(dtype.names)}')
+        field_types: Mapping[str, tuple] = dtype.fields or {}
         for name in _XYZ:
-            _check_float(name, dtype.fields[name][0], 'the array\'s')
+            _check_float(name, field_types[name][0], "the array's")
         if len(shape) not in (1, 2):
             raise CloudFileError(f'a structured cloud must have shape (N,) or (H, W), got '
                                  f'{shape}')
@@ -153,7 +158,9 @@ def _read_npy(handle, file_size: int, max_points: int) -> np.ndarray:
         if len(shape) not in (2, 3) or shape[-1] != len(_XYZ):
             raise CloudFileError(f'need an (N, 3) or (H, W, 3) array of x, y, z [m], got '
                                  f'shape {shape}')
-        _check_float('x, y, z', dtype, 'the array\'s')
+        if dtype.kind != 'f':
+            raise CloudFileError(f'the array is {dtype}; x, y, z must be floating point '
+                                 'metres (float32 or float64)')
         grid = shape[:-1]
     count = math.prod(grid)
     _check_count(count, max_points, 'the .npy header')
@@ -200,7 +207,8 @@ _PCD_TYPES = {'F': 'f', 'I': 'i', 'U': 'u'}
 _PCD_DATA = ('ascii', 'binary', 'binary_compressed')
 
 
-def _header_lines(handle, end: re.Pattern, what: str) -> tuple[list[str], str]:
+def _header_lines(handle, end: re.Pattern, end_name: str, what: str
+                  ) -> tuple[list[str], str]:
     """The header's lines up to and including the one matching end, read line by line
     within _MAX_HEADER_BYTES; the data start at handle.tell() afterwards."""
     lines: list[str] = []
@@ -213,11 +221,12 @@ def _header_lines(handle, end: re.Pattern, what: str) -> tuple[list[str], str]:
         try:
             line = raw.decode('ascii').strip()
         except UnicodeDecodeError:
-            raise CloudFileError(f'{what} header has a non-ascii line ({raw[:40]!r})') from None
+            raise CloudFileError(f'{what} header has a non-ascii line ({raw[:16]!r}...)'
+                                 ) from None
         if end.match(line):
             return lines, line
         lines.append(line)
-    raise CloudFileError(f'{what} header without its end line ({end.pattern!r}) in the '
+    raise CloudFileError(f'{what} header without its {end_name} line in the '
                          f'first {_MAX_HEADER_BYTES:,} bytes: not a {what} file, or cut short')
 
 
@@ -228,7 +237,7 @@ def _whole(text: str, key: str, what: str) -> int:
 
 
 def _read_pcd(handle, file_size: int, max_points: int) -> np.ndarray:
-    lines, data_line = _header_lines(handle, re.compile(r'^DATA\b'), 'PCD')
+    lines, data_line = _header_lines(handle, re.compile(r'^DATA\b'), 'DATA', 'PCD')
     header: dict[str, list[str]] = {}
     for line in lines:
         if not line or line.startswith('#'):
@@ -260,8 +269,8 @@ def _read_pcd(handle, file_size: int, max_points: int) -> np.ndarray:
         raise CloudFileError(f'PCD {data_line!r}: valid DATA kinds: ' + ', '.join(_PCD_DATA))
     available = file_size - handle.tell()
     if mode == 'ascii':
-        values = sum(_whole(c, 'COUNT', 'PCD') for c in counts)
-        xyz = _read_ascii_table(handle, available, points, values,
+        per_point = sum(_whole(c, 'COUNT', 'PCD') for c in counts)
+        xyz = _read_ascii_table(handle, available, points, per_point,
                                 [sum(_whole(c, 'COUNT', 'PCD') for c in counts[:i])
                                  for i in (names.index(n) for n in _XYZ)], 'PCD')
     elif mode == 'binary':
@@ -371,9 +380,18 @@ def _read_ascii_table(handle, available: int, rows: int, values: int, columns: l
                              f'{rows * values:,} numbers, found {len(tokens):,}')
     try:
         table = np.array(tokens).astype(np.float64).reshape(rows, values)
-    except ValueError as exc:
-        raise CloudFileError(f'{what} data: not a number ({exc})') from None
+    except ValueError:
+        bad = next(token for token in tokens if not _is_number(token))
+        raise CloudFileError(f'{what} data: {bad[:20]!r} is not a number') from None
     return np.ascontiguousarray(table[:, columns])
+
+
+def _is_number(token: bytes) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 # --- .ply ------------------------------------------------------------------------------
@@ -397,7 +415,7 @@ def _read_ply(handle, file_size: int, max_points: int) -> np.ndarray:
     first = handle.readline(8)
     if first.rstrip(b'\r\n') != b'ply':
         raise CloudFileError('not a PLY file (its first line must be "ply")')
-    lines, _ = _header_lines(handle, re.compile(r'^end_header$'), 'PLY')
+    lines, _ = _header_lines(handle, re.compile(r'^end_header$'), 'end_header', 'PLY')
     fmt, elements = _parse_ply_header(lines)
     names = [element.name for element in elements]
     if 'vertex' not in names:

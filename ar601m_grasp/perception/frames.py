@@ -53,7 +53,7 @@ STAGE_COUNTS = (
     ('n_curved', 'quadric1', 'no sample curved like a graspable radius'),
     ('n_shells', 'quadric2', 'no cylindrical shell fitted'),
     ('n_clear', 'clearance', 'no shell with a clear gap around it'),
-    ('n_handles', 'align/refine/box', 'no set of aligned shells and no box handle'),
+    ('n_handles', 'align/refine/box', 'no set of aligned shells made a handle'),
 )
 
 
@@ -266,11 +266,16 @@ def detect_in_frame(points, config: HandleDetectorConfig | None = None, *,
 def _empty_stage(timings: Mapping[str, float], points_base,
                  config: HandleDetectorConfig) -> tuple[str, str]:
     """The first stage whose count is 0 (or missing: the detector stopped before it)."""
+    after_clusters = False
     for key, stage, reason in STAGE_COUNTS:
         if timings.get(key, 0) == 0:
             if key == 'n_cropped':
                 reason = outside_workspace_message(points_base, config)
+            elif after_clusters:
+                # Objects without a cylinder handle may still get a box: none did either.
+                reason += ', and no object fitted a box handle'
             return stage, reason
+        after_clusters = after_clusters or key == 'n_clusters'
     return STAGE_COUNTS[-1][1], STAGE_COUNTS[-1][2]
 
 
