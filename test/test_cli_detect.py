@@ -1,12 +1,23 @@
-"""`ar601m-grasp detect CLOUD`: exit 0 with handles, 1 with none, 2 for a bad file."""
+"""`ar601m-grasp detect CLOUD`: exit 0 with handles, 1 with none, 2 for a bad file or
+argument; camera-frame clouds with a pose or levelled; every handle field in the JSON."""
 
 import json
+import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from ar601m_grasp.cli import main
-from ar601m_grasp.perception.synthetic import TabletopScene, render_scene, upright_cylinder
+from ar601m_grasp.perception.frames import invert, pose_from_transform, transform_points
+from ar601m_grasp.perception.synthetic import (
+    TabletopScene,
+    head_camera_pose,
+    render_scene,
+    upright_box,
+    upright_cylinder,
+)
 from ar601m_grasp.robot.workspace import write_ply
 
 BOTTLE_XY, BOTTLE_RADIUS = (0.40, -0.20), 0.0325
@@ -74,3 +85,138 @@ def test_bad_files_exit_2_with_the_reason(tmp_path, capsys):
     np.save(nan, np.full((100, 3), np.nan))
     status, captured = _run(capsys, str(nan))
     assert status == 2 and 'finite' in captured.err.lower()
+
+
+HANDLE_FIELDS = {'kind', 'center', 'axis', 'radius', 'extent', 'object_span', 'num_points',
+                 'box_size', 'box_rotation', 'object_parts', 'score', 'cluster_id',
+                 'num_shells'}
+
+
+@pytest.fixture(scope='module')
+def camera_cloud():
+    """A bottle and a box seen by the head camera: (T_base_camera, (H, W, 3) in its frame)."""
+    scene = TabletopScene(objects=(upright_cylinder(BOTTLE_XY, BOTTLE_RADIUS, 0.15),
+                                   upright_box((0.5, 0.05), (0.06, 0.04, 0.12), 0.3)))
+    T = head_camera_pose()
+    points = render_scene(scene, T_base_optical=T, seed=1).points
+    return T, transform_points(points, invert(T))
+
+
+def test_json_has_every_field_of_cylinders_and_boxes(tmp_path, capsys, camera_cloud):
+    T, points = camera_cloud
+    path = tmp_path / 'camera.npy'
+    np.save(path, points.astype(np.float32))
+    position, quaternion = pose_from_transform(T)
+    status, captured = _run(capsys, str(path), '--json', '--camera-pose',
+                            *map(str, position + quaternion))
+    assert status == 0, captured.err
+    report = json.loads(captured.out)
+    assert report['frame'] == 'base_link' and report['shape'] == [480, 640, 3]
+    assert report['camera_pose']['source'] == 'given'
+    assert report['camera_pose']['position'] == pytest.approx(position, abs=1e-5)
+    assert report['empty'] is None and report['stages']['n_handles'] == len(report['handles'])
+    assert list(report['stages'])[:2] == ['n_input', 'n_cropped']
+    kinds = {row['kind']: row for row in report['handles']}
+    assert set(kinds) == {'cylinder', 'box'}
+    for row in report['handles']:
+        assert set(row) == HANDLE_FIELDS
+    bottle, box = kinds['cylinder'], kinds['box']
+    assert np.hypot(bottle['center'][0] - BOTTLE_XY[0], bottle['center'][1] - BOTTLE_XY[1]) \
+        < 0.005
+    lo, hi = bottle['object_span']
+    assert lo <= -bottle['extent'] / 2 < bottle['extent'] / 2 <= hi
+    assert bottle['num_points'] > 100 and bottle['num_shells'] > 0
+    assert bottle['box_size'] is None and bottle['box_rotation'] is None
+    assert sorted(box['box_size'], reverse=True)[:2] == pytest.approx([0.12, 0.06], abs=0.01)
+    rotation = np.array(box['box_rotation'])
+    assert rotation.shape == (3, 3) and np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-4)
+
+
+def test_handles_come_back_in_the_camera_frame(tmp_path, capsys, camera_cloud):
+    T, points = camera_cloud
+    path = tmp_path / 'camera.npy'
+    np.save(path, points)
+    position, quaternion = pose_from_transform(T)
+    pose = [*map(str, position + quaternion)]
+    _, base = _run(capsys, str(path), '--json', '--camera-pose', *pose)
+    status, camera = _run(capsys, str(path), '--json', '--camera-pose', *pose,
+                          '--frame', 'camera')
+    assert status == 0
+    in_base = json.loads(base.out)['handles'][0]
+    in_camera = json.loads(camera.out)['handles'][0]
+    expected = invert(T) @ np.append(in_base['center'], 1.0)
+    assert in_camera['center'] == pytest.approx(expected[:3], abs=2e-5)
+    assert in_camera['radius'] == in_base['radius']
+
+
+def test_levelling_on_the_command_line_says_so(tmp_path, capsys, camera_cloud):
+    _, points = camera_cloud
+    path = tmp_path / 'camera.npy'
+    np.save(path, points)
+    status, captured = _run(capsys, str(path), '--level-on-table')
+    assert status == 0, captured.err
+    first, second = captured.out.splitlines()[:2]
+    assert first.startswith('levelled on the dominant plane') and 'qx qy qz qw' in first
+    assert re.match(r'\d+ handle\(s\) in ', second) and 'base_link frame' in second
+    status, captured = _run(capsys, str(path), '--level-on-table', '--json')
+    report = json.loads(captured.out)
+    assert report['camera_pose']['source'] == 'levelled'
+    assert report['levelling']['inliers'] > 0.5 * report['levelling']['scored']
+    bottle = next(row for row in report['handles'] if row['kind'] == 'cylinder')
+    assert bottle['radius'] == pytest.approx(BOTTLE_RADIUS, abs=0.002)
+
+
+def test_a_camera_cloud_without_its_pose_is_explained(tmp_path, capsys, camera_cloud):
+    _, points = camera_cloud
+    path = tmp_path / 'far.npy'
+    np.save(path, points + [0.0, 0.0, 1.0])  # the table beyond the workspace box
+    status, captured = _run(capsys, str(path))
+    assert status == 1
+    assert 'nothing after stage crop: no point inside the workspace box' in captured.out
+    assert '--camera-pose' in captured.out and 'median' in captured.out
+    status, captured = _run(capsys, str(path), '--json')
+    empty = json.loads(captured.out)['empty']
+    assert empty['stage'] == 'crop' and 'span x' in empty['reason']
+
+
+def test_an_empty_scene_says_which_stage_left_nothing(tmp_path, capsys):
+    path = tmp_path / 'table.npy'
+    np.save(path, render_scene(TabletopScene(), seed=2).points)
+    status, captured = _run(capsys, str(path), '--json')
+    assert status == 1
+    report = json.loads(captured.out)
+    assert report['handles'] == [] and report['empty']['stage'] in ('table', 'cluster')
+    assert report['stages']['n_cropped'] > 100_000
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--frame', 'camera'], '--frame camera needs'),
+    (['--camera-pose', '0', '0', '0', '0', '0', '0', '2'], 'unit quaternion'),
+    (['--camera-pose', '0', '0', '0', '1e200', '0', '0', '1'], 'unit quaternion'),
+    (['--camera-pose', '0', '0', 'nan', '0', '0', '0', '1'], 'finite'),
+    (['--max-file-points', '0'], 'max_points must be >= 1'),
+])
+def test_bad_pose_arguments_exit_2(tmp_path, capsys, bottle_points, argv, words):
+    path = tmp_path / 'scene.npy'
+    np.save(path, bottle_points)
+    status, captured = _run(capsys, str(path), *argv)
+    assert status == 2 and words in captured.err, captured.err
+
+
+def test_pose_and_levelling_exclude_each_other(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(['detect', 'x.npy', '--level-on-table', '--camera-pose', *'0000001'])
+    assert exit_info.value.code == 2 and 'not allowed with' in capsys.readouterr().err
+
+
+def test_detect_imports_neither_open3d_nor_the_simulator(tmp_path, bottle_points):
+    """What keeps `detect` fast to start: its path imports no open3d, pybullet or rclpy."""
+    path = tmp_path / 'scene.npy'
+    np.save(path, bottle_points)
+    code = ('import sys; from ar601m_grasp.cli import main; status = main(["detect", '
+            f'{str(path)!r}, "--json"]); heavy = [m for m in ("open3d", "pybullet", "rclpy", '
+            '"matplotlib") if m in sys.modules]; print(status, heavy, file=sys.stderr)')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert run.stderr.strip().splitlines()[-1] == '0 []', run.stderr
+    assert json.loads(run.stdout)['handles']
