@@ -31,7 +31,7 @@
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>ompl</exec_depend>
   <!-- No rosdep keys exist for these; install them with pip (see requirements.txt). -->
-  <!-- open3d, pybullet, yourdfpy, toppra -->
+  <!-- open3d, pybullet, yourdfpy, toppra, python-lzf (PCD binary_compressed) -->
 
   <test_depend>python3-pytest</test_depend>
 

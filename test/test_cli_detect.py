@@ -220,3 +220,23 @@ def test_detect_imports_neither_open3d_nor_the_simulator(tmp_path, bottle_points
                          timeout=120)
     assert run.stderr.strip().splitlines()[-1] == '0 []', run.stderr
     assert json.loads(run.stdout)['handles']
+
+
+def test_json_keeps_library_prints_off_stdout(tmp_path, capfd, monkeypatch, bottle_points):
+    """A library writing on fd 1 (open3d's warnings do) lands on stderr under --json."""
+    import os
+
+    import ar601m_grasp.perception.frames as frames
+
+    detect = frames.detect_in_frame
+
+    def noisy(*args, **kwargs):
+        os.write(1, b'[Open3D WARNING] something\n')
+        return detect(*args, **kwargs)
+
+    monkeypatch.setattr(frames, 'detect_in_frame', noisy)
+    path = tmp_path / 'scene.npy'
+    np.save(path, bottle_points)
+    assert main(['detect', str(path), '--json']) == 0
+    captured = capfd.readouterr()
+    assert json.loads(captured.out)['handles'] and 'Open3D WARNING' in captured.err
