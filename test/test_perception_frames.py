@@ -213,3 +213,20 @@ def test_real_scans_levelled_give_cylinders_standing_on_the_table(scan):
     # They stand on the table (its points end object_min_height above it).
     bottom = min(h.center[2] + h.object_span[0] * h.axis[2] for h in cylinders)
     assert bottom == pytest.approx(TABLE_TOP_Z_M, abs=0.02)
+
+
+def test_a_matrix_pose_must_be_rigid(camera_scene):
+    _, points = camera_scene
+    scaled = np.diag([2.0, 1.0, 1.0, 1.0])
+    with pytest.raises(InvalidInputError, match='rigid transform'):
+        detect_in_frame(points, T_base_camera=scaled)
+    with pytest.raises(InvalidInputError, match='shape'):
+        detect_in_frame(points, T_base_camera=np.eye(3))
+
+
+def test_a_cloud_that_is_not_xyz_is_refused_in_either_frame():
+    from ar601m_grasp.errors import PerceptionError
+
+    for kwargs in ({'level': True}, {'T_base_camera': np.eye(4)}, {}):
+        with pytest.raises(PerceptionError, match='shape'):
+            detect_in_frame(np.zeros((10, 4)), **kwargs)

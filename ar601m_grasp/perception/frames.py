@@ -26,7 +26,8 @@ from typing import Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ar601m_grasp.errors import InvalidInputError, PerceptionError
+from ar601m_grasp.errors import InvalidInputError, PerceptionError, check_finite
+from ar601m_grasp.perception.cloud import as_cloud_array
 from ar601m_grasp.perception.config import HandleDetectorConfig
 from ar601m_grasp.perception.detector import detect_handles
 from ar601m_grasp.perception.handles import Handle, ObjectPart, frozen_array
@@ -38,6 +39,7 @@ FRAMES: tuple[Frame, ...] = ('base_link', 'camera')
 # A pose typed by hand or taken from tf: its quaternion's norm is 1 to far better than this.
 QUATERNION_NORM_TOLERANCE = 0.01
 MAX_CAMERA_DISTANCE_M = 100.0  # a camera farther from base_link than this is a unit mistake
+_ROTATION_TOLERANCE = 1e-6  # |R^T R - I|, |det R - 1| of a rotation computed in float64
 # The levelled table must be nearly the whole plane fit's choice: any tilt is allowed.
 _ANY_TILT_DEG = 90.0
 _LOOKING_DOWN_SINE = 0.1  # below this the view direction's projection on the table is noise
@@ -102,6 +104,17 @@ def transform_points(points: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.einsum('...j,ij->...i', points, T[:3, :3]) + T[:3, 3]
 
 
+def check_rigid(name: str, T) -> np.ndarray:
+    """T as a float (4, 4) rigid transform, or InvalidInputError saying what is wrong."""
+    T = check_finite(name, T, shape=(4, 4))
+    R = T[:3, :3]
+    error = max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0))
+    if error > _ROTATION_TOLERANCE or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 0:
+        raise InvalidInputError(f'{name} must be a rigid transform (a rotation, last row 0 0 '
+                                f'0 1), got {np.round(T, 4).tolist()}')
+    return T
+
+
 def invert(T: np.ndarray) -> np.ndarray:
     """The inverse of a rigid transform (4, 4)."""
     inverse = np.eye(4)
@@ -147,8 +160,8 @@ def level_on_table(points_camera: np.ndarray, config: HandleDetectorConfig | Non
     """
     config = config or HandleDetectorConfig()
     rng = rng if rng is not None else np.random.default_rng(config.seed)
-    flat = np.asarray(points_camera, dtype=np.float64).reshape(-1, 3)
-    finite = flat[np.isfinite(flat).all(axis=1)]
+    flat = as_cloud_array(points_camera)
+    finite = flat[np.isfinite(flat).all(axis=1)].astype(np.float64)
     if len(finite) < 3:
         raise PerceptionError(f'cannot level a cloud of {len(finite)} finite points on a table')
     plane = fit_table_plane(finite, distance=config.table_distance,
@@ -176,6 +189,8 @@ def level_on_table(points_camera: np.ndarray, config: HandleDetectorConfig | Non
     levelled = transform_points(finite, T)
     height = levelled[:, 2] - TABLE_TOP_Z_M
     on_table = np.abs(height) <= config.table_distance
+    if not on_table.any():  # the plane was fitted to a sample: cannot happen, but say so
+        raise PerceptionError('the levelled table has no point near it: cannot level')
     lo, hi = np.percentile(levelled[on_table, :2], _TABLE_PERCENTILES, axis=0)
     standing = ((height >= config.object_min_height) & (height <= config.object_max_height)
                 & np.all((levelled[:, :2] >= lo) & (levelled[:, :2] <= hi), axis=1))
@@ -250,10 +265,16 @@ def detect_in_frame(points, config: HandleDetectorConfig | None = None, *,
                                 '(--camera-pose) or levelling (--level-on-table)')
     rng = rng if rng is not None else np.random.default_rng(config.seed)
     levelling = level_on_table(points, config, rng=rng) if level else None
-    T = np.eye(4) if levelling is None and T_base_camera is None else (
-        levelling.T_base_camera if levelling is not None else np.asarray(T_base_camera, float))
-    points_base = points if levelling is None and T_base_camera is None else \
-        transform_points(points, T)
+    if levelling is not None:
+        T = levelling.T_base_camera
+    elif T_base_camera is not None:
+        T = check_rigid('T_base_camera', T_base_camera)
+    else:
+        T = np.eye(4)
+    if levelling is None and T_base_camera is None:
+        points_base = points
+    else:  # as_cloud_array: a PerceptionError for what is not a cloud; the shape is kept
+        points_base = transform_points(as_cloud_array(points), T).reshape(np.shape(points))
     timings: dict[str, float] = {}
     handles = detect_handles(points_base, config, rng=rng, timings=timings)
     if frame == 'camera':
