@@ -261,18 +261,37 @@ def test_the_maximum_is_configurable(tmp_path, capsys):
     assert load_cloud_file(path, max_points=HEIGHT * WIDTH).shape == (HEIGHT, WIDTH, 3)
 
 
-def test_a_huge_claim_is_refused_fast_and_small(tmp_path):
-    path = _write(tmp_path, 'huge.ply', _huge_ply())
-    big = _write(tmp_path, 'big.ply', _huge_ply()[:-1000] + bytes(2_000_000))
-    for candidate, max_points in ((path, 10**9), (big, 10**9), (path, 10**6)):
-        tracemalloc.start()
-        started = time.perf_counter()
-        with pytest.raises(CloudFileError, match='98,903,623'):
-            load_cloud_file(candidate, max_points=max_points)
-        seconds = time.perf_counter() - started
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        assert seconds < 0.5 and peak < 1_000_000, (candidate.name, seconds, peak)
+TRILLION = 10**12
+HUGE_CLAIMS = {  # each small, each claiming far more than it holds
+    'huge.ply': (_huge_ply(), '98,903,623'),
+    'big.ply': (_huge_ply()[:-1000] + bytes(2_000_000), '98,903,623'),
+    'huge.npy': (BAD_FILES['claims_21.8_TiB.npy'], r'1,000,000,000,000|\(1000000000000, 3\)'),
+    'binary.pcd': (pcd_bytes(_grid(), 'binary', height=1, header={
+        'WIDTH': str(TRILLION), 'POINTS': str(TRILLION)}), '1,000,000,000,000'),
+    'ascii.pcd': (pcd_bytes(_grid(), 'ascii', height=1, header={
+        'WIDTH': str(TRILLION), 'POINTS': str(TRILLION)}), '1,000,000,000,000'),
+    'compressed.pcd': (pcd_bytes(_grid(), 'binary_compressed', height=1, header={
+        'WIDTH': str(TRILLION), 'POINTS': str(TRILLION)}), '1,000,000,000,000'),
+}
+
+
+@pytest.mark.parametrize('name', sorted(HUGE_CLAIMS))
+@pytest.mark.parametrize('max_points', [10**6, 10**13])
+def test_a_huge_claim_is_refused_fast_and_small(tmp_path, name, max_points):
+    """Refused by the maximum, or (the maximum raised) by the file's size, before any
+    allocation of the claimed size."""
+    data, claim = HUGE_CLAIMS[name]
+    candidate = _write(tmp_path, name, data)
+    with pytest.raises(CloudFileError):  # once first: imports and caches are not the claim
+        load_cloud_file(candidate, max_points=max_points)
+    tracemalloc.start()
+    started = time.perf_counter()
+    with pytest.raises(CloudFileError, match=claim):
+        load_cloud_file(candidate, max_points=max_points)
+    seconds = time.perf_counter() - started
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert seconds < 0.5 and peak < 1_000_000, (seconds, peak)
 
 
 def test_damaged_copies_never_raise_anything_but_cloud_file_error(tmp_path):
