@@ -6,11 +6,8 @@ Exit status: 0 success, 1 the task ran and failed, 2 bad input.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -53,22 +50,30 @@ def load_cloud_file(path: Path, *, max_points: int | None = None) -> np.ndarray:
     return load(path, max_points=MAX_FILE_POINTS if max_points is None else max_points)
 
 
-@contextmanager
-def _stdout_to_stderr(active: bool) -> Iterator[None]:
-    """Send what libraries print on fd 1 (open3d writes its warnings there) to stderr, so
-    that --json leaves nothing but the JSON on stdout."""
-    if not active:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
+class _StdoutToStderr:
+    """While active, what libraries print on fd 1 (open3d writes its warnings there) goes to
+    stderr, so that --json leaves nothing but the JSON on stdout."""
+
+    def __init__(self, active: bool) -> None:
+        self.active = active
+        self.saved: int | None = None
+
+    def __enter__(self) -> None:
+        if self.active:
+            import os
+
+            sys.stdout.flush()
+            self.saved = os.dup(1)
+            os.dup2(2, 1)
+
+    def __exit__(self, *exc_info) -> None:
+        if self.saved is not None:
+            import os
+
+            sys.stdout.flush()
+            os.dup2(self.saved, 1)
+            os.close(self.saved)
+            self.saved = None
 
 
 def _rounded(values, digits: int = 5) -> list:
@@ -113,7 +118,7 @@ def _detect(args: argparse.Namespace) -> int:
     if args.frame == 'camera' and T_base_camera is None and not args.level_on_table:
         raise InvalidInputError('--frame camera needs the camera pose: --camera-pose x y z qx '
                                 'qy qz qw or --level-on-table')
-    with _stdout_to_stderr(args.json):
+    with _StdoutToStderr(args.json):
         started = time.perf_counter()
         points = load_cloud_file(Path(args.cloud), max_points=args.max_file_points)
         read_s = time.perf_counter() - started
