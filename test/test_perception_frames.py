@@ -165,6 +165,13 @@ def test_a_cloud_outside_the_workspace_says_where_it_is(camera_scene):
         assert words in found.empty_reason
 
 
+def test_a_cloud_in_millimetres_gets_a_hint(camera_scene):
+    T_base_camera, points_camera = camera_scene
+    found = detect_in_frame(transform_points(points_camera, T_base_camera) * 1000.0)
+    assert found.empty_stage == 'crop' and 'millimetres' in found.empty_reason
+    assert 'millimetres' not in detect_in_frame(points_camera + [0, 0, 1.0]).empty_reason
+
+
 def test_nothing_found_names_the_stage():
     points = render_scene(TabletopScene(), seed=2).points  # the table alone
     found = detect_in_frame(points)

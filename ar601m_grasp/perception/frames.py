@@ -39,6 +39,8 @@ FRAMES: tuple[Frame, ...] = ('base_link', 'camera')
 # A pose typed by hand or taken from tf: its quaternion's norm is 1 to far better than this.
 QUATERNION_NORM_TOLERANCE = 0.01
 MAX_CAMERA_DISTANCE_M = 100.0  # a camera farther from base_link than this is a unit mistake
+# A depth camera's points lie within a few metres; a median this far means other units.
+_MILLIMETRE_HINT_M = 50.0
 _ROTATION_TOLERANCE = 1e-6  # |R^T R - I|, |det R - 1| of a rotation computed in float64
 # The levelled table must be nearly the whole plane fit's choice: any tilt is allowed.
 _ANY_TILT_DEG = 90.0
@@ -310,8 +312,10 @@ def outside_workspace_message(points_base, config: HandleDetectorConfig) -> str:
              f'{_span(finite[:, 1])}, z {_span(finite[:, 2])} m, median '
              f'{np.round(np.median(finite, axis=0), 3).tolist()} m') if len(finite) else \
         'no point is finite'
+    far = len(finite) and float(np.median(np.linalg.norm(finite, axis=1))) > _MILLIMETRE_HINT_M
+    units = ' Coordinates in millimetres? x, y, z must be metres.' if far else ''
     return (f'no point inside the workspace box x [{lo[0]}, {hi[0]}], y [{lo[1]}, {hi[1]}], '
-            f'z [{lo[2]}, {hi[2]}] m within {config.max_range} m of base_link: {where}. '
+            f'z [{lo[2]}, {hi[2]}] m within {config.max_range} m of base_link: {where}.{units} '
             'A cloud in a camera frame (z forward)? pass --camera-pose x y z qx qy qz qw '
             '(camera in base_link) or --level-on-table; or widen the workspace_* parameters')
 
