@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
+from ar601m_grasp.robot.hand_frame import measure_hand_frame
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.sim.config import RegionConfig, TableConfig
-from ar601m_grasp.sim.hand_frame import measure_hand_frame
 from ar601m_grasp.sim.kinect import (
     KinectConfig,
     add_noise,

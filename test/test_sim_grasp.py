@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
+from ar601m_grasp.robot.hand_frame import measure_hand_frame
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.scene import TABLE_TOP_Z_M
 from ar601m_grasp.sim.execution import Trajectory, execute
-from ar601m_grasp.sim.hand_frame import measure_hand_frame
 from ar601m_grasp.sim.lift import ground_truth, lift_check
 from ar601m_grasp.sim.placement import TablePose
 from ar601m_grasp.sim.reachability import palm_target

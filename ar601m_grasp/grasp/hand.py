@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ar601m_grasp.errors import UrdfError
+from ar601m_grasp.robot.hand_frame import pinch_point
 from ar601m_grasp.robot.model import RobotModel
 
 _MOVABLE = ('revolute', 'continuous')
@@ -169,7 +170,7 @@ class HandKinematics:
         thumb, index = fingers[0], fingers[1]
         thumb_open = thumb.tip_points(np.array([thumb.lower]))[0]
         index_open = index.tip_points(np.array([index.lower]))[0]
-        B_palm = 0.5 * (thumb_open + index_open)
+        B_palm = pinch_point(model)  # the one definition of B (robot.hand_frame)
         wrap = tree.joint_axis_in_palm(index, 0)
         others = [f.tip_points(np.array([f.lower]))[0] for f in fingers[2:]]
         if others and float((np.mean(others, axis=0) - index_open) @ wrap) < 0.0:

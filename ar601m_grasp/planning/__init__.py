@@ -13,7 +13,6 @@ Typical use::
 from ar601m_grasp.planning.cartesian import cartesian_path, interpolate_poses
 from ar601m_grasp.planning.config import PlannerConfig, SceneConfig, TableConfig
 from ar601m_grasp.planning.geometry import SceneObject
-from ar601m_grasp.planning.hand import palm_normal, pinch_point
 from ar601m_grasp.planning.planner import ArmPlanner, PlanResult, Segment
 from ar601m_grasp.planning.rrt import JointPath, JointSpacePlanner
 from ar601m_grasp.planning.scene import CollisionMode, CollisionPair, PlanningScene, densify
@@ -24,6 +23,7 @@ from ar601m_grasp.planning.timing import (
     limit_violations,
     time_parameterize,
 )
+from ar601m_grasp.robot.hand_frame import palm_normal, pinch_point
 
 __all__ = [
     'ArmPlanner', 'CollisionMode', 'CollisionPair', 'JointPath', 'JointSpacePlanner',

@@ -31,7 +31,6 @@ from ar601m_grasp.errors import InvalidInputError, PlanningError, UnreachableErr
 from ar601m_grasp.planning.cartesian import cartesian_path
 from ar601m_grasp.planning.config import PlannerConfig, SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject
-from ar601m_grasp.planning.hand import palm_normal, pinch_point
 from ar601m_grasp.planning.rrt import JointSpacePlanner
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.planning.timing import (
@@ -40,6 +39,7 @@ from ar601m_grasp.planning.timing import (
     TimedTrajectory,
     TrajectoryTimer,
 )
+from ar601m_grasp.robot.hand_frame import palm_normal, pinch_point
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 

@@ -45,11 +45,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.robot.hand_frame import HandFrame, measure_hand_frame
 from ar601m_grasp.robot.ik import IkConfig, IkResult, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.workspace import BatchedForwardKinematics
 from ar601m_grasp.sim.config import LIFT_HEIGHT_M, RegionConfig, TableConfig
-from ar601m_grasp.sim.hand_frame import HandFrame, measure_hand_frame
 from ar601m_grasp.sim.objects import ObjectInfo, object_urdf_path
 
 SIDE, TOP = 'side', 'top'

@@ -1,16 +1,16 @@
-"""The hand's grasp frame, measured from the model's geometry rather than read off a frame name.
+"""The hand's frames, measured from the model's kinematics: the paper's pinch point B, the
+palm normal, and the grasp frame G. The one definition of each; the planner, the grasp
+synthesis and the simulator's reachable region all take them from here.
+
+Measured rather than read off the palm frame's axes, so that a URDF whose palm frame is turned
+otherwise still gives the right directions.
 
 Grasp frame G (the convention of robot_api.md for ``r_palm``): origin at the palm frame's
 origin, x = finger direction, y = towards the pinky, z = palm normal (out of the palm, towards
 a grasped object); right-handed, so y = z cross x. A side grasp of an upright handle puts the
-handle axis along G's y and the object on G's +z side.
-
-Why measure it: the URDF's ``r_palm`` frame is meant to be exactly G, and then
-``R_palm_grasp`` is the identity; if a model's palm frame is rotated otherwise (as the shipped
-URDF's was when this was written: its rpy gives x = out of the back of the hand, y = fingers,
-z = towards the index), the grasp poses below stay right. The axes come from the kinematics:
-x from the wrist towards the mean base of the non-thumb fingers, z the way those fingertips
-move when the fingers start to flex, y = z cross x.
+handle axis along G's y and the object on G's +z side. Its axes: x from the wrist towards the
+mean base of the non-thumb fingers, z the way those fingertips move when the fingers start to
+flex, y = z cross x.
 """
 
 from __future__ import annotations
@@ -20,11 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ar601m_grasp.errors import UrdfError
+from ar601m_grasp.errors import InvalidInputError, UrdfError
 from ar601m_grasp.robot.model import RobotModel
 
-# A small flexion (rad) of every finger: its tips move along the palm normal.
-_PROBE_FLEXION = 0.2
+# The grasp frame's probe: a small flexion of every finger [rad]; its tips move along the
+# palm normal.
+FRAME_PROBE_FLEXION = 0.2
+# palm_normal's probe: a flexion small enough that the fingertips move along the tangent of
+# their arc [rad].
+PROBE_FLEXION = 1e-4
 # Largest |cos| between the measured finger direction and palm normal still called orthogonal
 # enough to build a frame from (they are ~perpendicular on any hand).
 _MAX_AXIS_COSINE = 0.5
@@ -83,7 +87,7 @@ def measure_hand_frame(model: RobotModel) -> HandFrame:
 
     palm, tips_open, bases = poses(open_hand)
     wrist = palm.actInv(data.oMi[wrist_joint]).translation
-    flexed = open_hand + _PROBE_FLEXION
+    flexed = open_hand + FRAME_PROBE_FLEXION
     _, tips_flexed, _ = poses(np.minimum(flexed, model.finger_upper))
     x_axis = _unit(np.mean(bases, axis=0) - wrist)
     motion = np.mean([tips_flexed[f.name] - tips_open[f.name] for f in others], axis=0)
@@ -94,6 +98,40 @@ def measure_hand_frame(model: RobotModel) -> HandFrame:
     z_axis = _unit(normal - (normal @ x_axis) * x_axis)
     y_axis = np.cross(z_axis, x_axis)
     R_palm_grasp = np.column_stack([x_axis, y_axis, z_axis])
-    index = model.fingers[1]
-    pinch_palm = (tips_open[thumb.name] + tips_open[index.name]) / 2
-    return HandFrame(R_palm_grasp=R_palm_grasp, pinch_grasp=R_palm_grasp.T @ pinch_palm)
+    return HandFrame(R_palm_grasp=R_palm_grasp, pinch_grasp=R_palm_grasp.T @ pinch_point(model))
+
+
+def palm_normal(model: RobotModel, fingers: tuple[str, ...]) -> np.ndarray:
+    """The palm's normal (3,) in the palm frame: the way the tips of ``fingers`` start to move
+    when they close from the open hand (the hand faces that way)."""
+    chosen = [k for k, name in enumerate(model.finger_names) if name in fingers]
+    if not chosen:
+        raise InvalidInputError(f'fingers {fingers} name none of {model.finger_names}')
+    tips = [model.fingers[k].tip_frame for k in chosen]
+    q = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
+    open_hand = model.open_hand()
+    flexed = open_hand.copy()
+    flexed[chosen] += PROBE_FLEXION
+    before = model.frame_poses(q, [model.palm_frame, *tips], open_hand)
+    after = model.frame_poses(q, tips, flexed)
+    T_palm = before[model.palm_frame]
+    motion = np.mean([after[t][:3, 3] - before[t][:3, 3] for t in tips], axis=0)
+    # The pads sit off the fingers' axes, so their motion leans along the fingers a little:
+    # keep the part across the finger direction (palm origin to the mean tip).
+    along = np.mean([before[t][:3, 3] for t in tips], axis=0) - T_palm[:3, 3]
+    along /= np.linalg.norm(along)
+    normal = T_palm[:3, :3].T @ (motion - (motion @ along) * along)
+    return normal / np.linalg.norm(normal)
+
+
+def pinch_point(model: RobotModel) -> np.ndarray:
+    """The paper's point B in the palm frame (3,) [m]: midway between the tips of the first two
+    fingers (thumb and index) with the hand open."""
+    if len(model.fingers) < 2:
+        raise InvalidInputError('the pinch point needs two fingers (thumb and index)')
+    q = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
+    tips = [model.fingers[0].tip_frame, model.fingers[1].tip_frame]
+    poses = model.frame_poses(q, [model.palm_frame, *tips])
+    T_palm = poses[model.palm_frame]
+    middle = 0.5 * (poses[tips[0]][:3, 3] + poses[tips[1]][:3, 3])
+    return T_palm[:3, :3].T @ (middle - T_palm[:3, 3])
