@@ -32,6 +32,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from ar601m_grasp.config_fields import param as _param
 from ar601m_grasp.errors import GraspError
 from ar601m_grasp.pipeline.config import PipelineConfig
 from ar601m_grasp.pipeline.selection import HandleSelection
@@ -60,14 +61,6 @@ from ar601m_grasp.ros.spin import run_node
 NODE_NAME = 'grasp_server'
 # Executor threads of main(): the goal's callback waits while others deliver its answers.
 EXECUTOR_THREADS = 4
-
-
-def _param(default, description: str, low: float | None = None, high: float | None = None,
-           read_only: bool = False):
-    metadata: dict = {'description': description, 'read_only': read_only}
-    if low is not None or high is not None:
-        metadata['range'] = (low, high)
-    return field(default=default, metadata=metadata)
 
 
 @dataclass(frozen=True)

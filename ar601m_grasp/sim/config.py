@@ -12,11 +12,12 @@ it plans in is the table the simulator builds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from ar601m_grasp.config_fields import check_ranges
+from ar601m_grasp.config_fields import param as _param
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.scene import (
     BASE_HEIGHT_M,
@@ -33,33 +34,6 @@ from ar601m_grasp.sim.kinect import KinectConfig
 LIFT_HEIGHT_M = 0.10
 LIFT_HOLD_S = 2.0
 LIFT_MAX_SLIP_M = 0.02
-
-
-def _param(default: Any, description: str, low: float | None = None,
-           high: float | None = None) -> Any:
-    metadata: dict[str, Any] = {'description': description}
-    if low is not None or high is not None:
-        metadata['range'] = (low, high)
-    return field(default=default, metadata=metadata)
-
-
-def check_ranges(config: Any) -> None:
-    """InvalidInputError if a field of a config dataclass lies outside its metadata 'range'."""
-    for spec in fields(config):
-        value = getattr(config, spec.name)
-        if is_dataclass(value):
-            continue  # nested configs check themselves on construction
-        bounds = spec.metadata.get('range')
-        if bounds is None or isinstance(value, bool):
-            continue
-        low, high = bounds
-        values = value if isinstance(value, tuple) else (value,)
-        for item in values:
-            if not isinstance(item, int | float) or not np.isfinite(item) or (
-                    low is not None and item < low) or (high is not None and item > high):
-                raise InvalidInputError(
-                    f'{type(config).__name__}.{spec.name} = {value!r} is outside '
-                    f'[{low}, {high}] ({spec.metadata["description"]})')
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,12 @@ both overstates the spread a little (at 1 m: 2.06 mm instead of 1.88 mm) - the c
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
 
+from ar601m_grasp.config_fields import param as _param
 from ar601m_grasp.errors import InvalidInputError, SimulationError, check_finite
 
 # Kinect v1 facts (sources in the module docstring).
@@ -46,10 +47,6 @@ KINECT_DISPARITY_FOCAL_PX = 580.0
 _ROTATION_TOLERANCE = 1e-6
 # The optical frame (z forward, y down) seen from OpenGL's camera frame (z back, y up).
 _T_OPTICAL_GL = np.diag([1.0, -1.0, -1.0, 1.0])
-
-
-def _param(default, description: str, low, high):
-    return field(default=default, metadata={'description': description, 'range': (low, high)})
 
 
 @dataclass(frozen=True)
