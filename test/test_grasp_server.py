@@ -7,6 +7,7 @@ within its timeouts. The grasps that succeed (the five objects, both run modes) 
 test_grasp_end_to_end.
 """
 
+import threading
 import time
 
 import numpy as np
@@ -33,7 +34,12 @@ from ar601m_grasp.ros.conversions import (  # noqa: E402
     point_to_array,
 )
 from ar601m_grasp.ros.graph import UNWATCHED_PARAMETERS, start_in_process  # noqa: E402
-from ar601m_grasp.ros.grasp_client import GraspClient, GraspOutcome  # noqa: E402
+from ar601m_grasp.ros.grasp_client import (  # noqa: E402
+    GraspClient,
+    GraspOutcome,
+    wait_future,
+    wait_until,
+)
 from ar601m_grasp.ros.grasp_server_node import (  # noqa: E402
     GraspServerConfig,
     GraspServerNode,
@@ -207,3 +213,42 @@ def test_cancel_during_the_arm_motion_stops_the_arm(graph, robot_model):
     time.sleep(HELD_STILL_WAIT)
     after = _arm(state, arm)
     assert np.abs(after - before).max() < 0.01, (before, after)
+
+
+def test_goals_sent_at_once_from_several_threads_get_one_acceptance(graph):
+    # The busy check and the taking of the grasp are one step: of goals sent at the same
+    # moment exactly one is accepted, the others are rejected (none runs on a changed scene).
+    client, _ = graph
+    _reset(client)
+    node = client.node
+    senders = [ActionClient(node, Grasp, 'grasp') for _ in range(4)]
+    try:
+        for sender in senders:
+            wait_until(sender.server_is_ready, STARTUP, 'the grasp action')
+        start = threading.Barrier(len(senders))
+        handles: list = [None] * len(senders)
+
+        def send(k: int) -> None:
+            start.wait()
+            # No lift: the accepted goal ends soon after its fingers close.
+            handles[k] = wait_future(senders[k].send_goal_async(Grasp.Goal(lift=False)),
+                                     STARTUP, 'the goal response')
+
+        threads = [threading.Thread(target=send, args=(k,)) for k in range(len(senders))]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(STARTUP)
+        accepted = [h for h in handles if h is not None and h.accepted]
+        assert len(accepted) == 1, [h.accepted if h else None for h in handles]
+        assert sum(h is not None and not h.accepted for h in handles) == len(senders) - 1
+        result = wait_future(accepted[0].get_result_async(), GRASP_TIMEOUT, 'the result')
+        assert result.result.failed_stage in ('', 'approach', 'close'), result.result.message
+        # Once it has ended, the next goal is accepted again.
+        again = wait_future(senders[0].send_goal_async(Grasp.Goal(lift=False)), STARTUP,
+                            'the goal response')
+        assert again.accepted
+        wait_future(again.get_result_async(), GRASP_TIMEOUT, 'the result')
+    finally:
+        for sender in senders:
+            sender.destroy()
