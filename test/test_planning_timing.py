@@ -8,11 +8,11 @@ import toppra.algorithm
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.planning import (
     SmoothPath,
-    TimedTrajectory,
     TrajectoryTimer,
     limit_violations,
     time_parameterize,
 )
+from ar601m_grasp.robot.trajectory import Trajectory
 
 VMAX = np.array([2.0, 2.0, 2.5, 2.5, 3.0, 3.0, 3.0])  # the AR-601M URDF's arm limits
 AMAX = np.full(7, 4.0)
@@ -32,9 +32,12 @@ BOTTLE_TRANSIT = np.array([
 ])
 
 
+NAMES = tuple(f'joint_{k}' for k in range(7))
+
+
 @pytest.fixture(scope='module')
 def timer():
-    return TrajectoryTimer(velocity_limits=VMAX, acceleration_limits=AMAX,
+    return TrajectoryTimer(joint_names=NAMES, velocity_limits=VMAX, acceleration_limits=AMAX,
                            sample_period=PERIOD)
 
 
@@ -190,13 +193,13 @@ def test_concatenation_plays_parts_in_turn(timer):
     a, b = random_paths(2, seed=6)
     b = b - b[0] + a[-1]  # b starts where a ends
     first, second = timer.time(SmoothPath(a)), timer.time(SmoothPath(b))
-    joined = TimedTrajectory.concatenate([first, second])
+    joined = Trajectory.concatenate([first, second])
     assert len(joined.times) == len(first.times) + len(second.times) - 1
     assert joined.duration == pytest.approx(first.duration + second.duration)
     np.testing.assert_array_equal(joined.positions[len(first.times) - 1], a[-1])
     assert np.all(np.diff(joined.times) > 0.0)
     with pytest.raises(InvalidInputError, match='do not meet'):
-        TimedTrajectory.concatenate([second, first])
+        Trajectory.concatenate([second, first])
 
 
 def test_limit_violations_names_what_is_exceeded(timer):
@@ -214,14 +217,20 @@ def test_bad_inputs_are_rejected(timer):
     with pytest.raises(InvalidInputError):
         SmoothPath(np.zeros((2, 7)), 'bezier')
     with pytest.raises(InvalidInputError):
-        TrajectoryTimer(velocity_limits=-VMAX, acceleration_limits=AMAX, sample_period=PERIOD)
+        TrajectoryTimer(joint_names=NAMES, velocity_limits=-VMAX, acceleration_limits=AMAX,
+                        sample_period=PERIOD)
     with pytest.raises(InvalidInputError):
-        TrajectoryTimer(velocity_limits=VMAX, acceleration_limits=AMAX, sample_period=0.0)
+        TrajectoryTimer(joint_names=NAMES, velocity_limits=VMAX, acceleration_limits=AMAX,
+                        sample_period=0.0)
+    with pytest.raises(InvalidInputError, match='3 joint names for 7'):
+        TrajectoryTimer(joint_names=NAMES[:3], velocity_limits=VMAX, acceleration_limits=AMAX,
+                        sample_period=PERIOD)
     with pytest.raises(InvalidInputError):
         timer.time(SmoothPath(np.zeros((2, 3)) + [[0, 0, 0], [1, 1, 1]]))
     with pytest.raises(InvalidInputError):
-        TimedTrajectory(np.array([0.0, 0.0]), np.zeros((2, 7)), np.zeros((2, 7)),
-                        np.zeros((2, 7)))
-    trajectory = time_parameterize(SmoothPath(np.eye(7)[:2]), velocity_limits=VMAX,
+        Trajectory(NAMES, np.array([0.0, 0.0]), np.zeros((2, 7)), np.zeros((2, 7)),
+                   np.zeros((2, 7)))
+    trajectory = time_parameterize(SmoothPath(np.eye(7)[:2]), joint_names=NAMES,
+                                   velocity_limits=VMAX,
                                    acceleration_limits=AMAX, sample_period=PERIOD)
     assert trajectory.duration > 0.0

@@ -206,8 +206,7 @@ def arm_plan_from_result(result: PlanResult) -> ArmPlan:
     if not result.success or result.trajectory is None:
         return ArmPlan(success=False, message=result.message,
                        planning_time=result.planning_time, detail=result)
-    timed = result.trajectory
-    trajectory = Trajectory(result.joint_names, timed.times, timed.positions, timed.velocities)
+    trajectory = result.trajectory
     segments = {s.name: s for s in result.segments}
     if 'approach' not in segments:
         raise InvalidInputError(f'the plan has no approach segment (segments: '

@@ -18,7 +18,6 @@ from ar601m_grasp.planning.rrt import JointPath, JointSpacePlanner
 from ar601m_grasp.planning.scene import CollisionMode, CollisionPair, PlanningScene, densify
 from ar601m_grasp.planning.timing import (
     SmoothPath,
-    TimedTrajectory,
     TrajectoryTimer,
     limit_violations,
     time_parameterize,
@@ -28,7 +27,7 @@ from ar601m_grasp.robot.hand_frame import palm_normal, pinch_point
 __all__ = [
     'ArmPlanner', 'CollisionMode', 'CollisionPair', 'JointPath', 'JointSpacePlanner',
     'PlanResult', 'PlannerConfig', 'PlanningScene', 'SceneConfig', 'SceneObject', 'Segment',
-    'SmoothPath', 'TableConfig', 'TimedTrajectory', 'TrajectoryTimer', 'cartesian_path',
+    'SmoothPath', 'TableConfig', 'TrajectoryTimer', 'cartesian_path',
     'densify', 'interpolate_poses', 'limit_violations', 'palm_normal', 'pinch_point',
     'time_parameterize',
 ]

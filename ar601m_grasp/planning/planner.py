@@ -36,12 +36,12 @@ from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.planning.timing import (
     SmoothPath,
     SplineKind,
-    TimedTrajectory,
     TrajectoryTimer,
 )
 from ar601m_grasp.robot.hand_frame import palm_normal, pinch_point
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.robot.trajectory import Trajectory
 
 ROTATION_TOLERANCE = 1e-6
 # A smoothed segment in collision is densified (a midpoint in every piece) at most this many
@@ -80,7 +80,7 @@ class PlanResult:
     success: bool
     message: str
     joint_names: tuple[str, ...]
-    trajectory: TimedTrajectory | None = None
+    trajectory: Trajectory | None = None
     path: np.ndarray | None = None
     segments: tuple[Segment, ...] = ()
     goal_q: np.ndarray | None = None
@@ -125,6 +125,7 @@ class ArmPlanner:
         self.palm_normal = palm_normal(model, self.scene.config.palm_hull_fingers)
         self.pinch_palm = pinch_point(model)
         self.timer = TrajectoryTimer(
+            joint_names=model.arm_joint_names,
             velocity_limits=self.config.velocity_scale * model.arm_velocity_limit,
             acceleration_limits=np.array(self.config.acceleration_limits),
             sample_period=self.config.sample_period,
@@ -336,7 +337,7 @@ class ArmPlanner:
 
     def _timed(self, scene: PlanningScene,
                parts: list[tuple[str, CollisionMode, np.ndarray]]
-               ) -> tuple[TimedTrajectory, tuple[Segment, ...]]:
+               ) -> tuple[Trajectory, tuple[Segment, ...]]:
         """The segments smoothed, verified, timed and joined."""
         trajectories, segments = [], []
         first = 0
@@ -354,7 +355,7 @@ class ArmPlanner:
             last = first + len(timed.times) - 1
             segments.append(Segment(name, mode, waypoints, first, last))
             first = last
-        return TimedTrajectory.concatenate(trajectories), tuple(segments)
+        return Trajectory.concatenate(trajectories), tuple(segments)
 
     def _verified_spline(self, scene: PlanningScene, waypoints: np.ndarray,
                          mode: CollisionMode, name: str, *,

@@ -24,7 +24,7 @@ trapezoidal time scaling of the path, is replaced by that trapezoid.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -35,6 +35,7 @@ import toppra.interpolator
 from scipy.interpolate import PchipInterpolator
 
 from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
+from ar601m_grasp.robot.trajectory import Trajectory
 
 # Consecutive waypoints closer than this are one waypoint (a zero-length spline piece has no
 # tangent) [rad].
@@ -74,58 +75,6 @@ def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     array = check_finite(name, value, shape=shape).copy()
     array.setflags(write=False)
     return array
-
-
-@dataclass(frozen=True, eq=False)
-class TimedTrajectory:
-    """Joint trajectory samples: times (K,) [s] from 0, strictly increasing; positions,
-    velocities, accelerations (K, n) [rad, rad/s, rad/s^2]."""
-
-    times: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
-
-    def __post_init__(self) -> None:
-        times = _frozen('times', self.times, (-1,))
-        if times.size == 0 or times[0] != 0.0 or np.any(np.diff(times) <= 0.0):
-            raise InvalidInputError('times must start at 0 s and increase strictly')
-        shape = (times.size, np.asarray(self.positions).shape[-1])
-        object.__setattr__(self, 'times', times)
-        for name in ('positions', 'velocities', 'accelerations'):
-            object.__setattr__(self, name, _frozen(name, getattr(self, name), shape))
-
-    @property
-    def duration(self) -> float:
-        """Time of the last sample [s]."""
-        return float(self.times[-1])
-
-    @classmethod
-    def at_rest(cls, q: np.ndarray) -> TimedTrajectory:
-        """A one-sample trajectory holding ``q`` (n,) [rad]."""
-        q = np.asarray(q, dtype=float)[None]
-        return cls(np.zeros(1), q, np.zeros_like(q), np.zeros_like(q))
-
-    @classmethod
-    def concatenate(cls, parts: list[TimedTrajectory]) -> TimedTrajectory:
-        """One trajectory playing ``parts`` in turn; each must start where the previous one
-        ended (the shared sample appears once)."""
-        if not parts:
-            raise InvalidInputError('concatenate needs at least one trajectory')
-        times, positions, velocities, accelerations = [parts[0].times], [parts[0].positions], \
-            [parts[0].velocities], [parts[0].accelerations]
-        offset = parts[0].duration
-        for previous, part in itertools.pairwise(parts):
-            gap = float(np.abs(part.positions[0] - previous.positions[-1]).max())
-            if gap > 1e-6:
-                raise InvalidInputError(f'trajectory parts do not meet: gap {gap:.3g} rad')
-            times.append(part.times[1:] + offset)
-            positions.append(part.positions[1:])
-            velocities.append(part.velocities[1:])
-            accelerations.append(part.accelerations[1:])
-            offset += part.duration
-        return cls(np.concatenate(times), np.vstack(positions), np.vstack(velocities),
-                   np.vstack(accelerations))
 
 
 class _PchipPath(toppra.interpolator.AbstractGeometricPath):
@@ -237,11 +186,16 @@ class TrajectoryTimer:
     log messages, which costs about 1.5 ms each time.
     """
 
-    def __init__(self, *, velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
-                 sample_period: float, grid_points: int = DEFAULT_GRID_POINTS) -> None:
+    def __init__(self, *, joint_names: Sequence[str], velocity_limits: np.ndarray,
+                 acceleration_limits: np.ndarray, sample_period: float,
+                 grid_points: int = DEFAULT_GRID_POINTS) -> None:
+        self.joint_names = tuple(joint_names)
         self.velocity_limits = check_finite('velocity_limits', velocity_limits, shape=(-1,))
         self.acceleration_limits = check_finite('acceleration_limits', acceleration_limits,
                                                 shape=self.velocity_limits.shape)
+        if len(self.joint_names) != len(self.velocity_limits):
+            raise InvalidInputError(f'{len(self.joint_names)} joint names for '
+                                    f'{len(self.velocity_limits)} velocity limits')
         if np.any(self.velocity_limits <= 0.0) or np.any(self.acceleration_limits <= 0.0):
             raise InvalidInputError('velocity and acceleration limits must be > 0')
         if not np.isfinite(sample_period) or sample_period <= 0.0:
@@ -255,7 +209,7 @@ class TrajectoryTimer:
             toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
             toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
 
-    def time(self, path: SmoothPath, *, grid_points: int | None = None) -> TimedTrajectory:
+    def time(self, path: SmoothPath, *, grid_points: int | None = None) -> Trajectory:
         """The time-optimal motion along ``path`` from rest to rest, sampled every
         ``sample_period`` (the last sample at the end), within the limits at every sample.
 
@@ -272,7 +226,7 @@ class TrajectoryTimer:
             raise InvalidInputError(f'path has {path.waypoints.shape[1]} joints, the limits '
                                     f'{len(self.velocity_limits)}')
         if path.is_point:
-            return TimedTrajectory.at_rest(path.waypoints[0])
+            return Trajectory.at_rest(self.joint_names, path.waypoints[0])
         count = self.grid_points if grid_points is None else max(2, int(grid_points))
         spline = path.spline()
         fallback = self._trapezoid_profile(spline, path.length, path.s)
@@ -293,7 +247,7 @@ class TrajectoryTimer:
         positions = spline(s)
         positions[0], positions[-1] = path.waypoints[0], path.waypoints[-1]
         velocities[0] = velocities[-1] = 0.0
-        return TimedTrajectory(times, positions, velocities, accelerations)
+        return Trajectory(self.joint_names, times, positions, velocities, accelerations)
 
     def _excess(self, velocities: np.ndarray, accelerations: np.ndarray) -> np.ndarray:
         """Per sample (K,), the time stretch that would bring it within the limits (<= 1:
@@ -440,11 +394,12 @@ class _ConstantAcceleration:
         return s, self._sd[i] + u * dt, u
 
 
-def time_parameterize(path: SmoothPath, *, velocity_limits: np.ndarray,
-                      acceleration_limits: np.ndarray, sample_period: float,
-                      grid_points: int = DEFAULT_GRID_POINTS) -> TimedTrajectory:
+def time_parameterize(path: SmoothPath, *, joint_names: Sequence[str],
+                      velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
+                      sample_period: float,
+                      grid_points: int = DEFAULT_GRID_POINTS) -> Trajectory:
     """``TrajectoryTimer(...).time(path)`` in one call (see TrajectoryTimer)."""
-    return TrajectoryTimer(velocity_limits=velocity_limits,
+    return TrajectoryTimer(joint_names=joint_names, velocity_limits=velocity_limits,
                            acceleration_limits=acceleration_limits,
                            sample_period=sample_period, grid_points=grid_points).time(path)
 
@@ -457,15 +412,19 @@ def _sample_times(duration: float, period: float) -> np.ndarray:
     return times
 
 
-def limit_violations(trajectory: TimedTrajectory, *, lower: np.ndarray, upper: np.ndarray,
+def limit_violations(trajectory: Trajectory, *, lower: np.ndarray, upper: np.ndarray,
                      velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
                      tolerance: float = 1e-9) -> list[str]:
-    """What in ``trajectory`` exceeds the limits (n,), one line per kind; empty if nothing."""
+    """What in ``trajectory`` exceeds the limits (n,), one line per kind; empty if nothing
+    (a trajectory without velocities or accelerations is checked as at rest there)."""
     problems = []
+    zeros = np.zeros_like(trajectory.positions)
+    velocities = zeros if trajectory.velocities is None else trajectory.velocities
+    accelerations = zeros if trajectory.accelerations is None else trajectory.accelerations
     checks = (('position below lower limit', lower - trajectory.positions),
               ('position above upper limit', trajectory.positions - upper),
-              ('velocity', np.abs(trajectory.velocities) - velocity_limits),
-              ('acceleration', np.abs(trajectory.accelerations) - acceleration_limits))
+              ('velocity', np.abs(velocities) - velocity_limits),
+              ('acceleration', np.abs(accelerations) - acceleration_limits))
     for label, excess in checks:
         worst = float(excess.max())
         if worst > tolerance:

@@ -7,11 +7,15 @@ it (the approach, the lift) with its times starting at 0.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError, check_finite
+
+# Consecutive parts of a trajectory meet within this [rad].
+JOIN_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -19,13 +23,15 @@ class Trajectory:
     """A joint trajectory: names (n), times (K,) [s] from its start, positions (K, n) [rad].
 
     velocities (K, n) [rad/s] are optional (with them the path is cubic Hermite, without it
-    is linear between points).
+    is linear between points); so are accelerations (K, n) [rad/s^2] (a planner's timing
+    gives them).
     """
 
     joint_names: tuple[str, ...]
     times: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray | None = field(default=None)
+    accelerations: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
         names = tuple(self.joint_names)
@@ -50,10 +56,15 @@ class Trajectory:
         positions = check_finite('trajectory positions', self.positions, shape=shape)
         velocities = None if self.velocities is None else check_finite(
             'trajectory velocities', self.velocities, shape=shape)
+        accelerations = None if self.accelerations is None else check_finite(
+            'trajectory accelerations', self.accelerations, shape=shape)
         object.__setattr__(self, 'joint_names', names)
-        object.__setattr__(self, 'times', times)
-        object.__setattr__(self, 'positions', positions)
-        object.__setattr__(self, 'velocities', velocities)
+        for name, value in (('times', times), ('positions', positions),
+                            ('velocities', velocities), ('accelerations', accelerations)):
+            if value is not None:
+                value = value.copy()
+                value.setflags(write=False)
+            object.__setattr__(self, name, value)
 
     @property
     def duration(self) -> float:
@@ -69,7 +80,42 @@ class Trajectory:
         rows = slice(first, last + 1)
         return Trajectory(self.joint_names, self.times[rows] - self.times[first],
                           self.positions[rows],
-                          None if self.velocities is None else self.velocities[rows])
+                          None if self.velocities is None else self.velocities[rows],
+                          None if self.accelerations is None else self.accelerations[rows])
+
+    @classmethod
+    def at_rest(cls, joint_names: tuple[str, ...] | list[str],
+                q: np.ndarray) -> Trajectory:
+        """One sample at t = 0 holding ``q`` (n,) [rad], at rest."""
+        q = np.asarray(q, dtype=float)[None]
+        return cls(tuple(joint_names), np.zeros(1), q, np.zeros_like(q), np.zeros_like(q))
+
+    @classmethod
+    def concatenate(cls, parts: list[Trajectory]) -> Trajectory:
+        """One trajectory playing ``parts`` (the same joints) in turn; each must start where
+        the previous one ended (the shared sample appears once)."""
+        if not parts:
+            raise InvalidInputError('concatenate needs at least one trajectory')
+        first = parts[0]
+        columns: dict[str, list[np.ndarray]] = {
+            name: [getattr(first, name)] for name in ('positions', 'velocities',
+                                                      'accelerations')
+            if all(getattr(p, name) is not None for p in parts)}
+        times, offset = [first.times], first.duration
+        for previous, part in itertools.pairwise(parts):
+            if part.joint_names != first.joint_names:
+                raise InvalidInputError(f'trajectory parts name other joints: '
+                                        f'{list(part.joint_names)}')
+            gap = float(np.abs(part.positions[0] - previous.positions[-1]).max())
+            if gap > JOIN_TOLERANCE:
+                raise InvalidInputError(f'trajectory parts do not meet: gap {gap:.3g} rad')
+            times.append(part.times[1:] + offset)
+            for name, rows in columns.items():
+                rows.append(getattr(part, name)[1:])
+            offset += part.duration
+        stacked = {name: np.vstack(rows) for name, rows in columns.items()}
+        return cls(first.joint_names, np.concatenate(times), stacked['positions'],
+                   stacked.get('velocities'), stacked.get('accelerations'))
 
     @classmethod
     def hold(cls, joint_names: tuple[str, ...] | list[str], positions: np.ndarray,
