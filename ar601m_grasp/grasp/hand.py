@@ -164,7 +164,7 @@ class HandKinematics:
         if len(model.fingers) < _MIN_FINGERS:
             raise UrdfError(f'{model.path}: grasp synthesis needs at least a thumb and an index '
                             f'tip frame, got {[f.tip_frame for f in model.fingers]}')
-        description = _load(model)
+        description = model.description  # parsed once, by RobotModel
         tree = _Tree(description, model)
         fingers = tuple(tree.finger(index) for index in range(len(model.fingers)))
         thumb, index = fingers[0], fingers[1]
@@ -220,16 +220,6 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     out = np.array(array, dtype=np.float64)
     out.setflags(write=False)
     return out
-
-
-def _load(model: RobotModel):
-    import yourdfpy
-
-    try:
-        return yourdfpy.URDF.load(str(model.path), load_meshes=False, build_scene_graph=False,
-                                  build_collision_scene_graph=False)
-    except Exception as exc:  # yourdfpy raises lxml, KeyError, ValueError... on bad files
-        raise UrdfError(f'{model.path}: not a valid URDF ({type(exc).__name__}: {exc})') from exc
 
 
 class _Tree:

@@ -59,6 +59,9 @@ class RobotModel:
                  tip_frames: Sequence[str] = AR601M_TIP_FRAMES) -> None:
         self.path = Path(path) if path is not None else urdf_path()
         description = _load_description(self.path)
+        # The parsed URDF (yourdfpy), kept: the grasp layer reads the fingers' geometry from
+        # it rather than parsing the file again.
+        self.description = description
         self.pin_model = _load_pinocchio(self.path)
         self._data = self.pin_model.createData()
         self.palm_frame = palm_frame
