@@ -19,7 +19,8 @@ import numpy as np
 from ar601m_grasp.robot.hand_frame import measure_hand_frame
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.robot.model import RobotModel
-from ar601m_grasp.sim.config import RegionConfig, TableConfig
+from ar601m_grasp.scene import TableConfig
+from ar601m_grasp.sim.config import RegionConfig
 from ar601m_grasp.sim.kinect import (
     KinectConfig,
     add_noise,

@@ -26,7 +26,8 @@ TABLE_TOP_Z = -0.18
 
 @pytest.fixture(scope='module')
 def scene(robot_model):
-    from ar601m_grasp.planning.config import SceneConfig, TableConfig
+    from ar601m_grasp.planning.config import CollisionTableConfig as TableConfig
+    from ar601m_grasp.planning.config import SceneConfig
 
     return PlanningScene(robot_model, SceneConfig(table=TableConfig(top_z=TABLE_TOP_Z)))
 

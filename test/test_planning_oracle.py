@@ -17,9 +17,9 @@ import pybullet
 import pytest
 from scipy.spatial.transform import Rotation
 
-from ar601m_grasp.planning.config import TableConfig
 from ar601m_grasp.planning.geometry import SceneObject
 from ar601m_grasp.robot.model import RobotModel
+from ar601m_grasp.scene import TableConfig
 
 # Bullet's closest-point distances of convex primitives are exact to about this [m].
 DISTANCE_TOLERANCE = 1e-4

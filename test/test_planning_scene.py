@@ -15,9 +15,9 @@ from ar601m_grasp.planning import (
     PlanningScene,
     SceneConfig,
     SceneObject,
-    TableConfig,
     densify,
 )
+from ar601m_grasp.planning import CollisionTableConfig as TableConfig
 from ar601m_grasp.planning.geometry import convex_hull, outer_points
 
 TABLE = TableConfig()
@@ -243,7 +243,8 @@ def test_box_object_matches_its_corners(robot_model):
 
 def test_an_upright_handle_reaches_down_to_the_table_a_lying_one_does_not():
     from ar601m_grasp.perception.handles import Handle
-    from ar601m_grasp.planning.config import SceneConfig, TableConfig
+    from ar601m_grasp.planning.config import CollisionTableConfig as TableConfig
+    from ar601m_grasp.planning.config import SceneConfig
     from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 
     def handle(axis, center):

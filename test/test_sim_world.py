@@ -10,7 +10,8 @@ import pytest
 from ar601m_grasp.errors import InvalidInputError, SimulationError, UnreachableError
 from ar601m_grasp.robot.hand_frame import measure_hand_frame
 from ar601m_grasp.scene import BASE_HEIGHT_M
-from ar601m_grasp.sim.config import ExecutionConfig, RegionConfig, SceneConfig, TableConfig
+from ar601m_grasp.sim.config import ExecutionConfig, RegionConfig, SceneConfig
+from ar601m_grasp.sim.config import PhysicalTableConfig as TableConfig
 from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, execute, start_following
 from ar601m_grasp.sim.lift import ground_truth
 from ar601m_grasp.sim.objects import object_info

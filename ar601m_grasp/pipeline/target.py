@@ -14,7 +14,7 @@ from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
 from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
-from ar601m_grasp.planning.config import SceneConfig, TableConfig
+from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 
@@ -61,7 +61,7 @@ def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) ->
            config.seed_rng)
 
     def build() -> SeedTable:
-        scene = PlanningScene(hand.model, SceneConfig(table=TableConfig(enabled=False)))
+        scene = PlanningScene(hand.model, SceneConfig(table=CollisionTableConfig(enabled=False)))
         return SeedTable.build(hand.model, samples=config.seed_samples,
                                rotation_scale=config.seed_rotation_scale, seed=config.seed_rng,
                                keep=scene.state_checker(CollisionMode.TRANSIT))

@@ -11,7 +11,7 @@ Typical use::
 """
 
 from ar601m_grasp.planning.cartesian import cartesian_path, interpolate_poses
-from ar601m_grasp.planning.config import PlannerConfig, SceneConfig, TableConfig
+from ar601m_grasp.planning.config import CollisionTableConfig, PlannerConfig, SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject
 from ar601m_grasp.planning.planner import ArmPlanner, PlanResult, Segment
 from ar601m_grasp.planning.rrt import JointPath, JointSpacePlanner
@@ -27,7 +27,7 @@ from ar601m_grasp.robot.hand_frame import palm_normal, pinch_point
 __all__ = [
     'ArmPlanner', 'CollisionMode', 'CollisionPair', 'JointPath', 'JointSpacePlanner',
     'PlanResult', 'PlannerConfig', 'PlanningScene', 'SceneConfig', 'SceneObject', 'Segment',
-    'SmoothPath', 'TableConfig', 'TrajectoryTimer', 'cartesian_path',
+    'SmoothPath', 'CollisionTableConfig', 'TrajectoryTimer', 'cartesian_path',
     'densify', 'interpolate_poses', 'limit_violations', 'palm_normal', 'pinch_point',
     'time_parameterize',
 ]

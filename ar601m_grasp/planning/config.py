@@ -9,14 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.scene import (
-    TABLE_THICKNESS_M,
-    TABLE_TOP_Z_M,
-    TABLE_X_MAX_M,
-    TABLE_X_MIN_M,
-    TABLE_Y_MAX_M,
-    TABLE_Y_MIN_M,
-)
+from ar601m_grasp.scene import TABLE_TOP_Z_M, TableConfig
 
 TABLE_TOP_Z = TABLE_TOP_Z_M  # ar601m_grasp.scene: the robot's stance and the table
 AR601M_PALM_HULL_FINGERS = ('index', 'middle', 'ring', 'pinky')
@@ -26,30 +19,11 @@ DEFAULT_ACCELERATION_LIMIT = 4.0
 
 
 @dataclass(frozen=True)
-class TableConfig:
-    """The table top as a box in base_link: top face at ``top_z``, spanning
-    [x_min, x_max] x [y_min, y_max]."""
+class CollisionTableConfig(TableConfig):
+    """The table (scene.TableConfig) as the planner's collision scene holds it."""
 
-    top_z: float = field(default=TABLE_TOP_Z, metadata={
-        'description': 'height of the table top in base_link [m]', 'range': (-2.0, 1.0)})
-    x_min: float = field(default=TABLE_X_MIN_M, metadata={
-        'description': 'near edge of the table along base_link x [m]', 'range': (-2.0, 2.0)})
-    x_max: float = field(default=TABLE_X_MAX_M, metadata={
-        'description': 'far edge of the table along base_link x [m]', 'range': (-2.0, 2.0)})
-    y_min: float = field(default=TABLE_Y_MIN_M, metadata={
-        'description': 'right edge of the table along base_link y [m]', 'range': (-2.0, 2.0)})
-    y_max: float = field(default=TABLE_Y_MAX_M, metadata={
-        'description': 'left edge of the table along base_link y [m]', 'range': (-2.0, 2.0)})
-    thickness: float = field(default=TABLE_THICKNESS_M, metadata={
-        'description': 'thickness of the table top [m]', 'range': (0.001, 1.0)})
     enabled: bool = field(default=True, metadata={
         'description': 'whether the table is part of the collision scene'})
-
-    def __post_init__(self) -> None:
-        if self.x_min >= self.x_max or self.y_min >= self.y_max:
-            raise InvalidInputError(
-                f'table extent must have x_min < x_max and y_min < y_max, got x [{self.x_min}, '
-                f'{self.x_max}], y [{self.y_min}, {self.y_max}]')
 
 
 @dataclass(frozen=True)
@@ -62,7 +36,7 @@ class SceneConfig:
     a margin of 5 mm or 1 mm.
     """
 
-    table: TableConfig = field(default_factory=TableConfig)
+    table: CollisionTableConfig = field(default_factory=CollisionTableConfig)
     padding: float = field(default=0.01, metadata={
         'description': 'clearance kept between the robot and the table [m]',
         'range': (0.0005, 0.2)})

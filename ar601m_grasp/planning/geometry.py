@@ -15,8 +15,8 @@ import numpy as np
 import pinocchio as pin
 
 from ar601m_grasp.errors import InvalidInputError, UrdfError, check_finite
-from ar601m_grasp.planning.config import SceneConfig, TableConfig
-from ar601m_grasp.scene import down_to_floor
+from ar601m_grasp.planning.config import SceneConfig
+from ar601m_grasp.scene import TableConfig, down_to_floor
 
 ObjectKind = Literal['cylinder', 'box']
 ROTATION_TOLERANCE = 1e-6

@@ -6,8 +6,8 @@ Poses and extents are in ``base_link`` (the torso, REP-103: x forward, y left, z
 a name says ``world``; the simulator's world frame is base_link shifted up by
 ``SceneConfig.base_height`` (the floor is world z = 0).
 
-The planner imports ``SceneConfig`` / ``TableConfig`` from here, so that the collision scene
-it plans in is the table the simulator builds.
+The table's top is ``ar601m_grasp.scene.TableConfig``, the one the planner avoids too; the
+simulator adds its legs and friction (PhysicalTableConfig).
 """
 
 from __future__ import annotations
@@ -19,15 +19,7 @@ import numpy as np
 from ar601m_grasp.config_fields import check_ranges
 from ar601m_grasp.config_fields import param as _param
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.scene import (
-    BASE_HEIGHT_M,
-    TABLE_THICKNESS_M,
-    TABLE_TOP_Z_M,
-    TABLE_X_MAX_M,
-    TABLE_X_MIN_M,
-    TABLE_Y_MAX_M,
-    TABLE_Y_MIN_M,
-)
+from ar601m_grasp.scene import BASE_HEIGHT_M, TableConfig
 from ar601m_grasp.sim.kinect import KinectConfig
 
 # OBJECTS.md: lift by at least 0.10 m, hold 2 s, slip under 0.02 m relative to the palm.
@@ -37,48 +29,14 @@ LIFT_MAX_SLIP_M = 0.02
 
 
 @dataclass(frozen=True)
-class TableConfig:
-    """The table in front of the robot: an axis-aligned slab in base_link, on four legs."""
+class PhysicalTableConfig(TableConfig):
+    """The table as the simulator builds it: the top (scene.TableConfig) on four legs."""
 
-    x_min: float = _param(TABLE_X_MIN_M, 'near edge of the table top along base_link x [m]',
-                          -3.0, 3.0)
-    x_max: float = _param(TABLE_X_MAX_M, 'far edge of the table top along base_link x [m]',
-                          -3.0, 3.0)
-    y_min: float = _param(TABLE_Y_MIN_M, 'right edge of the table top along base_link y [m]',
-                          -3.0, 3.0)
-    y_max: float = _param(TABLE_Y_MAX_M, 'left edge of the table top along base_link y [m]',
-                          -3.0, 3.0)
-    top_z: float = _param(TABLE_TOP_Z_M, 'height of the table top in base_link [m]', -2.0, 1.0)
-    thickness: float = _param(TABLE_THICKNESS_M, 'thickness of the table top [m]', 0.005, 0.5)
     legs: bool = _param(True, 'give the table four legs down to the floor (else a slab only)')
     leg_width: float = _param(0.04, 'side of the square legs [m]', 0.01, 0.2)
     lateral_friction: float = _param(
         0.6, "table top's lateral friction; Bullet multiplies it with the object's [1]",
         0.0, 2.0)
-
-    def __post_init__(self) -> None:
-        check_ranges(self)
-        if self.x_min >= self.x_max or self.y_min >= self.y_max:
-            raise InvalidInputError(
-                f'TableConfig needs x_min < x_max and y_min < y_max, got x [{self.x_min}, '
-                f'{self.x_max}], y [{self.y_min}, {self.y_max}]')
-
-    @property
-    def centre(self) -> np.ndarray:
-        """Centre of the table top's upper face in base_link (3,) [m]."""
-        return np.array([(self.x_min + self.x_max) / 2, (self.y_min + self.y_max) / 2,
-                         self.top_z])
-
-    @property
-    def size(self) -> np.ndarray:
-        """Extent of the top along x, y, z (3,) [m]."""
-        return np.array([self.x_max - self.x_min, self.y_max - self.y_min, self.thickness])
-
-    def contains(self, points_xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """Which points (N, 2) [m] (base_link x, y) lie on the top, ``margin`` [m] inside."""
-        xy = np.atleast_2d(np.asarray(points_xy, dtype=np.float64))
-        return ((xy[:, 0] >= self.x_min + margin) & (xy[:, 0] <= self.x_max - margin)
-                & (xy[:, 1] >= self.y_min + margin) & (xy[:, 1] <= self.y_max - margin))
 
 
 @dataclass(frozen=True)
@@ -87,7 +45,7 @@ class SceneConfig:
 
     base_height: float = _param(BASE_HEIGHT_M, 'base_link (torso bottom) above the floor [m]',
                                 0.1, 3.0)
-    table: TableConfig = field(default_factory=TableConfig)
+    table: PhysicalTableConfig = field(default_factory=PhysicalTableConfig)
 
     def __post_init__(self) -> None:
         check_ranges(self)

@@ -18,7 +18,8 @@ from types import MappingProxyType
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError, UnreachableError, check_finite
-from ar601m_grasp.sim.config import RegionConfig, TableConfig
+from ar601m_grasp.scene import TableConfig
+from ar601m_grasp.sim.config import RegionConfig
 from ar601m_grasp.sim.objects import ObjectInfo
 
 RANDOM_POSE_ATTEMPTS = 100

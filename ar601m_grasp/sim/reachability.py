@@ -49,7 +49,8 @@ from ar601m_grasp.robot.hand_frame import HandFrame, measure_hand_frame
 from ar601m_grasp.robot.ik import IkConfig, IkResult, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.workspace import BatchedForwardKinematics
-from ar601m_grasp.sim.config import LIFT_HEIGHT_M, RegionConfig, TableConfig
+from ar601m_grasp.scene import TableConfig
+from ar601m_grasp.sim.config import LIFT_HEIGHT_M, RegionConfig
 from ar601m_grasp.sim.objects import ObjectInfo, object_urdf_path
 
 SIDE, TOP = 'side', 'top'
@@ -320,10 +321,10 @@ def _collision_checker(model: RobotModel):
     every trial there failed at 'target'). The table is left out: the region's single hand
     pose per approach touches it where the grasp's other orientations do not (with the
     table, the ladle's and the cup's regions were empty)."""
-    from ar601m_grasp.planning.config import SceneConfig, TableConfig
+    from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
     from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 
-    scene = PlanningScene(model, SceneConfig(table=TableConfig(enabled=False)))
+    scene = PlanningScene(model, SceneConfig(table=CollisionTableConfig(enabled=False)))
     return scene.state_checker(CollisionMode.TRANSIT)
 
 
