@@ -73,5 +73,13 @@ grasp_server:
       # a finger that stopped at least this short of its command is held by the object (the robot's
       # own contact and hold sense) [rad]; range [0.0, 1.5]
       contact_margin: 0.02
+      # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
+      # the object, it backs out, perceives again and tries another palm pose, up to this many in
+      # all; range [1, 10]
+      max_attempts: 3
+      # when no palm pose of a handle is reachable or plans, try the next handle (best first)
+      try_other_handles: true
+      # wall time after which no further handle is tried before motion [s]; range [0.0, 600.0]
+      fallback_budget: 10.0
       # fail at the fingers stage unless the solver predicts force closure
       require_force_closure: false

@@ -72,15 +72,48 @@ def test_the_whole_sequence_drives_the_robot_stage_by_stage(robot_model, solvers
 
 def test_fingers_that_reach_their_command_closed_on_nothing(robot_model, solvers, points):
     robot = FakeRobot(robot_model, points, finger_block=0.0)
-    outcome, _ = _run(robot_model, solvers, robot)
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=1)
     assert not outcome.success and outcome.failed_stage == 'close'
     assert 'closed on nothing' in outcome.message
     assert robot.calls.count('execute') == 3  # no lift after an empty hand
 
 
+def test_a_hand_that_closed_on_nothing_backs_out_and_tries_another_palm_pose(
+        robot_model, solvers, points):
+    # The first close finds nothing (the fingers reach their command); the second holds.
+    robot = FakeRobot(robot_model, points, finger_block=0.0)
+    closes = {'n': 0}
+    real_execute = robot.execute
+
+    def execute(trajectory, **kwargs):
+        closing = trajectory.joint_names == robot_model.finger_active_names and \
+            trajectory.positions[-1].max() > robot_model.open_hand().max() + 0.3
+        if closing:
+            closes['n'] += 1
+            robot.finger_block = 0.0 if closes['n'] == 1 else 0.3
+        return real_execute(trajectory, **kwargs)
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot)
+    assert outcome.success, outcome.message
+    assert [(a.number, a.stage) for a in outcome.attempts] == [(1, 'close')]
+    assert 'closed on nothing' in outcome.attempts[0].reason and 'attempt 2' in outcome.message
+    stages = [r.stage for r in outcome.records]
+    assert stages.count('perceive') == 2 and 'retreat' in stages
+    assert stages.index('retreat') == stages.index('close') + 1
+    # It backed out along the approach, reversed, to where it started.
+    opened, retreat = robot.motions[3], robot.motions[4]
+    np.testing.assert_allclose(opened.positions[-1], outcome.target.preshape_active)
+    np.testing.assert_allclose(retreat.positions[0], robot.motions[1].positions[-1])
+    np.testing.assert_allclose(retreat.positions[-1], robot.motions[1].positions[0])
+    # The second attempt grasped at another palm pose.
+    first_grasp = robot.motions[1].positions[-1]
+    assert not np.allclose(outcome.plan.approach.positions[-1], first_grasp, atol=1e-3)
+
+
 def test_an_object_that_falls_out_during_the_hold_fails_the_hold(robot_model, solvers, points):
     robot = FakeRobot(robot_model, points, drop_after=4)  # after the lift
-    outcome, _ = _run(robot_model, solvers, robot)
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=1)
     assert not outcome.success and outcome.failed_stage == 'hold'
     assert 'left the hand' in outcome.message
     assert outcome.hold.short_after_close and not outcome.hold.holding
@@ -124,3 +157,28 @@ def test_the_sequence_imports_no_simulator_and_no_ros():
                           text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert 'imported: []' in done.stdout
+
+
+def test_a_handle_the_hand_cannot_take_is_passed_over_for_the_next(robot_model, points):
+    # A 3 mm "handle" ranked first (as the detector reports a box edge now and then, or a
+    # mug's thin handle beside its body): the target fails there and the bottle is taken.
+    from ar601m_grasp.perception.handles import Handle
+
+    thin = Handle(kind='cylinder', center=np.array([0.32, -0.12, -0.06]),
+                  axis=np.array([0.0, 0.0, 1.0]), radius=0.0015, extent=0.1, score=9.0,
+                  shells=None, cluster_id=7, num_points=50)
+
+    class ThinFirst(LocalSolvers):
+        def detect(self, cloud, **kwargs):
+            return [thin, *super().detect(cloud, **kwargs)]
+
+    robot = FakeRobot(robot_model, points)
+    outcome, _ = _run(robot_model, ThinFirst(robot_model), robot)
+    assert outcome.success, outcome.message
+    assert [(a.number, a.stage, a.handle_index) for a in outcome.attempts] == [(1, 'target', 0)]
+    assert 'diameter' in outcome.attempts[0].reason
+    assert outcome.handle is outcome.handles[1]
+    # Without the fallback the first handle's failure ends the grasp.
+    alone, _ = _run(robot_model, ThinFirst(robot_model), FakeRobot(robot_model, points),
+                    try_other_handles=False)
+    assert alone.failed_stage == 'target' and 'diameter' in alone.message

@@ -106,6 +106,10 @@ class _GroundTruthWatch:
 
     def on_stage(self, stage: str, _detail: str, _fraction: float) -> None:
         world = self.world
+        if stage == 'perceive' and self._seen(stage):  # a new attempt after a regrasp
+            self.stop()
+            self.__init__(world, self.criterion)  # type: ignore[misc]
+            self._seen(stage)
         if stage == 'close' and not self._seen(stage):
             rest, now = world.T_base_object_rest, world.object_pose()
             self.pushed = 0.0 if rest is None else float(np.linalg.norm(now[:3, 3]

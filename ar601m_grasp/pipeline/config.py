@@ -96,5 +96,15 @@ class PipelineConfig:
         'description': "a finger that stopped at least this short of its command is held by "
                        "the object (the robot's own contact and hold sense) [rad]",
         'range': (0.0, 1.5)})
+    max_attempts: int = field(default=3, metadata={
+        'description': "grasps tried in motion: when the robot's own senses say the hand closed "
+                       'on nothing or lost the object, it backs out, perceives again and tries '
+                       'another palm pose, up to this many in all', 'range': (1, 10)})
+    try_other_handles: bool = field(default=True, metadata={
+        'description': 'when no palm pose of a handle is reachable or plans, try the next '
+                       'handle (best first)'})
+    fallback_budget: float = field(default=10.0, metadata={
+        'description': 'wall time after which no further handle is tried before motion [s]',
+        'range': (0.0, 600.0)})
     require_force_closure: bool = field(default=False, metadata={
         'description': 'fail at the fingers stage unless the solver predicts force closure'})

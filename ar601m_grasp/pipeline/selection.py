@@ -46,6 +46,18 @@ class HandleSelection:
         if not np.isfinite(self.radius) or self.radius <= 0.0:
             raise InvalidInputError(f'selection radius must be > 0 m, got {self.radius}')
 
+    def candidates(self, handles: list[Handle]) -> list[Handle]:
+        """The handles to try, in order: every handle (best first), the ``index``-th alone,
+        or those within ``radius`` of ``point`` (best first); StageError('select') says why
+        none is."""
+        first = self.choose(handles)
+        if self.index is not None:
+            return [first]
+        if self.point is not None:
+            point = np.array(self.point)
+            return [h for h in handles if np.linalg.norm(h.center - point) <= self.radius]
+        return list(handles)
+
     def choose(self, handles: list[Handle]) -> Handle:
         """The selected handle; StageError('select') says why none is."""
         if not handles:

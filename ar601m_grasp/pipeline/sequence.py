@@ -90,6 +90,17 @@ class HoldSense:
     holding: bool
 
 
+@dataclass(frozen=True)
+class Attempt:
+    """A grasp attempt that failed and was followed by another: its number (1 = the first),
+    the stage that failed, why, and the index of its handle among those detected."""
+
+    number: int
+    stage: str
+    reason: str
+    handle_index: int
+
+
 @dataclass(frozen=True, eq=False)
 class GraspOutcome:
     """What one run of the sequence did.
@@ -97,8 +108,10 @@ class GraspOutcome:
     success: the robot's own verdict (every stage passed); failed_stage: '' on success;
     canceled: the caller stopped it; handles, handle, target, candidate, fingers, plan,
     close_active: what each stage chose (None where it did not get that far); records: each
-    stage run, in order; stage_times: wall time per stage [s]; hold: the robot's hold
-    evidence (None before 'close' ended).
+    stage run, in order (a fallback or a regrasp runs stages again); stage_times: wall time
+    per stage [s], summed over the runs; hold: the robot's hold evidence (None before
+    'close' ended); attempts: each failure that was followed by another try (another handle
+    before motion, another palm pose after backing out), in order.
     """
 
     success: bool
@@ -115,6 +128,29 @@ class GraspOutcome:
     records: tuple[StageRecord, ...] = ()
     stage_times: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     hold: HoldSense | None = None
+    attempts: tuple[Attempt, ...] = ()
+
+
+class _RegraspError(StageError):
+    """The robot's own senses say the grasp failed in motion: back out and try again."""
+
+    def __init__(self, stage: str, reason: str, T_base_palm: np.ndarray,
+                 handle_index: int) -> None:
+        super().__init__(stage, reason)
+        self.T_base_palm, self.handle_index = T_base_palm, handle_index
+
+
+# Two palm poses closer than this are the same one, for not trying it again [m, rad].
+SAME_POSE_DISTANCE_M = 0.01
+SAME_POSE_ANGLE_RAD = 0.2
+
+
+def _same_pose(T_a: np.ndarray, T_b: np.ndarray) -> bool:
+    """Whether two palm poses (4, 4) are within SAME_POSE_DISTANCE_M and SAME_POSE_ANGLE_RAD."""
+    if np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]) > SAME_POSE_DISTANCE_M:
+        return False
+    cosine = (np.trace(T_a[:3, :3].T @ T_b[:3, :3]) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cosine, -1.0, 1.0))) <= SAME_POSE_ANGLE_RAD
 
 
 class _CanceledError(GraspError):
@@ -165,40 +201,54 @@ class _Run:
         self.records: list[StageRecord] = []
         self.times: dict[str, float] = {}
         self.fraction = 0.0  # of the whole grasp, reported in the feedback
+        self.attempts: list[Attempt] = []  # what failed before the final try
 
     @contextmanager
     def stage(self, name: str, detail: str) -> Iterator[dict[str, str]]:
-        """Time a stage, report it, and turn a GraspError inside it into StageError."""
+        """Time a stage, report it, record how it ended, and turn a GraspError inside it into
+        StageError."""
         if self.should_cancel():
             raise _CanceledError(name)
         if self.deadline is not None and time.monotonic() > self.deadline:
-            raise StageError(name, 'the grasp ran out of time before this stage began')
-        self.fraction = max(self.fraction, STAGES.index(name) / len(STAGES))
+            reason = 'the grasp ran out of time before this stage began'
+            self.records.append(StageRecord(name, False, reason, 0.0))
+            raise StageError(name, reason)
+        if name in STAGES:  # a retreat keeps the fraction where the failure left it
+            self.fraction = max(self.fraction, STAGES.index(name) / len(STAGES))
         if self.on_stage is not None:
             self.on_stage(name, detail, self.fraction)
         note = {'message': ''}
         begin = time.perf_counter()
+
+        def record(success: bool, message: str) -> None:
+            seconds = time.perf_counter() - begin
+            self.times[name] = self.times.get(name, 0.0) + seconds
+            self.records.append(StageRecord(name, success, message, seconds))
+
         try:
             yield note
-        except (StageError, _CanceledError):
+        except _CanceledError:
+            record(False, 'canceled')
+            raise
+        except StageError as exc:
+            record(False, exc.reason)
             raise
         except GraspError as exc:  # a bad cloud, a handle the hand cannot take, no answer
             if self.should_cancel():  # a wait that ended because of the cancel
+                record(False, 'canceled')
                 raise _CanceledError(name) from exc
+            record(False, str(exc))
             raise StageError(name, str(exc)) from exc
-        finally:
-            seconds = time.perf_counter() - begin
-            self.times[name] = self.times.get(name, 0.0) + seconds
-        self.records.append(StageRecord(name, True, note['message'], seconds))
+        record(True, note['message'])
 
     def execute(self) -> GraspOutcome:
         try:
             self._stages()
         except _CanceledError as exc:
-            self.records.append(StageRecord(exc.stage, False, 'canceled', 0.0))
+            if not self.records or self.records[-1].stage != exc.stage:
+                self.records.append(StageRecord(exc.stage, False, 'canceled', 0.0))
             return self._outcome(False, exc.stage, f'{exc.stage}: canceled', canceled=True)
         except StageError as exc:
-            self.records.append(StageRecord(exc.stage, False, exc.reason, 0.0))
             return self._outcome(False, exc.stage, str(exc))
         return self._outcome(True, '', self.chosen.get('verdict', 'grasped'))
 
@@ -211,26 +261,76 @@ class _Run:
             target=c.get('target'), candidate=c.get('candidate'), fingers=c.get('fingers'),
             plan=c.get('plan'), close_active=c.get('close_active'),
             records=tuple(self.records), stage_times=MappingProxyType(dict(self.times)),
-            hold=c.get('hold'))
+            hold=c.get('hold'), attempts=tuple(self.attempts))
 
     # --- the stages -----------------------------------------------------------------------
     def _stages(self) -> None:
-        config, model, c = self.config, self.model, self.chosen
+        """Attempts until one holds: each perceives anew, plans (falling back over handles and
+        palm candidates) and moves; a grasp that closes on nothing or loses the object is
+        backed out of and tried again with another palm pose, up to max_attempts."""
+        config, c = self.config, self.chosen
+        excluded: list[np.ndarray] = []  # palm poses that closed on nothing or lost the object
+        for attempt in range(1, config.max_attempts + 1):
+            c['attempt'] = attempt
+            try:
+                self._attempt(excluded)
+                return
+            except _RegraspError as failure:
+                self.attempts.append(Attempt(attempt, failure.stage, failure.reason,
+                                             failure.handle_index))
+                excluded.append(failure.T_base_palm)
+                if attempt == config.max_attempts:
+                    raise StageError(failure.stage, f'{failure.reason} (attempt {attempt} of '
+                                                    f'{config.max_attempts})') from failure
+                self._retreat(failure.stage)
+
+    def _attempt(self, excluded: list[np.ndarray]) -> None:
+        config, c = self.config, self.chosen
         with self.stage('perceive', "detecting handles in the robot's latest cloud") as note:
             cloud = self.robot.latest_cloud()
             c['handles'] = list(self.solvers.detect(cloud))
             note['message'] = f"{len(c['handles'])} handle(s)"
         with self.stage('select', f"{len(c['handles'])} handle(s)") as note:
-            handle = c['handle'] = self.selection.choose(c['handles'])
-            note['message'] = (f'{handle.kind} handle at '
-                               f'{np.round(handle.center, 3).tolist()} m')
+            order = self.selection.candidates(c['handles'])
+            if not config.try_other_handles:
+                order = order[:1]
+            note['message'] = (f'{len(order)} handle(s) to try, first a {order[0].kind} at '
+                               f'{np.round(order[0].center, 3).tolist()} m')
+        began = time.monotonic()
+        for k, handle in enumerate(order):
+            try:
+                self._prepare(handle, excluded)
+                c['handle_index'] = c['handles'].index(handle)
+                break
+            except StageError as failure:
+                self.attempts.append(Attempt(c['attempt'], failure.stage, failure.reason,
+                                             c['handles'].index(handle)))
+                spent = time.monotonic() - began
+                last = k == len(order) - 1
+                if last or spent > config.fallback_budget:
+                    if k > 0:
+                        why = 'no other handle' if last else (
+                            f'the fallback budget of {config.fallback_budget} s is spent')
+                        raise StageError(failure.stage, f'{failure.reason} ({k + 1} handles '
+                                                        f'tried; {why})') from failure
+                    raise
+        self._move_and_judge(c['handle'])
+
+    def _prepare(self, handle: Handle, excluded: list[np.ndarray]) -> None:
+        """target, fingers and plan for ``handle``; StageError when one fails."""
+        config, model, c = self.config, self.model, self.chosen
+        c['handle'] = handle
+        for key in ('target', 'fingers', 'plan', 'candidate'):
+            c.pop(key, None)
         with self.stage('target', 'computing the palm target') as note:
             q_arm = check_finite('arm joints', self.robot.arm_positions(),
                                  shape=(model.n_arm,))
             target = c['target'] = self.solvers.hand_target(handle, q_arm)
-            reachable = target.reachable
+            reachable = tuple(p for p in target.reachable
+                              if not any(_same_pose(p.T_base_palm, T) for T in excluded))
             if not reachable:
-                raise StageError('target', f'no reachable palm pose: {target.message}')
+                tried = f' ({len(excluded)} tried before)' if excluded else ''
+                raise StageError('target', f'no reachable palm pose{tried}: {target.message}')
             note['message'] = target.message
         with self.stage('fingers', 'solving the fingers at the best palm pose') as note:
             fingers = c['fingers'] = self._fingers_at(handle, target, reachable[0])
@@ -247,6 +347,10 @@ class _Run:
                 c['fingers'] = self.solvers.solve_fingers(handle, candidate.T_base_palm)
             earlier = f' after {len(failed)} failed candidate(s)' if failed else ''
             note['message'] = f'{plan.message} ({plan.planning_time:.2f} s){earlier}'
+
+    def _move_and_judge(self, handle: Handle) -> None:
+        config, model, c = self.config, self.model, self.chosen
+        plan, target, candidate = c['plan'], c['target'], c['candidate']
         close = c['close_active'] = squeezed(
             model, c['fingers'].active, config.squeeze,
             wrap_squeeze_for(handle.kind, handle.axis, config.wrap_squeeze))
@@ -262,9 +366,10 @@ class _Run:
             short_close = self._short_of(close, self.robot.finger_state())
             c['hold'] = HoldSense(short_close, (), False)
             if config.check_contact and not self._touching(short_close):
-                raise StageError('close', f'the fingers closed on nothing: they stopped '
-                                          f'{_rad(short_close)} short of their command (none '
-                                          f'by {config.contact_margin} rad or more)')
+                raise _RegraspError('close', f'the fingers closed on nothing: they stopped '
+                                             f'{_rad(short_close)} short of their command '
+                                             f'(none by {config.contact_margin} rad or more)',
+                                    candidate.T_base_palm, c.get('handle_index', 0))
             note['message'] = f'fingers closed, stopped {_rad(short_close)} short'
         if not self.lift:
             c['verdict'] = 'grasped (no lift asked)'
@@ -283,12 +388,31 @@ class _Run:
             holding = self._touching(short_hold)
             c['hold'] = HoldSense(short_close, short_hold, holding)
             if not holding:
-                raise StageError('hold', f'the object left the hand: after the hold the fingers '
-                                         f'stopped only {_rad(short_hold)} short of their '
-                                         f'command (needs {config.contact_margin} rad)')
+                raise _RegraspError('hold', f'the object left the hand: after the hold the '
+                                            f'fingers stopped only {_rad(short_hold)} short of '
+                                            f'their command (needs {config.contact_margin} '
+                                            'rad)', candidate.T_base_palm,
+                                    c.get('handle_index', 0))
             note['message'] = c['verdict'] = (
                 f'held {config.hold_time:.1f} s: the fingers stay {_rad(short_hold)} short of '
                 'their command')
+        if c['attempt'] > 1:
+            c['verdict'] += f' (attempt {c["attempt"]})'
+
+    def _retreat(self, failed_stage: str) -> None:
+        """Open the hand to its approach shape and back the arm out the way it came (the lift
+        and the approach, reversed), so that the next attempt starts from where this began."""
+        c, hand = self.chosen, self.model.finger_active_names
+        plan, target = c['plan'], c['target']
+        with self.stage('retreat', f'{failed_stage} failed: opening the hand, backing out') \
+                as note:
+            self._move('retreat', Trajectory.hold(hand, target.preshape_active,
+                                                  self.config.preshape_time))
+            lift = plan.lift if failed_stage == 'hold' else None
+            for motion in (lift, plan.approach):
+                if motion is not None:
+                    self._move('retreat', motion.reversed())
+            note['message'] = 'backed out to the start; perceiving again'
 
     def _fingers_at(self, handle: Handle, target: TargetAnswer,
                     candidate: PalmCandidate) -> FingerAnswer:
@@ -324,6 +448,9 @@ class _Run:
 
         def progress(fraction: float) -> None:
             if on_stage is None:
+                return
+            if stage not in STAGES:
+                on_stage(stage, f'{fraction:.0%} of the motion done', self.fraction)
                 return
             done = (STAGES.index(stage) + float(np.clip(fraction, 0.0, 1.0))) / len(STAGES)
             # A stage of two motions (the hand, then the arm) reports its progress once more

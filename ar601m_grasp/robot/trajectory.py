@@ -117,6 +117,14 @@ class Trajectory:
         return cls(first.joint_names, np.concatenate(times), stacked['positions'],
                    stacked.get('velocities'), stacked.get('accelerations'))
 
+    def reversed(self) -> Trajectory:
+        """The same path backwards in the same time (velocities negated): the way back."""
+        flip = slice(None, None, -1)
+        return Trajectory(self.joint_names, self.duration - self.times[flip],
+                          self.positions[flip],
+                          None if self.velocities is None else -self.velocities[flip],
+                          None if self.accelerations is None else self.accelerations[flip])
+
     @classmethod
     def hold(cls, joint_names: tuple[str, ...] | list[str], positions: np.ndarray,
              seconds: float) -> Trajectory:
