@@ -185,7 +185,7 @@ def _trial(args: argparse.Namespace) -> int:
     pose = TablePose(args.x, args.y, args.yaw or 0.0) if given else None
     try:
         result = run_trial(args.object, pose=pose, seed=args.seed, noise_seed=args.noise_seed,
-                           graspable=not args.region_poses)
+                           graspable=args.graspable_poses)
     except ObjectUrdfError as exc:
         raise InvalidInputError(str(exc)) from exc
     if args.json:
@@ -213,7 +213,7 @@ def _bench(args: argparse.Namespace) -> int:
         print(progress_line(record, done, total), file=sys.stderr, flush=True)
 
     report = run_bench(objects, args.trials, args.jobs, first_seed=args.first_seed,
-                       graspable=not args.region_poses,
+                       graspable=args.graspable_poses,
                        progress=progress)
     print(json.dumps(report.to_dict()) if args.json else report.markdown())
     if args.min_success is None:
@@ -277,9 +277,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help='a random reachable pose from this seed [the default pose]')
     trial.add_argument('--noise-seed', type=int, default=0, help="the Kinect noise's seed")
     trial.add_argument('--json', action='store_true', help='machine-readable output')
-    trial.add_argument('--region-poses', action='store_true',
-                       help="take the reachable region's random draws as they are, without "
-                            'checking that a grasp pose exists there (pipeline.poses)')
+    trial.add_argument('--graspable-poses', action='store_true',
+                       help='draw again where our own grasp search finds no grasp (the figure '
+                            'is then conditional on it; default: the raw draw, and no grasp '
+                            'found is a failure)')
     trial.set_defaults(run=_trial)
 
     bench = sub.add_parser('bench', help='seeded grasp trials of each object, in parallel: '
@@ -292,9 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--first-seed', type=int, default=0,
                        help='trial i uses pose and noise seed FIRST_SEED + i [0]')
     bench.add_argument('--json', action='store_true', help='machine-readable output')
-    bench.add_argument('--region-poses', action='store_true',
-                       help="take the reachable region's random draws as they are, without "
-                            'checking that a grasp pose exists there (pipeline.poses)')
+    bench.add_argument('--graspable-poses', action='store_true',
+                       help='draw again where our own grasp search finds no grasp (labelled '
+                            'as such; default: the raw draws, no grasp found a failure)')
     bench.add_argument('--min-success', type=float, default=None, metavar='RATE',
                        help='exit 1 if an object succeeds in fewer than this fraction of '
                             'its trials (e.g. 0.8)')
@@ -317,11 +318,22 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.run(args))
     except InvalidInputError as exc:
-        print(f'error: {exc}', file=sys.stderr)
+        _failure(args, 'error', exc)
         return 2
     except GraspError as exc:
-        print(f'failed: {exc}', file=sys.stderr)
+        _failure(args, 'failed', exc)
         return 1
+
+
+def _failure(args: argparse.Namespace, kind: str, exc: Exception) -> None:
+    """The one line on stderr and, with --json, one JSON object on stdout too: a caller that
+    parses stdout always gets one."""
+    print(f'{kind}: {exc}', file=sys.stderr)
+    if getattr(args, 'json', False):
+        import json
+
+        print(json.dumps({'success': False, 'failed_stage': None, 'error': kind,
+                          'message': str(exc)}))
 
 
 if __name__ == '__main__':

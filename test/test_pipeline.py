@@ -160,7 +160,7 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     bottle = GraspableCheck(pipeline, 'bottle')
     assert not bottle(TablePose(0.359, -0.536, 2.819))
     assert "outside the camera's view" in bottle.reasons[0]
-    seeded = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline)
+    seeded = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline, graspable=True)
     assert seeded.rejected_draws >= 1
     unchecked = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline,
                           graspable=False)
@@ -205,7 +205,10 @@ def test_trial_bad_input_exits_2(capsys, argv):
     status = main(['trial', *argv, '--json'])
     captured = capsys.readouterr()
     assert status == 2
-    assert captured.err.startswith('error:') and captured.out == ''
+    assert captured.err.startswith('error:')
+    # --json: one JSON object on stdout, failures included.
+    out = json.loads(captured.out)
+    assert out['success'] is False and out['error'] == 'error' and out['message']
 
 
 def test_an_open_hand_closes_on_nothing_and_the_robot_says_so(pipeline, robot_model):
@@ -238,3 +241,29 @@ def test_the_planners_of_the_latest_hand_shapes_are_kept(robot_model):
     assert pipeline.planner_for(shapes[-1]) is planner
     # The oldest shape was dropped: a server seeing many handles does not grow without end.
     assert pipeline.planner_for(shapes[0]) is not first
+
+
+BIG_BOX_URDF = """<?xml version="1.0"?>
+<robot name="crate">
+  <link name="crate">
+    <inertial><origin xyz="0 0 0.15"/><mass value="5.0"/>
+      <inertia ixx="0.2" ixy="0" ixz="0" iyy="0.2" iyz="0" izz="0.2"/></inertial>
+    <visual><origin xyz="0 0 0.15"/><geometry><box size="0.7 1.0 0.3"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><box size="0.7 1.0 0.3"/></geometry>
+    </collision>
+  </link>
+</robot>
+"""
+
+
+def test_trial_json_of_an_object_with_no_reachable_pose_says_why(tmp_path, capsys):
+    # A crate larger than the table: no random pose exists; --json still prints one JSON
+    # object with the reason.
+    path = tmp_path / 'crate.urdf'
+    path.write_text(BIG_BOX_URDF)
+    status = main(['trial', '--object', str(path), '--seed', '0', '--json'])
+    captured = capsys.readouterr()
+    assert status in (1, 2)
+    out = json.loads(captured.out)
+    assert out['success'] is False and out['message']
+    assert captured.err.strip()

@@ -237,7 +237,9 @@ class BenchReport:
         lines += ['', 'poses rejected: random draws from the reachable region at which no '
                       'collision-free grasp pose exists or part of the object is out of '
                       "the camera's view (experiments.poses), drawn again"
-                  if self.graspable else "poses: the reachable region's draws, unchecked",
+                  if self.graspable else "poses: the reachable region's raw draws (the object "
+                  "on the table where the palm reaches its centre); a draw where no grasp is "
+                  "found counts as a failure",
                   '', "success: the simulator's ground truth (OBJECTS.md's lift and slip); "
                       "robot verdict wrong: trials where the grasp's own verdict, from the "
                       "robot's senses, said otherwise"]
@@ -281,7 +283,7 @@ _Task = tuple[int, str, int, bool]  # submission index, object, seed, graspable 
 
 def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
               jobs: int | None = None, *, first_seed: int = 0,
-              progress: Progress | None = None, graspable: bool = True) -> BenchReport:
+              progress: Progress | None = None, graspable: bool = False) -> BenchReport:
     """``trials`` seeded trials of each of ``objects`` on ``jobs`` worker processes.
 
     Args:
@@ -290,7 +292,8 @@ def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
         jobs: worker processes (>= 1; default os.cpu_count()).
         first_seed: the first seed (>= 0).
         progress: called as ``progress(record, done, total)`` when each trial finishes.
-        graspable: draw only poses where a grasp pose exists (run_trial's ``graspable``).
+        graspable: draw again where our own grasp search finds no grasp (run_trial's
+            ``graspable``; the figure is then conditional on it). Default: the raw draws.
     Raises:
         InvalidInputError: an unknown or repeated object, or a bad count or seed (checked
             before any trial runs).
@@ -328,7 +331,7 @@ def run_bench(objects: Iterable[str] = OBJECT_NAMES, trials: int = 20,
                        wall_seconds=time.perf_counter() - started, graspable=graspable)
 
 
-def _tasks(names: Sequence[str], trials: int, first_seed: int, graspable: bool = True
+def _tasks(names: Sequence[str], trials: int, first_seed: int, graspable: bool = False
            ) -> list[_Task]:
     """Interleaved (seed-major), so a partial run has about as many trials of each object."""
     pairs = [(name, first_seed + i) for i in range(trials) for name in names]

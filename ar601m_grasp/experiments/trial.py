@@ -197,13 +197,13 @@ def score(outcome: GraspOutcome, watch: _GroundTruthWatch, push_tolerance: float
 def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = None,
               solvers: LocalSolvers | None = None, config: PipelineConfig | None = None,
               selection: HandleSelection | None = None, noise_seed: int = 0,
-              record: dict | None = None, graspable: bool = True) -> TrialResult:
+              record: dict | None = None, graspable: bool = False) -> TrialResult:
     """One grasp in simulation of ``source`` (a shipped name or an object URDF).
 
     Args:
-        pose: a TablePose (x, y, yaw) in base_link; else ``seed``: a random reachable pose
-            (with ``graspable``, one where a grasp pose exists: experiments.poses); else the
-            object's default pose.
+        pose: a TablePose (x, y, yaw) in base_link; else ``seed``: a random pose from the
+            object's reachable region (with ``graspable``, drawn again until our own grasp
+            search finds a grasp there: experiments.poses); else the object's default pose.
         solvers: the in-process stages (default: new ones on the shipped robot).
         config: the sequence's parameters.
         noise_seed: seed of the Kinect's noise.
