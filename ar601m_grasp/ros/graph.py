@@ -40,8 +40,6 @@ UNWATCHED_REAL_TIME_FACTOR = 100.0
 IN_PROCESS_THREADS = 8
 # The background spin looks for its stop request this often [s].
 SPIN_SLICE = 0.05
-# Wall time start_in_process waits for running callbacks before it destroys the nodes [s].
-SHUTDOWN_WAIT = 5.0
 UNWATCHED_CLOUD_RATE = 0.5  # [Hz]
 UNWATCHED_PARAMETERS: ParameterValues = {
     'sim': {'real_time_factor': UNWATCHED_REAL_TIME_FACTOR,
@@ -160,7 +158,7 @@ def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = 
     from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException
 
-    from ar601m_grasp.ros.spin import MultiThreadedExecutor
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
 
     specs = select(names)
     context = Context()
@@ -176,10 +174,7 @@ def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        shut_down(executor, nodes)
         rclpy.try_shutdown(context=context)
 
 
@@ -222,7 +217,7 @@ def start_in_process(names: Sequence[str] | None = None, *,
     import rclpy
     from rclpy.context import Context
 
-    from ar601m_grasp.ros.spin import MultiThreadedExecutor
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
 
     specs = select(names)
     context = Context()
@@ -236,11 +231,9 @@ def start_in_process(names: Sequence[str] | None = None, *,
         with spinning(executor):
             yield graph
     finally:
-        # A callback still running (a goal) ends when its node is destroyed below.
-        executor.shutdown(timeout_sec=SHUTDOWN_WAIT)
-        for node in reversed(graph.nodes):
-            executor.remove_node(node)
-            node.destroy_node()
+        # The spin thread has stopped (spinning's block ended); a goal still running ends
+        # when its node is destroyed (see shut_down for the order).
+        shut_down(executor, graph.nodes)
         rclpy.try_shutdown(context=context)
 
 

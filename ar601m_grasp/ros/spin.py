@@ -1,14 +1,17 @@
-"""Spinning nodes: the multi-threaded executor every runner uses, and one node as its own
-process (what every node's ``main()`` does)."""
+"""Spinning nodes: the multi-threaded executor every runner uses, the shutdown order, and one
+node as its own process (what every node's ``main()`` does)."""
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
+import traceback
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
+import rclpy.logging
 from rclpy import executors
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -20,23 +23,54 @@ EXIT_START_FAILED = 1
 # Pause of the executor's thread when it is handed a callback it has already passed to a
 # worker that has not begun it yet [s] (see MultiThreadedExecutor).
 RESUBMIT_PAUSE = 0.002
+# Wall time shut_down waits for running callbacks before it destroys the nodes [s]: a
+# service answer in progress finishes well within it; a goal that waits on other nodes
+# ends only when its node is destroyed, so it is not waited for longer than this.
+SHUTDOWN_WAIT = 5.0
+# Name of the logger that reports a callback's unexpected exception.
+EXECUTOR_LOGGER = 'executor'
+
+
+def _invalid_handle_type() -> type[BaseException]:
+    """rclpy's InvalidHandle (what using a destroyed entity raises), wherever rclpy keeps it."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    return rclpy_implementation.InvalidHandle
 
 
 class MultiThreadedExecutor(executors.MultiThreadedExecutor):
-    """rclpy's MultiThreadedExecutor without its busy wait.
+    """rclpy's MultiThreadedExecutor without its busy wait, that reports a failed callback at
+    once and never raises it, and that shuts down without leaving work to destroyed handles.
 
-    rclpy's (9.x) yields a callback again and again, and submits it to the pool each time,
-    until a worker begins it; the waiting thread spins on the GIL the worker needs, so the
-    wait lasts. Measured here: a 50 Hz timer publishing to a subscription in the same process
-    kept 81-90 % of a core busy and lost 45-65 % of the messages (2-8 threads), against 15 %
-    and none lost with the SingleThreadedExecutor; in the in-process graph the simulation ran
-    at half its speed. This one pauses RESUBMIT_PAUSE instead of submitting a callback that
-    already waits for a worker.
+    Busy wait: rclpy's (9.x) yields a callback again and again, and submits it to the pool
+    each time, until a worker begins it; the waiting thread spins on the GIL the worker needs,
+    so the wait lasts. Measured here: a 50 Hz timer publishing to a subscription in the same
+    process kept 81-90 % of a core busy and lost 45-65 % of the messages (2-8 threads),
+    against 15 % and none lost with the SingleThreadedExecutor; in the in-process graph the
+    simulation ran at half its speed. This one pauses RESUBMIT_PAUSE instead of submitting a
+    callback that already waits for a worker.
+
+    Failures: rclpy's keeps a callback's exception in its task and raises it from spin_once
+    when the next event wakes the executor, so the process died on the next, innocent
+    request (issue 18). Here the worker that ran the callback logs the exception with its
+    traceback (logger ``EXECUTOR_LOGGER``) as soon as the callback ends, and spinning goes
+    on. Nodes answer failures themselves (``ros.safe_callbacks``); this is the last net.
+
+    Shutdown: rclpy's destroys its guard condition while the pool still holds callbacks that
+    have not begun; each then raised InvalidHandle ("cannot use Destroyable because
+    destruction was requested") into a task nobody read, printed at exit (3 times in 100
+    start-stop rounds of a node with 2 kHz timers here). Here shutdown waits (bounded) until
+    the pool has run what it was handed before it destroys the guard, and every task's
+    outcome is read; see ``shut_down`` for the order with the nodes.
     """
 
     def __init__(self, num_threads: int | None = None, *, context=None) -> None:
         super().__init__(num_threads, context=context)
         self._waiting: weakref.WeakSet = weakref.WeakSet()  # submitted, not yet begun
+        self._unfinished = 0  # callbacks submitted to the pool, not yet ended
+        self._running_changed = threading.Condition()
+        self._stopping = False  # shutdown has begun
+        self._invalid_handle = _invalid_handle_type()
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
         try:
@@ -48,19 +82,83 @@ class MultiThreadedExecutor(executors.MultiThreadedExecutor):
         if handler in self._waiting:
             time.sleep(RESUBMIT_PAUSE)  # let the worker take the GIL and begin it
             if not (handler.executing() or handler.done()):
-                self._executor.submit(self._run, handler)
+                self._submit(handler)
             return
         self._waiting.add(handler)
-        self._executor.submit(self._run, handler)
+        self._submit(handler)
         self._futures.append(handler)
-        for future in self._futures[:]:
-            if future.done():
-                self._futures.remove(future)
-                future.result()  # raise any exceptions
+        # Outcomes were read by the workers (_run); only the bookkeeping is left.
+        self._futures[:] = [future for future in self._futures if not future.done()]
+
+    def _submit(self, handler) -> None:
+        with self._running_changed:
+            self._unfinished += 1
+        self._executor.submit(self._run, handler)
 
     def _run(self, handler) -> None:
         self._waiting.discard(handler)
-        handler()
+        try:
+            handler()
+        finally:
+            with self._running_changed:
+                self._unfinished -= 1
+                self._running_changed.notify_all()
+        if handler.done():
+            self._report(handler)
+
+    def _report(self, handler) -> None:
+        """Log the exception a finished callback raised (reading it marks it retrieved)."""
+        exc = handler.exception()
+        if exc is None:
+            return
+        logger = rclpy.logging.get_logger(EXECUTOR_LOGGER)
+        if self._stopping and isinstance(exc, self._invalid_handle):
+            # A callback that met an entity destroyed by the shutdown: expected, harmless.
+            logger.debug(f'callback ended by the shutdown: {exc}')
+            return
+        trace = ''.join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        logger.error(f'a callback raised {type(exc).__name__}: {exc}; the executor goes on\n'
+                     f'{trace}')
+
+    def shutdown(self, timeout_sec: float | None = None, *,
+                 wait_for_threads: bool = True) -> bool:
+        """Stop dispatching, wait up to ``timeout_sec`` [s] (None: no limit) until the pool
+        has run what it was handed, then release the executor's handles; join the workers
+        when ``wait_for_threads``.
+
+        Returns:
+            True when every callback handed to the pool had ended within the wait.
+        """
+        self._stopping = True
+        with self._running_changed:
+            drained = self._running_changed.wait_for(lambda: self._unfinished == 0,
+                                                     timeout=timeout_sec)
+        executors.Executor.shutdown(self, timeout_sec=0.0)
+        self._executor.shutdown(wait=wait_for_threads)
+        return drained
+
+    def join_threads(self) -> None:
+        """Wait until the workers have finished the callbacks still running (after shutdown)."""
+        self._executor.shutdown(wait=True)
+
+
+def shut_down(executor: MultiThreadedExecutor, nodes: Sequence[Node], *,
+              timeout: float = SHUTDOWN_WAIT) -> None:
+    """Stop ``executor`` and destroy ``nodes``, in the order that leaves no callback on a
+    destroyed entity and no exception unread.
+
+    1. The executor stops dispatching and waits up to ``timeout`` [s] for running callbacks
+       (an answer in progress goes out); callbacks not begun are dropped.
+    2. The nodes are destroyed, last first: a callback still running (a goal waiting on
+       other nodes, a trajectory) sees its node go and ends.
+    3. The workers are joined. The caller then shuts the context down (rclpy.try_shutdown).
+    The executor must no longer be spun (stop the thread that spins it first).
+    """
+    executor.shutdown(timeout_sec=timeout, wait_for_threads=False)
+    for node in reversed(list(nodes)):
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.join_threads()
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
@@ -78,12 +176,12 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         the exit status: 0 after Ctrl-C, EXIT_START_FAILED when the node could not start.
     """
     rclpy.init(args=args)
-    node = None
+    nodes: list[Node] = []
     executor = MultiThreadedExecutor(num_threads=threads)
     status = 0
     try:
-        node = make_node()
-        executor.add_node(node)
+        nodes.append(make_node())
+        executor.add_node(nodes[0])
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -92,9 +190,6 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         print(f'{name}: cannot start: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
         status = EXIT_START_FAILED
     finally:
-        if node is not None:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        shut_down(executor, nodes)
         rclpy.try_shutdown()
     return status
