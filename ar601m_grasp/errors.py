@@ -29,19 +29,31 @@ class SimulationError(GraspError):
     """The simulator could not load, place or execute what was asked."""
 
 
-def check_finite(name: str, value, *, shape: tuple[int, ...] | None = None):
-    """``value`` as a float64 array; InvalidInputError if it holds NaN/inf or is misshaped.
+def check_finite(name: str, value, *, shape: tuple[int, ...] | None = None,
+                 max_abs: float | None = None, max_size: int | None = None):
+    """``value`` as a float64 array; InvalidInputError if it holds NaN/inf, is misshaped,
+    holds an element larger than ``max_abs`` in magnitude or more than ``max_size`` elements.
 
     Args:
         name: the argument's name, for the message.
         value: anything numpy can turn into a float array.
         shape: the required shape; -1 in a position accepts any length there.
+        max_abs: the largest magnitude accepted (None: any finite value). Finite is not
+            enough where values are squared, summed or divided by small steps: 1e200 squared
+            overflows to inf.
+        max_size: the most elements accepted (None: any number), checked before converting.
     """
     import numpy as np
 
+    if max_size is not None:
+        # len() of a flat sequence (a message's array field) costs nothing; an array knows.
+        size = value.size if isinstance(value, np.ndarray) else (
+            len(value) if hasattr(value, '__len__') else 1)
+        if size > max_size:
+            raise InvalidInputError(f'{name} has {size} elements; at most {max_size} accepted')
     try:
         array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidInputError(f'{name} must be numeric, got {value!r}') from exc
     if shape is not None:
         ok = array.ndim == len(shape) and all(
@@ -50,4 +62,7 @@ def check_finite(name: str, value, *, shape: tuple[int, ...] | None = None):
             raise InvalidInputError(f'{name} must have shape {shape}, got {array.shape}')
     if not np.all(np.isfinite(array)):
         raise InvalidInputError(f'{name} contains NaN or infinite values: {array}')
+    if max_abs is not None and array.size and float(np.abs(array).max()) > max_abs:
+        raise InvalidInputError(f'{name} must lie within [-{max_abs:g}, {max_abs:g}], got '
+                                f'{array}')
     return array

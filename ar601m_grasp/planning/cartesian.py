@@ -24,6 +24,9 @@ STEP_ITERATIONS = 6
 STEP_DAMPING = 1e-6
 # A step the step solver cannot make within max_joint_jump is halved up to this many times.
 REFINE_DEPTH = 3
+# The most interpolation steps of one straight motion: 10 m in 1 mm steps, far beyond an
+# arm's reach (an approach or lift has a few dozen).
+MAX_INTERPOLATION_STEPS = 10_000
 
 
 def interpolate_poses(T_from: np.ndarray, T_to: np.ndarray, *, step: float,
@@ -39,7 +42,14 @@ def interpolate_poses(T_from: np.ndarray, T_to: np.ndarray, *, step: float,
     rotation = pin.log3(R_from.T @ T_to[:3, :3])  # axis * angle, in T_from's axes
     distance = float(np.linalg.norm(T_to[:3, 3] - T_from[:3, 3]))
     angle = float(np.linalg.norm(rotation))
-    count = max(1, int(np.ceil(max(distance / step, angle / rotation_step))))
+    steps = max(distance / step, angle / rotation_step)
+    # Checked before int(): a lift of 1e308 m made int(inf) raise OverflowError (issue 18),
+    # and a finite but huge count would allocate (count, 4, 4) poses.
+    if not steps <= MAX_INTERPOLATION_STEPS:
+        raise InvalidInputError(
+            f'a straight motion of {distance:.3g} m and {angle:.3g} rad needs {steps:.3g} steps '
+            f'of {step} m / {rotation_step} rad; at most {MAX_INTERPOLATION_STEPS} are made')
+    count = max(1, int(np.ceil(steps)))
     fractions = np.linspace(0.0, 1.0, count + 1)
     poses = np.tile(np.eye(4), (count + 1, 1, 1))
     for k, fraction in enumerate(fractions):

@@ -32,6 +32,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
+from ar601m_grasp.pipeline.config import PipelineConfig
 from ar601m_grasp.planning import ArmPlanner, PlannerConfig, SceneConfig, SceneObject
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.planner import MAX_HAND_SHAPES
@@ -44,13 +45,17 @@ from ar601m_grasp.ros.conversions import (
     trajectory_to_msg,
 )
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
-from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.parameters import check_request_value, declare_from_dataclass, read_config
+from ar601m_grasp.ros.safe_callbacks import service_callback, subscription_callback
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'arm_planner'
 # Hand shapes are told apart to this many decimals of a radian (measured finger angles jitter
 # in the fourth); each shape has a planner of its own, at most MAX_HAND_SHAPES.
 HAND_SHAPE_DECIMALS = 2
+# The most handles of one HandleArray taken into the scene: the detector keeps a handful;
+# each is a collision object every planning check pays for.
+MAX_SCENE_HANDLES = 64
 
 
 @dataclass(frozen=True)
@@ -97,14 +102,20 @@ class ArmPlannerNode(Node):
         self.get_logger().info(f'ready: {self.config.service_name} in '
                                f'{self.config.planning_frame}')
 
+    @subscription_callback
     def _on_joint_state(self, msg: JointState) -> None:
         self._joint_state = msg
 
+    @subscription_callback
     def _on_handles(self, msg: HandleArray) -> None:
         if msg.header.frame_id not in ('', self.config.planning_frame):
             self.get_logger().warning(
                 f"handles in frame '{msg.header.frame_id}' ignored; expected "
                 f"'{self.config.planning_frame}'")
+            return
+        if len(msg.handles) > MAX_SCENE_HANDLES:
+            self.get_logger().warning(f'{len(msg.handles)} handles ignored: at most '
+                                      f'{MAX_SCENE_HANDLES} are taken into the scene')
             return
         objects = []
         for handle in msg.handles:
@@ -116,27 +127,26 @@ class ArmPlannerNode(Node):
                 self.get_logger().warning(f'handle ignored: {exc}')
         self._objects = objects
 
+    @service_callback  # any failure is answered: success = false and the reason
     def _on_request(self, request: PlanArm.Request,
                     response: PlanArm.Response) -> PlanArm.Response:
         frame = self.config.planning_frame
-        try:
-            self._update_config()
-            T_target = pose_stamped_to_matrix(request.target, expected_frame=frame)
-            T_pregrasp = (None if not request.pregrasp.header.frame_id else
-                          pose_stamped_to_matrix(request.pregrasp, expected_frame=frame))
-            start, hand = self._start(request.start_state)
-            planner = self._planner_for(hand)
-            target_object = planner.nearest_object(
-                self._objects, T_target, max_distance=self.config.object_match_distance)
-            result = planner.plan_to_pose(
-                start, T_target, T_pregrasp=T_pregrasp, lift_height=request.lift_height,
-                timeout=None if request.timeout == 0.0 else request.timeout,
-                target_object=target_object)
-        except GraspError as exc:
-            response.success = False
-            response.message = f'{type(exc).__name__}: {exc}'
-            self.get_logger().warning(response.message)
-            return response
+        self._update_config()
+        T_target = pose_stamped_to_matrix(request.target, expected_frame=frame)
+        T_pregrasp = (None if not request.pregrasp.header.frame_id else
+                      pose_stamped_to_matrix(request.pregrasp, expected_frame=frame))
+        # Each within its parameter's range (0: the configured budget, no lift).
+        timeout = None if request.timeout == 0.0 else check_request_value(
+            'PlanArm timeout', request.timeout, PlannerConfig, 'timeout')
+        lift_height = check_request_value('PlanArm lift_height', request.lift_height,
+                                          PipelineConfig, 'lift_height')
+        start, hand = self._start(request.start_state)
+        planner = self._planner_for(hand)
+        target_object = planner.nearest_object(
+            self._objects, T_target, max_distance=self.config.object_match_distance)
+        result = planner.plan_to_pose(
+            start, T_target, T_pregrasp=T_pregrasp, lift_height=lift_height, timeout=timeout,
+            target_object=target_object)
         response.success = result.success
         response.message = result.message
         response.planning_time = float(result.planning_time)

@@ -6,11 +6,17 @@ scipy's ``Rotation.from_quat`` / ``as_quat`` default order.
 
 Errors: a malformed point cloud raises PerceptionError; any other bad message or argument
 raises InvalidInputError. Each message says what was wrong and what would be accepted.
+
+This is the validation boundary of every request and message the nodes take (issue 18):
+what comes out of a ``*_to_array`` / ``msg_to_*`` / ``pick_*`` function is finite, within
+MAX_ABS_VALUE, of a bounded size, and its directions and quaternions were normalised without
+overflow; a node checks only what is its own (a frame, a parameter's range).
 """
 
 from __future__ import annotations
 
 import array
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
@@ -49,6 +55,20 @@ ACCEPTED_CLOUD_LAYOUT = (
 # A quaternion shorter than this has no usable direction: rounding dominates it. Any quaternion
 # a publisher meant as a rotation has a norm near 1.
 QUATERNION_MIN_NORM = 1e-6
+# The same for a direction (an axis) given as a vector [-].
+DIRECTION_MIN_NORM = 1e-6
+# The largest magnitude of a length [m], a joint position [rad or m], a velocity or an
+# acceleration a message may carry: a kilometre (or a thousand radians) is far beyond anything
+# a humanoid's arm or its head camera deals with, and small enough that squares and sums of
+# such values stay far from float overflow (1e200 squared is inf, and was: issue 18).
+MAX_ABS_VALUE = 1e3
+# The most joints a JointState or JointTrajectory may name: the whole AR-601M has 41 joints
+# with its hands' mimic joints; a robot with 256 is not one this package knows.
+MAX_JOINTS = 256
+# The most points of a JointTrajectory: 100 s at 1 kHz (our plans have a few hundred).
+MAX_TRAJECTORY_POINTS = 100_000
+# The longest trajectory [s]: an hour (a grasp's motions last seconds).
+MAX_TRAJECTORY_DURATION_S = 3600.0
 # Admits rotation matrices rounded through float32 (eps 1.2e-7, a few eps after products);
 # rejects matrices that are not rotations at all.
 ROTATION_TOLERANCE = 1e-6
@@ -225,23 +245,27 @@ def msg_to_cloud(msg: PointCloud2) -> np.ndarray:
 # --- joint states ----------------------------------------------------------------------------
 
 def _check_names(what: str, names: Sequence[str]) -> tuple[str, ...]:
+    if len(names) > MAX_JOINTS:
+        raise InvalidInputError(f'{what} has {len(names)} names; at most {MAX_JOINTS} accepted')
     names = tuple(names)
     if not all(isinstance(name, str) and name for name in names):
         raise InvalidInputError(f'{what} must be non-empty strings, got {list(names)}')
-    repeated = sorted({name for name in names if names.count(name) > 1})
+    repeated = sorted(name for name, count in Counter(names).items() if count > 1)
     if repeated:
         raise InvalidInputError(f'{what} must be unique; repeated: {repeated}')
     return names
 
 
 def joint_state_to_arrays(msg: JointState) -> tuple[list[str], np.ndarray]:
-    """Joint names and positions (n,) [rad or m] of a JointState, in the message's order."""
+    """Joint names and positions (n,) [rad or m] of a JointState, in the message's order;
+    every position finite and within MAX_ABS_VALUE."""
     names = list(_check_names('JointState names', msg.name))
-    positions = np.array(msg.position, dtype=np.float64)
-    if positions.shape != (len(names),):
+    if len(msg.position) != len(names):
         raise InvalidInputError(
-            f'JointState has {len(names)} names but {positions.size} positions; '
+            f'JointState has {len(names)} names but {len(msg.position)} positions; '
             'they must be equal in number')
+    positions = check_finite('JointState positions', msg.position, shape=(len(names),),
+                             max_abs=MAX_ABS_VALUE)
     return names, positions
 
 
@@ -274,14 +298,14 @@ def pick_joint_positions(msg: JointState, joint_names: Sequence[str]) -> np.ndar
     missing = [name for name in wanted if name not in index]
     if missing:
         raise InvalidInputError(f'JointState lacks joint(s) {missing}; it has {names}')
-    picked = positions[[index[name] for name in wanted]]
-    return check_finite(f'JointState positions of {list(wanted)}', picked)
+    return positions[[index[name] for name in wanted]]
 
 
 # --- joint trajectories ----------------------------------------------------------------------
 
-def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    result = check_finite(name, value, shape=shape).copy()
+def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...], *,
+            max_abs: float = MAX_ABS_VALUE) -> np.ndarray:
+    result = check_finite(name, value, shape=shape, max_abs=max_abs).copy()
     result.flags.writeable = False
     return result
 
@@ -292,8 +316,9 @@ class JointTrajectoryArrays:
 
     Attributes:
         joint_names: n unique joint names.
-        times: (K,) time from the trajectory's start [s], K >= 1, >= 0, strictly increasing.
-        positions: (K, n) [rad or m].
+        times: (K,) time from the trajectory's start [s], K >= 1, >= 0, strictly increasing,
+            at most MAX_TRAJECTORY_DURATION_S.
+        positions: (K, n) [rad or m]; these and the rates within MAX_ABS_VALUE.
         velocities: (K, n) [rad/s or m/s], or None.
         accelerations: (K, n) [rad/s^2 or m/s^2], or None.
     """
@@ -308,7 +333,7 @@ class JointTrajectoryArrays:
         names = _check_names('joint_names', self.joint_names)
         if not names:
             raise InvalidInputError('joint_names must name at least one joint')
-        times = _frozen('times', self.times, (-1,))
+        times = _frozen('times', self.times, (-1,), max_abs=MAX_TRAJECTORY_DURATION_S)
         if times.size == 0:
             raise InvalidInputError('times must hold at least one point, got none')
         if times[0] < 0.0 or np.any(np.diff(times) <= 0.0):
@@ -367,8 +392,13 @@ def _point_rows(msg: JointTrajectory, attribute: str, n: int, *,
 def msg_to_trajectory(msg: JointTrajectory) -> JointTrajectoryArrays:
     """Arrays of a JointTrajectory (efforts are ignored); validated as JointTrajectoryArrays."""
     n = len(msg.joint_names)
+    if n > MAX_JOINTS:
+        raise InvalidInputError(f'JointTrajectory names {n} joints; at most {MAX_JOINTS} accepted')
     if not msg.points:
         raise InvalidInputError('JointTrajectory has no points; at least one is needed')
+    if len(msg.points) > MAX_TRAJECTORY_POINTS:
+        raise InvalidInputError(f'JointTrajectory has {len(msg.points)} points; at most '
+                                f'{MAX_TRAJECTORY_POINTS} accepted')
     positions = _point_rows(msg, 'positions', n, optional=False)
     assert positions is not None  # optional=False never gives None
     return JointTrajectoryArrays(
@@ -382,17 +412,36 @@ def msg_to_trajectory(msg: JointTrajectory) -> JointTrajectoryArrays:
 
 # --- poses, points, vectors ------------------------------------------------------------------
 
+def safe_norm(vector: np.ndarray) -> float:
+    """The Euclidean norm of a finite vector without overflow or underflow: scaled by its
+    largest magnitude first (np.linalg.norm of (1e200, 0, 0, 1) is inf)."""
+    largest = float(np.abs(vector).max()) if vector.size else 0.0
+    if largest == 0.0:
+        return 0.0
+    return largest * float(np.linalg.norm(vector / largest))
+
+
+def normalized(name: str, vector: np.ndarray, *, min_norm: float) -> np.ndarray:
+    """``vector`` (finite) scaled to unit length, without overflow; InvalidInputError when its
+    norm is below ``min_norm`` (no usable direction)."""
+    norm = safe_norm(vector)  # may be inf for components near the float maximum: still fine
+    if not norm >= min_norm:
+        raise InvalidInputError(
+            f'{name} = {vector.tolist()} has norm {norm:.3g}; it needs a norm >= {min_norm} '
+            '(it is normalised to 1)')
+    largest = float(np.abs(vector).max())
+    scaled = vector / largest  # largest component 1: its norm is in [1, 2], no overflow
+    return scaled / float(np.linalg.norm(scaled))
+
+
 def quaternion_to_matrix(quaternion: Quaternion) -> np.ndarray:
-    """Rotation matrix (3, 3) of a geometry_msgs Quaternion (x, y, z, w), normalised first."""
-    xyzw = np.array([quaternion.x, quaternion.y, quaternion.z, quaternion.w])
+    """Rotation matrix (3, 3) of a geometry_msgs Quaternion (x, y, z, w), normalised first
+    (any finite quaternion of norm >= QUATERNION_MIN_NORM, however large)."""
+    xyzw = np.array([quaternion.x, quaternion.y, quaternion.z, quaternion.w], dtype=np.float64)
     if not np.all(np.isfinite(xyzw)):
         raise InvalidInputError(f'quaternion (x, y, z, w) must be finite, got {xyzw.tolist()}')
-    norm = float(np.linalg.norm(xyzw))
-    if norm < QUATERNION_MIN_NORM:
-        raise InvalidInputError(
-            f'quaternion (x, y, z, w) = {xyzw.tolist()} has norm {norm:.3g}; a rotation needs '
-            f'a norm >= {QUATERNION_MIN_NORM} (it is normalised to 1)')
-    return Rotation.from_quat(xyzw / norm).as_matrix()
+    unit = normalized('quaternion (x, y, z, w)', xyzw, min_norm=QUATERNION_MIN_NORM)
+    return Rotation.from_quat(unit).as_matrix()
 
 
 def matrix_to_quaternion(R: np.ndarray) -> Quaternion:
@@ -427,9 +476,9 @@ def array_to_point(p: np.ndarray) -> Point:
     return Point(x=float(x), y=float(y), z=float(z))
 
 
-def point_to_array(point: Point) -> np.ndarray:
-    """(3,) [m] of a geometry_msgs Point; NaN/inf rejected."""
-    return check_finite('Point', [point.x, point.y, point.z])
+def point_to_array(point: Point, *, name: str = 'Point') -> np.ndarray:
+    """(3,) [m] of a geometry_msgs Point; NaN/inf and magnitudes over MAX_ABS_VALUE rejected."""
+    return check_finite(name, [point.x, point.y, point.z], max_abs=MAX_ABS_VALUE)
 
 
 def array_to_vector3(v: np.ndarray) -> Vector3:
@@ -438,9 +487,16 @@ def array_to_vector3(v: np.ndarray) -> Vector3:
     return Vector3(x=float(x), y=float(y), z=float(z))
 
 
-def vector3_to_array(vector: Vector3) -> np.ndarray:
-    """(3,) of a geometry_msgs Vector3; NaN/inf rejected."""
-    return check_finite('Vector3', [vector.x, vector.y, vector.z])
+def vector3_to_array(vector: Vector3, *, name: str = 'Vector3') -> np.ndarray:
+    """(3,) of a geometry_msgs Vector3; NaN/inf and magnitudes over MAX_ABS_VALUE rejected."""
+    return check_finite(name, [vector.x, vector.y, vector.z], max_abs=MAX_ABS_VALUE)
+
+
+def direction_to_array(vector: Vector3, *, name: str = 'direction') -> np.ndarray:
+    """Unit (3,) of a geometry_msgs Vector3 meant as a direction (an axis), normalised; a
+    vector shorter than DIRECTION_MIN_NORM is rejected."""
+    xyz = check_finite(name, [vector.x, vector.y, vector.z])
+    return normalized(name, xyz, min_norm=DIRECTION_MIN_NORM)
 
 
 def pose_to_matrix(pose: Pose) -> np.ndarray:

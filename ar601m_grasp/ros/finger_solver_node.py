@@ -19,8 +19,7 @@ from ar601m_grasp_interfaces.msg import FingerSolution as FingerSolutionMsg
 from ar601m_grasp_interfaces.srv import SolveFingers
 from rclpy.node import Node
 
-from ar601m_grasp.errors import GraspError
-from ar601m_grasp.grasp.config import FingerSolverNodeConfig
+from ar601m_grasp.grasp.config import FingerSolverConfig, FingerSolverNodeConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, solve_fingers
 from ar601m_grasp.grasp.surfaces import finger_surface
 from ar601m_grasp.grasp.target import default_palm_pose
@@ -31,7 +30,8 @@ from ar601m_grasp.ros.conversions import (
 )
 from ar601m_grasp.ros.hand_target_node import load_hand
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
-from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.parameters import check_request_value, declare_from_dataclass, read_config
+from ar601m_grasp.ros.safe_callbacks import service_callback
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'finger_solver'
@@ -65,28 +65,25 @@ class FingerSolverNode(Node):
         self.service = self.create_service(SolveFingers, SERVICE_NAME, self._on_request)
         self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
 
+    @service_callback  # any failure is answered: success = false and the reason
     def _on_request(self, request: SolveFingers.Request,
                     response: SolveFingers.Response) -> SolveFingers.Response:
-        try:
-            config = read_config(self, FingerSolverNodeConfig)  # updates apply per request
-            handle = handle_from_msg(request.handle, base_frame=self.robot_config.base_frame)
-            if request.palm_pose.header.frame_id:
-                T_base_palm = pose_stamped_to_matrix(
-                    request.palm_pose, expected_frame=self.robot_config.base_frame)
-            else:
-                T_base_palm = default_palm_pose(self.hand, handle, config=config.target,
-                                                finger_config=config.fingers)
-            friction = request.friction if request.friction != 0.0 else None
-            # An upright handle's object goes on down to the table and up to its top.
-            surface = finger_surface(handle, taper_threshold=config.fingers.taper_threshold,
-                                     floor=config.target.table_height)
-            solution = solve_fingers(self.hand, surface, T_base_palm, config=config.fingers,
-                                     friction=friction)
-        except GraspError as exc:
-            response.success = False
-            response.message = f'{type(exc).__name__}: {exc}'
-            self.get_logger().warning(response.message)
-            return response
+        config = read_config(self, FingerSolverNodeConfig)  # updates apply per request
+        handle = handle_from_msg(request.handle, base_frame=self.robot_config.base_frame)
+        if request.palm_pose.header.frame_id:
+            T_base_palm = pose_stamped_to_matrix(
+                request.palm_pose, expected_frame=self.robot_config.base_frame)
+        else:
+            T_base_palm = default_palm_pose(self.hand, handle, config=config.target,
+                                            finger_config=config.fingers)
+        # 0: the configured friction; else within the parameter's own range.
+        friction = None if request.friction == 0.0 else check_request_value(
+            'SolveFingers friction', request.friction, FingerSolverConfig, 'friction')
+        # An upright handle's object goes on down to the table and up to its top.
+        surface = finger_surface(handle, taper_threshold=config.fingers.taper_threshold,
+                                 floor=config.target.table_height)
+        solution = solve_fingers(self.hand, surface, T_base_palm, config=config.fingers,
+                                 friction=friction)
         response.solution = solution_to_msg(solution, stamp=self.get_clock().now().to_msg())
         response.success = True
         response.message = solution.message

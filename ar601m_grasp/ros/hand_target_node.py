@@ -25,7 +25,6 @@ from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget
 from rclpy.node import Node
 
-from ar601m_grasp.errors import GraspError
 from ar601m_grasp.grasp.config import (
     FingerSolverConfig,
     HandTargetConfig,
@@ -47,6 +46,7 @@ from ar601m_grasp.ros.conversions import (
 )
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.safe_callbacks import service_callback
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'hand_target'
@@ -115,19 +115,14 @@ class HandTargetNode(Node):
         self.service = self.create_service(ComputeHandTarget, SERVICE_NAME, self._on_request)
         self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
 
+    @service_callback  # any failure is answered: success = false and the reason
     def _on_request(self, request: ComputeHandTarget.Request,
                     response: ComputeHandTarget.Response) -> ComputeHandTarget.Response:
         frame = self.robot_config.base_frame
-        try:
-            handle = handle_from_msg(request.handle, base_frame=frame)
-            q = pick_joint_positions(request.joint_state, self.hand.model.arm_joint_names)
-            config = read_config(self, HandTargetParameters)  # updates apply per request
-            result = self._compute(handle, q, config)
-        except GraspError as exc:
-            response.success = False
-            response.message = f'{type(exc).__name__}: {exc}'
-            self.get_logger().warning(response.message)
-            return response
+        handle = handle_from_msg(request.handle, base_frame=frame)
+        q = pick_joint_positions(request.joint_state, self.hand.model.arm_joint_names)
+        config = read_config(self, HandTargetParameters)  # updates apply per request
+        result = self._compute(handle, q, config)
         stamp = self.get_clock().now().to_msg()
         response.candidates = target_to_msgs(result, frame_id=frame, stamp=stamp)
         response.best = response.candidates[0]

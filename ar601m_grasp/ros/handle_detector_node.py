@@ -36,6 +36,7 @@ from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import msg_to_cloud
 from ar601m_grasp.ros.handle_msgs import handles_to_markers, handles_to_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.safe_callbacks import service_callback, subscription_callback
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'handle_detector'
@@ -140,6 +141,7 @@ class HandleDetectorNode(Node):
         self.markers_pub.publish(handles_to_markers(handles, header))
         return result, time.perf_counter() - started
 
+    @subscription_callback
     def _on_cloud(self, cloud: PointCloud2) -> None:
         self._latest = cloud
         if not read_config(self, HandleDetectorNodeConfig).detect_on_receive:
@@ -152,6 +154,7 @@ class HandleDetectorNode(Node):
         self.handles_pub.publish(handles)
         self.get_logger().debug(f'{len(handles.handles)} handle(s) in {seconds * 1e3:.0f} ms')
 
+    @service_callback  # any failure is answered: success = false and the reason
     def _on_request(self, request: DetectHandles.Request,
                     response: DetectHandles.Response) -> DetectHandles.Response:
         cloud = self._latest if request.use_latest else request.cloud
@@ -160,12 +163,7 @@ class HandleDetectorNode(Node):
             response.message = (f'no cloud received yet on {self.node_config.cloud_topic}; '
                                 'send one in the request (use_latest = false)')
             return response
-        try:
-            response.handles, response.detection_time = self.detect(cloud)
-        except GraspError as exc:
-            response.success = False
-            response.message = f'{type(exc).__name__}: {exc}'
-            return response
+        response.handles, response.detection_time = self.detect(cloud)
         self.handles_pub.publish(response.handles)
         count = len(response.handles.handles)
         response.success = True

@@ -17,8 +17,10 @@ from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.perception.handles import Handle, HandleKind, ObjectPart
 from ar601m_grasp.perception.shells import ShellArray
 from ar601m_grasp.ros.conversions import (
+    MAX_ABS_VALUE,
     array_to_point,
     array_to_vector3,
+    direction_to_array,
     matrix_to_quaternion,
     point_to_array,
     quaternion_to_matrix,
@@ -32,6 +34,10 @@ MARKER_NAMESPACE = 'handles'
 HANDLE_COLOUR = (0.1, 0.8, 0.2, 0.6)   # the handle's cylinder or box: translucent green
 SHELL_COLOUR = (0.9, 0.6, 0.1, 0.8)    # its aligned shells: orange
 AXIS_WIDTH = 0.004                     # [m] width of the axis line
+# The most shells and object parts a Handle message may carry: the detector makes a few
+# dozen shells per handle and a part or two; ten thousand would take the solvers seconds.
+MAX_SHELLS = 10_000
+MAX_OBJECT_PARTS = 64
 
 
 def handle_to_msg(handle: Handle, header: Header) -> HandleMsg:
@@ -120,8 +126,13 @@ def _frame_with_z(axis: np.ndarray) -> np.ndarray:
 def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
     """The core Handle of a Handle message; its frame must be ``base_frame`` (or empty).
 
+    Lengths must be finite and at most MAX_ABS_VALUE (radius and extent > 0), axes non-zero
+    (they are normalised; a box's zero axis is its own z), the box orientation a finite
+    non-zero quaternion (normalised), at most MAX_SHELLS shells and MAX_OBJECT_PARTS parts.
+
     Raises:
-        InvalidInputError: an unknown kind, another frame, or NaN/inf values.
+        InvalidInputError: an unknown kind, another frame, NaN/inf or out-of-range values,
+            too many shells or parts; the message names the field.
     """
     if msg.header.frame_id not in ('', base_frame):
         raise InvalidInputError(f"handle is in frame '{msg.header.frame_id}'; this node needs "
@@ -132,31 +143,60 @@ def handle_from_msg(msg: HandleMsg, *, base_frame: str) -> Handle:
             f'{HandleMsg.KIND_BOX} (box)')
     kind = MSG_TO_KIND[msg.kind]
     count = len(msg.cylinders)
+    if count > MAX_SHELLS or len(msg.object_parts) > MAX_OBJECT_PARTS:
+        raise InvalidInputError(
+            f'handle has {count} cylinders and {len(msg.object_parts)} object_parts; at most '
+            f'{MAX_SHELLS} and {MAX_OBJECT_PARTS} accepted')
     shells = ShellArray(
-        center=np.array([point_to_array(c.center) for c in msg.cylinders]).reshape(count, 3),
-        axis=np.array([vector3_to_array(c.axis) for c in msg.cylinders]).reshape(count, 3),
-        radius=np.array([c.radius for c in msg.cylinders], dtype=float),
-        half_length=np.array([c.extent / 2.0 for c in msg.cylinders], dtype=float),
+        center=np.array([point_to_array(c.center, name=f'handle cylinders[{i}].center')
+                         for i, c in enumerate(msg.cylinders)]).reshape(count, 3),
+        axis=np.array([direction_to_array(c.axis, name=f'handle cylinders[{i}].axis')
+                       for i, c in enumerate(msg.cylinders)]).reshape(count, 3),
+        radius=np.array([_length(f'handle cylinders[{i}].radius', c.radius)
+                         for i, c in enumerate(msg.cylinders)], dtype=float),
+        half_length=np.array([_length(f'handle cylinders[{i}].extent', c.extent) / 2.0
+                              for i, c in enumerate(msg.cylinders)], dtype=float),
         rms=np.zeros(count), num_points=np.ones(count, dtype=int),
         cluster=np.full(count, msg.cluster_id))
     box = kind == 'box'
     span = (float(msg.object_span_min), float(msg.object_span_max))
-    if not np.all(np.isfinite(span)) or span[0] > 0.0 or span[1] < 0.0:
+    if (not np.all(np.isfinite(span)) or span[0] > 0.0 or span[1] < 0.0
+            or max(-span[0], span[1]) > MAX_ABS_VALUE):
         raise InvalidInputError(f'handle object_span [{span[0]}, {span[1]}] m must be finite '
-                                'with min <= 0 <= max (both 0: unknown)')
+                                f'with -{MAX_ABS_VALUE:g} <= min <= 0 <= max <= '
+                                f'{MAX_ABS_VALUE:g} (both 0: unknown)')
+    if not np.isfinite(msg.score):
+        raise InvalidInputError(f'handle score must be finite, got {msg.score}')
+    box_size = vector3_to_array(msg.box_size, name='handle box_size') if box else None
+    if box_size is not None and not np.all(box_size > 0.0):
+        raise InvalidInputError(f'handle box_size must be > 0 m on every side for a box, got '
+                                f'{box_size.tolist()}')
+    box_rotation = quaternion_to_matrix(msg.box_orientation) if box else None
+    if box_rotation is not None and not vector3_to_array(msg.axis, name='handle axis').any():
+        axis = box_rotation[:, 2]  # a box's axis runs along its vertical edges (its own z)
+    else:
+        axis = direction_to_array(msg.axis, name='handle axis')
     parts = tuple(_part_from_msg(index, part) for index, part in enumerate(msg.object_parts))
-    return Handle(kind=kind, center=point_to_array(msg.center), axis=vector3_to_array(msg.axis),
-                  radius=float(msg.radius), extent=float(msg.extent), score=float(msg.score),
+    return Handle(kind=kind, center=point_to_array(msg.center, name='handle center'), axis=axis,
+                  radius=_length('handle radius', msg.radius),
+                  extent=_length('handle extent', msg.extent), score=float(msg.score),
                   shells=shells, cluster_id=int(msg.cluster_id), num_points=int(msg.num_points),
-                  box_size=vector3_to_array(msg.box_size) if box else None,
-                  box_rotation=quaternion_to_matrix(msg.box_orientation) if box else None,
+                  box_size=box_size, box_rotation=box_rotation,
                   object_span=None if span == (0.0, 0.0) else span, object_parts=parts)
+
+
+def _length(name: str, value: float) -> float:
+    """A length [m] of a Handle message: finite, > 0 and at most MAX_ABS_VALUE."""
+    value = float(value)
+    if not 0.0 < value <= MAX_ABS_VALUE:  # NaN fails too
+        raise InvalidInputError(f'{name} = {value} m must be > 0 and <= {MAX_ABS_VALUE:g} m')
+    return value
 
 
 def _part_from_msg(index: int, msg: ObjectPartMsg) -> ObjectPart:
     try:
-        size = vector3_to_array(msg.size)
-        part = ObjectPart(center=point_to_array(msg.pose.position),
+        size = vector3_to_array(msg.size, name='size')
+        part = ObjectPart(center=point_to_array(msg.pose.position, name='center'),
                           rotation=quaternion_to_matrix(msg.pose.orientation), size=size)
     except InvalidInputError as exc:
         raise InvalidInputError(f'handle object_parts[{index}]: {exc}') from exc

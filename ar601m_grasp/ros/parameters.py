@@ -39,9 +39,9 @@ from ar601m_grasp.ros.parameter_schema import (
     validate_parameter,
 )
 
-__all__ = ['ParameterKind', 'ParameterSpec', 'add_validation_callback', 'declare_from_dataclass',
-           'load_yaml_config', 'parameter_descriptor', 'parameter_specs', 'read_config',
-           'validate_parameter']
+__all__ = ['ParameterKind', 'ParameterSpec', 'add_validation_callback', 'check_request_value',
+           'declare_from_dataclass', 'load_yaml_config', 'parameter_descriptor',
+           'parameter_specs', 'read_config', 'validate_parameter']
 
 ConfigT = TypeVar('ConfigT')
 # IntegerRange bounds are int64; an open end of an integer range is stored as these.
@@ -168,3 +168,21 @@ def add_validation_callback(node: Node, config_cls: type, *,
 
     node.add_on_set_parameters_callback(check)
     return check
+
+
+def check_request_value(what: str, value: Any, config_cls: type, parameter: str) -> Any:
+    """A request field's ``value`` checked as parameter ``parameter`` of ``config_cls`` is
+    (its type, finiteness and range): the limits of a value live with its parameter.
+
+    Args:
+        what: the field, for the message ('SolveFingers friction').
+    Raises:
+        InvalidInputError: naming the field, the value and what is valid.
+    """
+    specs = {spec.name: spec for spec in parameter_specs(config_cls)}
+    spec = specs[parameter]  # a KeyError here is a bug of the caller, not of the request
+    try:
+        return validate_parameter(spec, value, full_name=parameter)
+    except InvalidInputError:
+        raise InvalidInputError(f'{what} = {value!r} is invalid; valid: {spec.valid_text()} '
+                                f'(the range of the parameter {parameter!r})') from None

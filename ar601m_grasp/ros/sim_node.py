@@ -41,6 +41,7 @@ from ar601m_grasp.ros.conversions import (
     seconds_to_time,
 )
 from ar601m_grasp.ros.parameters import declare_from_dataclass
+from ar601m_grasp.ros.safe_callbacks import goal_callback, service_callback
 from ar601m_grasp.ros.spin import run_node
 from ar601m_grasp.sim.config import SimNodeConfig
 from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, start_following
@@ -225,6 +226,7 @@ class SimNode(Node):
                 f'{pose.yaw:.3f}); settled at ({x:.3f}, {y:.3f}, {z:.3f}) m in '
                 f'{self.config.base_frame}')
 
+    @service_callback  # any other failure is answered too: success = false and the reason
     def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response
                   ) -> ResetScene.Response:
         try:
@@ -245,6 +247,7 @@ class SimNode(Node):
             self.get_logger().warning(response.message)
         return response
 
+    @service_callback
     def _on_ground_truth(self, request: GetGroundTruth.Request,
                          response: GetGroundTruth.Response) -> GetGroundTruth.Response:
         try:
@@ -269,6 +272,7 @@ class SimNode(Node):
         return response
 
     # --- action ---------------------------------------------------------------------------
+    @goal_callback(ExecuteTrajectory)  # any other failure aborts the goal with the reason
     def _on_execute(self, goal_handle) -> ExecuteTrajectory.Result:
         result = ExecuteTrajectory.Result()
         wall_start = time.monotonic()
