@@ -3,12 +3,13 @@ node as its own process (what every node's ``main()`` does)."""
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
 import traceback
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableMapping, Sequence
 
 import rclpy
 import rclpy.logging
@@ -17,6 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ar601m_grasp.errors import GraspError
+from ar601m_grasp.paths import config_path
 
 # Exit status of a node that could not start (a bad parameter, no display for the GUI, ...).
 EXIT_START_FAILED = 1
@@ -29,6 +31,20 @@ RESUBMIT_PAUSE = 0.002
 SHUTDOWN_WAIT = 5.0
 # Name of the logger that reports a callback's unexpected exception.
 EXECUTOR_LOGGER = 'executor'
+# The DDS profile of every node process (a short lease: a killed node leaves the graph within
+# about a second, see config/dds_liveness.xml) and the variables Fast DDS 3.x / 2.x read it
+# from.
+DDS_PROFILE = 'dds_liveness.xml'
+DDS_PROFILE_VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+
+
+def use_liveness_profile(environ: MutableMapping[str, str] = os.environ) -> None:
+    """Point Fast DDS at config/dds_liveness.xml (before rclpy.init), unless a profile of
+    the user's own is set already (then its lease applies)."""
+    if any(variable in environ for variable in DDS_PROFILE_VARIABLES):
+        return
+    for variable in DDS_PROFILE_VARIABLES:
+        environ[variable] = str(config_path(DDS_PROFILE))
 
 
 def _invalid_handle_type() -> type[BaseException]:
@@ -172,9 +188,13 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         make_node: builds the node (after rclpy.init, so it may read its parameters).
         args: command-line arguments for rclpy (``--ros-args ...``); None: sys.argv.
         threads: executor threads (None: rclpy's default, the number of CPUs).
+    The process's DDS participant gets the short lease of config/dds_liveness.xml
+    (use_liveness_profile), so that callers notice within about a second when it dies.
+
     Returns:
         the exit status: 0 after Ctrl-C, EXIT_START_FAILED when the node could not start.
     """
+    use_liveness_profile()
     rclpy.init(args=args)
     nodes: list[Node] = []
     executor = MultiThreadedExecutor(num_threads=threads)
