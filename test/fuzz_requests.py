@@ -243,7 +243,8 @@ def detect_requests(_templates: Templates):
 
 
 # Objects a reset may name: the five, and names that are none of them.
-RESET_OBJECTS = (*OBJECT_NAMES, '', 'teapot', '/nonexistent.urdf', 'x' * 300)
+RESET_OBJECTS = (*OBJECT_NAMES, '', 'teapot', '/nonexistent.urdf', 'x' * 300, 'a\x00b',
+                 '/' + 'y/' * 3000)
 
 
 def reset_requests(_templates: Templates):
@@ -253,7 +254,7 @@ def reset_requests(_templates: Templates):
         lambda name, use_pose, random_pose, seed, x, y, yaw: ResetScene.Request(
             object=name, use_pose=use_pose, random_pose=random_pose, seed=seed, x=x, y=y,
             yaw=yaw),
-        st.sampled_from(RESET_OBJECTS[len(OBJECT_NAMES):] * 3 + RESET_OBJECTS[:len(OBJECT_NAMES)]),
+        st.sampled_from(RESET_OBJECTS[len(OBJECT_NAMES):] * 4 + RESET_OBJECTS[:len(OBJECT_NAMES)]),
         st.booleans(), st.booleans(), uint32s, floats, floats, floats)
 
 

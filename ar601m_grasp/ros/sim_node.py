@@ -32,7 +32,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
-from ar601m_grasp.errors import GraspError
+from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.ros.conversions import (
     arrays_to_joint_state,
     cloud_to_msg,
@@ -68,6 +68,21 @@ CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 CLOCK_TOPIC = '/clock'
 # Simulated seconds per wall second at most while no trajectory runs.
 IDLE_REAL_TIME_FACTOR = 1.0
+# Linux's limits.h: a path's longest component (NAME_MAX) and longest path (PATH_MAX)
+# [bytes]. A longer object "path" made the file check raise OSError (found by the fuzz).
+NAME_MAX, PATH_MAX = 255, 4096
+
+
+def checked_object_source(text: str) -> str:
+    """A ResetScene object (a name or a URDF path) that the file system can look up."""
+    encoded = text.encode(errors='surrogateescape')
+    if '\x00' in text or len(encoded) > PATH_MAX or any(
+            len(part) > NAME_MAX for part in encoded.split(b'/')):
+        raise InvalidInputError(
+            f'object {text[:40]!r}... is no object name and no possible path (a NUL byte, '
+            f'a path over {PATH_MAX} bytes or a part over {NAME_MAX}); valid: a shipped '
+            'object name or the path of an object URDF')
+    return text
 
 
 class SimNode(Node):
@@ -232,7 +247,8 @@ class SimNode(Node):
         try:
             pose = TablePose(request.x, request.y, request.yaw) if request.use_pose else None
             seed = int(request.seed) if request.random_pose and not request.use_pose else None
-            response.message = self._reset(SceneRequest(request.object, pose=pose, seed=seed))
+            response.message = self._reset(SceneRequest(checked_object_source(request.object),
+                                                        pose=pose, seed=seed))
             with self._lock:
                 T_base_object = self._world.object_pose()
             response.object_pose = matrix_to_pose_stamped(
