@@ -2,7 +2,9 @@
 its parameter files hold the nodes' defaults; overrides reach the nodes in process and are
 on the command line of each node process."""
 
+import os
 import runpy
+import subprocess
 import sys
 import time
 import types
@@ -160,3 +162,40 @@ def test_all_nodes_run_in_one_process_and_offer_their_services():
         with pytest.raises(InvalidInputError, match="no node 'gazebo'"):
             graph.node('gazebo')
     assert not graph.context.ok()
+
+
+SHUTDOWN_RACE = """
+import time, rclpy
+from rclpy.context import Context
+from std_msgs.msg import Empty
+from ar601m_grasp.ros.graph import spinning
+from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
+for _ in range(ROUNDS):
+    context = Context()
+    rclpy.init(context=context)
+    executor = MultiThreadedExecutor(num_threads=4, context=context)
+    node = rclpy.create_node('racer', context=context)
+    publisher = node.create_publisher(Empty, 'tick', 10)
+    node.create_subscription(Empty, 'tick', lambda _msg: None, 10)
+    for _ in range(4):
+        node.create_timer(0.0005, lambda: publisher.publish(Empty()))
+    executor.add_node(node)
+    with spinning(executor):
+        time.sleep(0.05)
+    shut_down(executor, [node])
+    rclpy.try_shutdown(context=context)
+print('done')
+"""
+
+
+def test_shutting_down_under_a_storm_of_callbacks_leaves_no_stray_exception():
+    # Before the shutdown order of spin.shut_down, 3 in 100 such rounds printed "The following
+    # exception was never retrieved: cannot use Destroyable because destruction was
+    # requested" at exit (issue 18), as `make demo` and the tests did now and then.
+    result = subprocess.run([sys.executable, '-c', SHUTDOWN_RACE.replace('ROUNDS', '40')],
+                            capture_output=True, text=True, timeout=300,
+                            env={**os.environ, 'PYTHONPATH': str(REPO)})
+    assert result.returncode == 0 and result.stdout.strip() == 'done', result.stderr
+    assert 'never retrieved' not in result.stderr and 'Traceback' not in result.stderr, \
+        result.stderr
+    assert 'was never awaited' not in result.stderr, result.stderr

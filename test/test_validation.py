@@ -51,7 +51,7 @@ from ar601m_grasp.ros.conversions import (
 from ar601m_grasp.ros.graph import start_in_process
 from ar601m_grasp.ros.handle_msgs import handle_from_msg
 from ar601m_grasp.ros.safe_callbacks import INTERNAL_ERROR, service_callback
-from ar601m_grasp.ros.service_calls import call_service
+from ar601m_grasp.ros.service_calls import AnswerTimeoutError, call_service
 
 TIMEOUT = 30.0  # [s] an answer through the graph
 EXAMPLES = 40  # hypothesis examples per request type called directly
@@ -424,3 +424,48 @@ def test_the_issues_targeted_requests_are_answered_and_the_nodes_keep_serving(gr
         response = call_service(client_node, clients[name], request, timeout=TIMEOUT)
         assert response.success, (name, response.message)
 
+
+
+# --- the executor ----------------------------------------------------------------------------
+
+def test_a_callback_that_raises_neither_waits_for_the_next_event_nor_stops_the_executor(
+        ros_context):
+    """An undecorated callback's exception used to surface in spin_once at the next event and
+    end the process with the next, innocent request (issue 18); now it is logged at once and
+    the executor goes on."""
+    from ar601m_grasp.ros.graph import spinning
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor
+
+    executor = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    server = rclpy.create_node('raising_server', context=ros_context)
+    client_node = rclpy.create_node('raising_client', context=ros_context)
+    reported = []
+    executor._report = lambda handler, report=executor._report: (  # noqa: SLF001
+        reported.append(handler.exception()), report(handler))
+
+    def bad(_request, _response):
+        raise OverflowError('cannot convert float infinity to integer')
+
+    def good(_request, response):
+        response.success, response.message = True, 'fine'
+        return response
+
+    server.create_service(Trigger, 'bad', bad)
+    server.create_service(Trigger, 'good', good)
+    bad_client = client_node.create_client(Trigger, 'bad')
+    good_client = client_node.create_client(Trigger, 'good')
+    for node in (server, client_node):
+        executor.add_node(node)
+    try:
+        with spinning(executor):
+            with pytest.raises(AnswerTimeoutError):  # rclpy sends no answer for it
+                call_service(client_node, bad_client, Trigger.Request(), timeout=1.0)
+            # Logged when the callback ended, before any other event.
+            assert any(isinstance(e, OverflowError) for e in reported), reported
+            for _ in range(3):  # the next requests are answered: the executor still spins
+                assert call_service(client_node, good_client, Trigger.Request(),
+                                    timeout=TIMEOUT).message == 'fine'
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        for node in (server, client_node):
+            node.destroy_node()
