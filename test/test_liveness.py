@@ -26,6 +26,7 @@ from ar601m_grasp.ros.service_calls import (
     call_service,
     goal_result,
     send_goal,
+    server_ids,
     wait_for_server,
 )
 from ar601m_grasp.ros.spin import (
@@ -70,6 +71,7 @@ raise SystemExit(run_node(Toy, []))
 NAMED_WITHIN = 2.0  # [s] the issue's bound from the kill to the named failure
 SLOW = 60.0  # [s] a toy answer that a test never waits for
 TIMEOUT = 30.0  # [s] the callers' timeouts: far above NAMED_WITHIN
+RESTARTS = 3
 
 
 def start_toy(delay: float) -> subprocess.Popen:
@@ -146,6 +148,32 @@ def test_a_service_killed_mid_call_is_named_within_2_s_and_its_restart_answers(c
         print(f'restarted: answered {time.monotonic() - started:.2f} s after its start')
     finally:
         kill(restarted)
+
+
+def test_the_first_call_to_a_restarted_server_is_answered(caller):
+    # The server restarted at once, the call made once the dead one has left the graph. In
+    # a probe here (a toy server on rclpy.spin) that first request went unanswered for 10 s
+    # in 2 of 3 and in 3 of 3 restarts, the second always answered; call_service sends again
+    # to a server that replaced one that answered. (This test, run once without the resend,
+    # saw its 3 first requests answered: the loss does not come every time.)
+    node, client, _ = caller
+    toy = start_toy(0.0)
+    try:
+        assert call_service(node, client, Trigger.Request(), timeout=TIMEOUT).success
+        for restart in range(RESTARTS):
+            dead = server_ids(node, '/toy')
+            kill(toy)
+            toy = start_toy(0.0)  # at once: the dead server is still in the graph
+            gone_by = time.monotonic() + TIMEOUT
+            while (server_ids(node, '/toy') & dead or not server_ids(node, '/toy')) \
+                    and time.monotonic() < gone_by:
+                time.sleep(0.05)
+            started = time.monotonic()
+            response = call_service(node, client, Trigger.Request(), timeout=TIMEOUT)
+            assert response.success and response.message == 'answered'
+            print(f'restart {restart}: answered after {time.monotonic() - started:.2f} s')
+    finally:
+        kill(toy)
 
 
 def test_an_action_server_killed_mid_goal_is_named_within_2_s(caller):

@@ -8,11 +8,17 @@ the pending request and raise ServerGoneError naming the service. A killed proce
 the graph when its DDS lease runs out: 20 s by default, about 1 s with the profile every
 node process runs with (config/dds_liveness.xml, set by ``ros.spin.run_node``).
 
-A restarted server: the first request after a restart was sent while the dead server still
-counted as ready (its lease had not run out), so it went to the dead one and was never
-answered. With the short lease the dead one is gone before a restart is up, and
-``wait_for_server`` waits until a live one is; a call in flight when its server died raises
-ServerGoneError at once, so the next call goes to the new server.
+A restarted server: the first request after a restart was often never answered (2 of 3
+restarts of a toy server here, with the default lease and with the short one; the second
+request always was), while the server counted as ready. So ``call_service`` tells servers
+apart (the GIDs of their request readers, ``server_ids``): a call to a server set that has
+not answered this client before, but replaced ones that did, is sent again every
+NEW_SERVER_RESEND until one of the copies is answered (the first answer wins, the others
+are dropped; a slow restarted server may work through a copy or two); a call whose servers
+all left the graph while a restarted one took their place is sent to that one; a call
+whose servers all left with none in their place raises ServerGoneError. Where the
+middleware does not name services the DDS way (``server_ids`` empty) only the server count
+is watched.
 
 Use them from a callback (a goal) or a thread while another thread spins the node's
 executor (a multi-threaded executor, with the clients in a Reentrant callback group):
@@ -46,8 +52,17 @@ POLL_PERIOD = 0.05
 # How often a wait asks the graph whether the server is still there [s] (a graph query
 # costs ~0.1 ms; a dead server leaves the graph within the DDS lease, 1 s).
 LIVENESS_PERIOD = 0.2
+# A request to servers that have not answered this client before is sent again after this
+# long without an answer [s] (a first request to a restarted server could be lost), at most
+# NEW_SERVER_RESENDS times.
+NEW_SERVER_RESEND = 1.0
+NEW_SERVER_RESENDS = 5
+# The DDS topic of a service's requests (the ROS 2 DDS mangling: 'rq' + name + 'Request').
+REQUEST_TOPIC = 'rq{service}Request'
 # The service every action server has (rclpy's naming), counted for the action's server.
 ACTION_RESULT_SERVICE = '{action}/_action/get_result'
+# Where call_service keeps a client's ServiceCaller (the client owns what it remembers).
+CALLER_ATTRIBUTE = '_ar601m_grasp_caller'
 
 
 class ServiceCallError(GraspError):
@@ -150,31 +165,114 @@ def service_name(client: Client) -> str:
     return getattr(client, 'service_name', client.srv_name)
 
 
+def server_ids(node: Node, service_name: str) -> frozenset[bytes]:
+    """The servers of a fully qualified ``service_name`` told apart: the GIDs of their
+    request readers; empty where the middleware does not name them the DDS way."""
+    try:
+        infos = node.get_subscriptions_info_by_topic(
+            REQUEST_TOPIC.format(service=service_name), no_mangle=True)
+    except Exception:  # noqa: BLE001 - a middleware without DDS topics: counts only
+        return frozenset()
+    return frozenset(bytes(info.endpoint_gid) for info in infos)
+
+
+class ServiceCaller:
+    """Calls through one client that notice a dead server and resend to a new one.
+
+    It remembers which servers last answered, so that a first request to a restarted
+    server is sent again if it goes unanswered (see the module doc).
+    """
+
+    def __init__(self, node: Node, client: Client) -> None:
+        self.node, self.client = node, client
+        self.name = service_name(client)
+        self._answered_by: frozenset[bytes] = frozenset()
+
+    def call(self, request, *, timeout: float, server_wait: float | None = None,
+             should_stop: Callable[[], bool] = _never):
+        """The answer to ``request``; see call_service."""
+        node, client, name = self.node, self.client, self.name
+        timeout = _check_timeout(timeout)
+        wait_for_server(node, name, client.service_is_ready,
+                        timeout=timeout if server_wait is None else server_wait,
+                        should_stop=should_stop)
+        sent_to = server_ids(node, name)
+        # Only to servers that replaced ones that answered: a first call ever is not sent
+        # twice (a slow server would work through the copies).
+        replaced = bool(sent_to and self._answered_by and sent_to != self._answered_by)
+        resends = NEW_SERVER_RESENDS if replaced else 0
+        done = threading.Event()
+        futures: list[Future] = []
+
+        def send() -> None:
+            future = client.call_async(request)
+            future.add_done_callback(lambda _future: done.set())
+            futures.append(future)
+
+        def servers_now() -> frozenset[bytes] | None:
+            """The servers when told apart; None when only counted (no DDS names)."""
+            return server_ids(node, name) if sent_to else None
+
+        send()
+        started = time.monotonic()
+        deadline, next_check = started + timeout, started + LIVENESS_PERIOD
+        next_resend = started + NEW_SERVER_RESEND
+        what = f'the answer of service {name!r}'
+        try:
+            while not done.wait(POLL_PERIOD):
+                now = time.monotonic()
+                if should_stop():
+                    raise CallStoppedError(name, f'stopped while waiting for {what}')
+                if now >= next_check:
+                    next_check = now + LIVENESS_PERIOD
+                    ids = servers_now()
+                    gone = not ids if ids is not None else server_count(node, name) == 0
+                    if gone and not done.is_set():
+                        raise ServerGoneError(
+                            name, f'{what}: the server of {name!r} left the graph after '
+                                  f'{now - started:.1f} s without answering (its node died or '
+                                  'was stopped)')
+                    if ids and not ids & sent_to and not done.is_set():
+                        # Those it was sent to are gone, a restarted one is there: to it.
+                        sent_to, resends = ids, max(resends, 1)
+                        next_resend = now
+                if resends and now >= next_resend:
+                    resends -= 1
+                    next_resend = now + NEW_SERVER_RESEND
+                    send()
+                if now >= deadline:
+                    raise AnswerTimeoutError(name, f'{what}: no answer within {timeout:.1f} s '
+                                                   f'(the server of {name!r} is still there)')
+        finally:
+            for future in futures:
+                if not future.done():
+                    client.remove_pending_request(future)
+        self._answered_by = server_ids(node, name)
+        return next(future for future in futures if future.done()).result()
+
+
 def call_service(node: Node, client: Client, request, *, timeout: float,
                  server_wait: float | None = None,
                  should_stop: Callable[[], bool] = _never):
     """The answer of ``client``'s service to ``request``, noticing a dead server.
 
+    The first call through a client makes its ServiceCaller (kept on the client), which
+    remembers the servers that answered.
+
     Args:
-        node: the node that owns ``client`` (its graph view counts the servers).
+        node: the node that owns ``client`` (its graph view tells the servers apart).
         timeout: how long to wait for the answer once it is sent [s].
         server_wait: how long to wait for a server first [s] (None: ``timeout``).
     Raises:
         ServerUnavailableError, ServerGoneError, AnswerTimeoutError, CallStoppedError; the
         pending request is dropped on any of them (a late answer is ignored).
     """
-    name = service_name(client)
-    wait_for_server(node, name, client.service_is_ready,
-                    timeout=timeout if server_wait is None else server_wait,
-                    should_stop=should_stop)
-    future = client.call_async(request)
-    try:
-        return wait_for(future, node_alive=lambda: server_count(node, name) > 0, name=name,
-                        what=f'the answer of service {name!r}', timeout=timeout,
-                        should_stop=should_stop)
-    except ServiceCallError:
-        client.remove_pending_request(future)
-        raise
+    caller = getattr(client, CALLER_ATTRIBUTE, None)
+    if caller is None or caller.node is not node:
+        caller = ServiceCaller(node, client)
+        setattr(client, CALLER_ATTRIBUTE, caller)
+    return caller.call(request, timeout=timeout, server_wait=server_wait,
+                       should_stop=should_stop)
 
 
 def send_goal(node: Node, client: ActionClient, action_name: str, goal, *, timeout: float,
