@@ -32,7 +32,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
-from ar601m_grasp.errors import GraspError
+from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.ros.conversions import (
     arrays_to_joint_state,
     cloud_to_msg,
@@ -41,6 +41,7 @@ from ar601m_grasp.ros.conversions import (
     seconds_to_time,
 )
 from ar601m_grasp.ros.parameters import declare_from_dataclass
+from ar601m_grasp.ros.safe_callbacks import goal_callback, service_callback
 from ar601m_grasp.ros.spin import run_node
 from ar601m_grasp.sim.config import SimNodeConfig
 from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, start_following
@@ -67,6 +68,21 @@ CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 CLOCK_TOPIC = '/clock'
 # Simulated seconds per wall second at most while no trajectory runs.
 IDLE_REAL_TIME_FACTOR = 1.0
+# Linux's limits.h: a path's longest component (NAME_MAX) and longest path (PATH_MAX)
+# [bytes]. A longer object "path" made the file check raise OSError (found by the fuzz).
+NAME_MAX, PATH_MAX = 255, 4096
+
+
+def checked_object_source(text: str) -> str:
+    """A ResetScene object (a name or a URDF path) that the file system can look up."""
+    encoded = text.encode(errors='surrogateescape')
+    if '\x00' in text or len(encoded) > PATH_MAX or any(
+            len(part) > NAME_MAX for part in encoded.split(b'/')):
+        raise InvalidInputError(
+            f'object {text[:40]!r}... is no object name and no possible path (a NUL byte, '
+            f'a path over {PATH_MAX} bytes or a part over {NAME_MAX}); valid: a shipped '
+            'object name or the path of an object URDF')
+    return text
 
 
 class SimNode(Node):
@@ -225,12 +241,14 @@ class SimNode(Node):
                 f'{pose.yaw:.3f}); settled at ({x:.3f}, {y:.3f}, {z:.3f}) m in '
                 f'{self.config.base_frame}')
 
+    @service_callback  # any other failure is answered too: success = false and the reason
     def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response
                   ) -> ResetScene.Response:
         try:
             pose = TablePose(request.x, request.y, request.yaw) if request.use_pose else None
             seed = int(request.seed) if request.random_pose and not request.use_pose else None
-            response.message = self._reset(SceneRequest(request.object, pose=pose, seed=seed))
+            response.message = self._reset(SceneRequest(checked_object_source(request.object),
+                                                        pose=pose, seed=seed))
             with self._lock:
                 T_base_object = self._world.object_pose()
             response.object_pose = matrix_to_pose_stamped(
@@ -245,6 +263,7 @@ class SimNode(Node):
             self.get_logger().warning(response.message)
         return response
 
+    @service_callback
     def _on_ground_truth(self, request: GetGroundTruth.Request,
                          response: GetGroundTruth.Response) -> GetGroundTruth.Response:
         try:
@@ -269,6 +288,7 @@ class SimNode(Node):
         return response
 
     # --- action ---------------------------------------------------------------------------
+    @goal_callback(ExecuteTrajectory)  # any other failure aborts the goal with the reason
     def _on_execute(self, goal_handle) -> ExecuteTrajectory.Result:
         result = ExecuteTrajectory.Result()
         wall_start = time.monotonic()
