@@ -8,7 +8,8 @@ camera's frames stay with the handle_detector node, which subscribes to them, so
 cloud is copied through this node. RemoteSolvers: the handle_detector's ``detect_handles``,
 hand_target's ``compute_hand_target``, finger_solver's ``solve_fingers`` and arm_planner's
 ``plan_arm`` services. Every wait is bounded by its timeout and the goal's deadline, and ends
-early on a cancel or when the node shuts down.
+early on a cancel or when the node shuts down; a server that dies is named within about a
+second (ros.service_calls).
 """
 
 from __future__ import annotations
@@ -54,6 +55,13 @@ from ar601m_grasp.ros.conversions import (
     vector3_to_array,
 )
 from ar601m_grasp.ros.handle_msgs import handle_from_msg, handle_to_msg
+from ar601m_grasp.ros.service_calls import (
+    ServerUnavailableError,
+    ServiceCallError,
+    call_service,
+    goal_result,
+    send_goal,
+)
 
 # Slice of every wait, so that a cancel request is seen this soon [s].
 POLL_PERIOD = 0.05
@@ -92,10 +100,12 @@ class GraphNames:
 
 
 class Waiter:
-    """Bounded waits on futures for one goal: its cancel check, deadline and the node's
-    shutdown end them early."""
+    """Bounded waits for one goal, through ros.service_calls (a dead server is named within
+    about a second): the goal's cancel check, its deadline and the node's shutdown end them
+    early."""
 
-    def __init__(self, is_shutting_down: Callable[[], bool]) -> None:
+    def __init__(self, node: Node, is_shutting_down: Callable[[], bool]) -> None:
+        self.node = node
         self.is_shutting_down = is_shutting_down
         self.should_cancel: CancelCheck = lambda: False
         self.deadline = float('inf')
@@ -103,38 +113,53 @@ class Waiter:
     def begin_goal(self, should_cancel: CancelCheck, deadline: float) -> None:
         self.should_cancel, self.deadline = should_cancel, deadline
 
-    def ready(self, is_ready: Callable[[], bool], what: str, wait: float) -> None:
-        limit = time.monotonic() + wait
-        while not is_ready():
-            if time.monotonic() > limit:
-                raise RemoteCallError(f'{what} is not available (waited {wait:.1f} s): is its '
-                                      'node running?')
-            time.sleep(POLL_PERIOD)
+    def _stop(self) -> bool:
+        return (self.should_cancel() or self.is_shutting_down()
+                or time.monotonic() > self.deadline)
 
-    def result(self, future, what: str, timeout: float, *, cancellable: bool = True):
-        """The future's result within ``timeout`` [s] (and the deadline)."""
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        limit = min(time.monotonic() + timeout, self.deadline)
-        while not done.wait(POLL_PERIOD):
-            if cancellable and self.should_cancel():
-                raise RemoteCallError(f'canceled while waiting for {what}')
-            if cancellable and self.is_shutting_down():
-                raise RemoteCallError(f'the node shut down while waiting for {what}')
-            if time.monotonic() > limit:
-                future.cancel()
-                raise RemoteCallError(f'{what} did not answer within {timeout:.1f} s (or the '
-                                      'goal ran out of time)')
-        return future.result()
+    def _bounded(self, timeout: float) -> float:
+        return max(POLL_PERIOD, min(timeout, self.deadline - time.monotonic()))
 
     def call(self, client: Client, request, timeout: float, wait: float):
-        """A service call; a missing server, no answer or success = false raise."""
+        """A service call; a missing or dead server, no answer or success = false raise."""
         what = f"service '{client.srv_name}'"
-        self.ready(client.service_is_ready, what, wait)
-        response = self.result(client.call_async(request), what, timeout)
+        try:
+            response = call_service(self.node, client, request,
+                                    timeout=self._bounded(timeout), server_wait=wait,
+                                    should_stop=self._stop)
+        except ServiceCallError as exc:
+            raise RemoteCallError(self._why(exc, what)) from exc
         if not response.success:
             raise RemoteCallError(f'{what} failed: {response.message}', answered=True)
         return response
+
+    def send_goal(self, client: ActionClient, name: str, goal, *, timeout: float, wait: float,
+                  feedback_callback=None):
+        try:
+            return send_goal(self.node, client, name, goal, timeout=self._bounded(timeout),
+                             server_wait=wait, should_stop=self._stop,
+                             feedback_callback=feedback_callback)
+        except ServiceCallError as exc:
+            raise RemoteCallError(self._why(exc, f"action '{name}'")) from exc
+
+    def result(self, goal_handle, name: str, timeout: float, *, cancellable: bool = True):
+        try:
+            return goal_result(self.node, goal_handle, name, timeout=self._bounded(timeout)
+                               if cancellable else timeout,
+                               should_stop=self._stop if cancellable else (lambda: False))
+        except ServiceCallError as exc:
+            raise RemoteCallError(self._why(exc, f"action '{name}'")) from exc
+
+    def _why(self, exc: ServiceCallError, what: str) -> str:
+        if self.should_cancel():
+            return f'canceled while waiting for {what}'
+        if self.is_shutting_down():
+            return f'the node shut down while waiting for {what}'
+        if isinstance(exc, ServerUnavailableError):
+            return f'{what} is not available: is its node running? ({exc})'
+        if time.monotonic() > self.deadline:
+            return f'the goal ran out of time while waiting for {what}'
+        return str(exc)
 
 
 class LatestJointState:
@@ -191,8 +216,7 @@ class RosGraphRobot:
     def execute(self, trajectory: Trajectory, *, progress: ProgressCallback | None = None,
                 should_cancel: CancelCheck | None = None) -> MotionResult:
         names, waiter, client = self.names, self.waiter, self._execute
-        what = f"action '{names.execute_action}'"
-        waiter.ready(client.server_is_ready, what, names.server_wait)
+        action = names.execute_action
         msg = trajectory_to_msg(JointTrajectoryArrays(
             trajectory.joint_names, trajectory.times, trajectory.positions,
             trajectory.velocities), stamp=0.0)
@@ -201,30 +225,30 @@ class RosGraphRobot:
             if progress is not None:
                 progress(float(feedback_msg.feedback.progress))
 
-        handle = waiter.result(client.send_goal_async(
-            ExecuteTrajectory.Goal(trajectory=msg), feedback_callback=on_feedback), what,
-            names.server_wait + names.execute_margin)
+        handle = waiter.send_goal(client, action, ExecuteTrajectory.Goal(trajectory=msg),
+                                  timeout=names.server_wait + names.execute_margin,
+                                  wait=names.server_wait, feedback_callback=on_feedback)
         if not handle.accepted:
-            return MotionResult(False, 'rejected', f'{what} rejected the trajectory')
+            return MotionResult(False, 'rejected', f"action '{action}' rejected the trajectory")
         timeout = trajectory.duration * names.execute_slowdown + names.execute_margin
         try:
-            answer = waiter.result(handle.get_result_async(), what, timeout)
+            answer = waiter.result(handle, action, timeout)
         except RemoteCallError as exc:
-            self._stop(handle, what)
+            self._stop(handle, action)
             outcome = 'cancelled' if waiter.should_cancel() else 'timeout'
             return MotionResult(False, outcome, str(exc))
         result = answer.result
         return MotionResult(bool(result.success), 'done' if result.success else 'failed',
                             result.message, float(result.duration))
 
-    def _stop(self, handle, what: str) -> None:
+    def _stop(self, handle, action: str) -> None:
         """Cancel a running motion and wait (bounded) until it has stopped."""
-        waiter, wait = self.waiter, self.names.cancel_timeout
+        wait = self.names.cancel_timeout
+        done = threading.Event()
         try:
-            waiter.result(handle.cancel_goal_async(), f'the cancel of {what}', wait,
-                          cancellable=False)
-            waiter.result(handle.get_result_async(), f'{what} to stop', wait,
-                          cancellable=False)
+            handle.cancel_goal_async().add_done_callback(lambda _f: done.set())
+            done.wait(wait)
+            self.waiter.result(handle, action, wait, cancellable=False)
         except RemoteCallError as exc:
             self.node.get_logger().error(f'the motion may still run: {exc}')
 

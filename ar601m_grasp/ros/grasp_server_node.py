@@ -56,6 +56,7 @@ from ar601m_grasp.ros.graph_robot import (
 )
 from ar601m_grasp.ros.handle_msgs import handle_to_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.safe_callbacks import goal_callback, goal_request_callback
 from ar601m_grasp.ros.spin import run_node
 
 NODE_NAME = 'grasp_server'
@@ -158,6 +159,7 @@ class GraspServerNode(Node):
         self._execute.destroy()
         super().destroy_node()
 
+    @goal_request_callback  # a failure here rejects the goal, with the reason logged
     def _on_goal_request(self, _goal) -> GoalResponse:
         with self._goal_lock:  # check and take in one step: two goals at once get one yes
             if self._running or self.shutting_down:
@@ -167,6 +169,7 @@ class GraspServerNode(Node):
             self._idle.clear()
         return GoalResponse.ACCEPT
 
+    @goal_callback(Grasp)  # whatever it raises, the goal ends aborted with the reason
     def _on_goal(self, goal_handle) -> Grasp.Result:
         try:
             return self._grasp(goal_handle)
@@ -182,7 +185,7 @@ class GraspServerNode(Node):
         budget = goal.timeout if goal.timeout > 0.0 else config.default_timeout
         deadline = time.monotonic() + budget
         names = config.graph_names()
-        waiter = Waiter(lambda: self.shutting_down)
+        waiter = Waiter(self, lambda: self.shutting_down)
 
         def should_cancel() -> bool:
             return bool(goal_handle.is_cancel_requested)
