@@ -58,6 +58,7 @@ from ar601m_grasp.ros.handle_msgs import handle_from_msg, handle_to_msg
 from ar601m_grasp.ros.service_calls import (
     ServerUnavailableError,
     ServiceCallError,
+    action_server_count,
     call_service,
     goal_result,
     send_goal,
@@ -234,8 +235,9 @@ class RosGraphRobot:
         try:
             answer = waiter.result(handle, action, timeout)
         except RemoteCallError as exc:
-            self._stop(handle, action)
-            outcome = 'cancelled' if waiter.should_cancel() else 'timeout'
+            if action_server_count(self.node, action) > 0:  # a dead server needs no cancel
+                self._stop(handle, action)
+            outcome = 'cancelled' if waiter.should_cancel() else 'failed'
             return MotionResult(False, outcome, str(exc))
         result = answer.result
         return MotionResult(bool(result.success), 'done' if result.success else 'failed',
