@@ -11,6 +11,7 @@ from sensor_msgs.msg import JointState, PointCloud2, PointField
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ar601m_grasp.errors import InvalidInputError, PerceptionError
+from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.ros import conversions as conv
 
 ARM_JOINTS = [f'r_arm_joint_{i}' for i in range(1, 8)]
@@ -252,7 +253,7 @@ def test_trajectory_round_trips(rng):
     times = np.cumsum(rng.uniform(0.01, 0.5, size=6))
     positions = rng.uniform(-1.0, 1.0, size=(6, 7))
     velocities = rng.uniform(-1.0, 1.0, size=(6, 7))
-    trajectory = conv.JointTrajectoryArrays(tuple(ARM_JOINTS), times, positions, velocities)
+    trajectory = Trajectory(tuple(ARM_JOINTS), times, positions, velocities)
     msg = conv.trajectory_to_msg(trajectory, frame_id='base_link')
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
     assert len(msg.points) == 6 and all(len(p.accelerations) == 0 for p in msg.points)
@@ -267,8 +268,8 @@ def test_trajectory_round_trips(rng):
 
 
 @pytest.mark.parametrize(('times', 'positions', 'velocities', 'words'), [
-    ([0.0, 0.5, 0.5], np.zeros((3, 2)), None, 'strictly increasing'),
-    ([0.2, 0.1], np.zeros((2, 2)), None, 'strictly increasing'),
+    ([0.0, 0.5, 0.5], np.zeros((3, 2)), None, 'increase strictly'),
+    ([0.2, 0.1], np.zeros((2, 2)), None, 'increase strictly'),
     ([-0.1, 0.1], np.zeros((2, 2)), None, '>= 0'),
     ([0.0, 1.0], np.zeros((3, 2)), None, 'shape'),
     ([0.0, 1.0], np.zeros((2, 3)), None, 'shape'),
@@ -278,7 +279,7 @@ def test_trajectory_round_trips(rng):
 ])
 def test_trajectory_validation(times, positions, velocities, words):
     with pytest.raises(InvalidInputError, match=words):
-        conv.JointTrajectoryArrays(('a', 'b'), np.array(times), positions, velocities)
+        Trajectory(('a', 'b'), np.array(times), positions, velocities)
 
 
 def test_trajectory_message_with_ragged_points_is_rejected():
@@ -296,8 +297,7 @@ def test_trajectory_message_with_ragged_points_is_rejected():
 
 
 def test_times_closer_than_a_nanosecond_are_rejected():
-    trajectory = conv.JointTrajectoryArrays(('a',), np.array([1.0, 1.0 + 1e-10]),
-                                            np.zeros((2, 1)))
+    trajectory = Trajectory(('a',), np.array([1.0, 1.0 + 1e-10]), np.zeros((2, 1)))
     with pytest.raises(InvalidInputError, match='1 ns'):
         conv.trajectory_to_msg(trajectory)
 

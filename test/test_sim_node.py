@@ -184,7 +184,7 @@ def test_bad_input_fails_with_a_message_and_the_node_keeps_running(graph, tmp_pa
     arm = list(model.arm_joint_names)
     bad = {
         'unknown joint name': _trajectory(['elbow', *arm[1:]], [1.0], [np.zeros(7)]),
-        'strictly increasing': _trajectory(arm, [1.0, 0.5], [np.zeros(7), np.zeros(7)]),
+        'increase strictly': _trajectory(arm, [1.0, 0.5], [np.zeros(7), np.zeros(7)]),
     }
     for reason, trajectory in bad.items():
         result = _execute(executor, client, trajectory)

@@ -38,7 +38,6 @@ from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
-    JointTrajectoryArrays,
     arrays_to_joint_state,
     joint_state_to_arrays,
     pick_joint_positions,
@@ -163,10 +162,7 @@ class ArmPlannerNode(Node):
             self.get_logger().warning(result.message)
             return response
         assert trajectory is not None and result.goal_q is not None  # success guarantees them
-        response.trajectory = trajectory_to_msg(JointTrajectoryArrays(
-            joint_names=result.joint_names, times=trajectory.times,
-            positions=trajectory.positions, velocities=trajectory.velocities,
-            accelerations=trajectory.accelerations), stamp=0.0, frame_id=frame)
+        response.trajectory = trajectory_to_msg(trajectory, stamp=0.0, frame_id=frame)
         response.goal_state = arrays_to_joint_state(
             result.joint_names, result.goal_q, stamp=self.get_clock().now().to_msg())
         return response

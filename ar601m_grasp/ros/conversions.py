@@ -18,7 +18,6 @@ from __future__ import annotations
 import array
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
 from itertools import pairwise
 
 import numpy as np
@@ -30,6 +29,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ar601m_grasp.errors import InvalidInputError, PerceptionError, check_finite
+from ar601m_grasp.robot.trajectory import Trajectory
 
 NANOSECONDS_PER_SECOND = 1_000_000_000
 # builtin_interfaces/Time and Duration keep whole seconds in an int32.
@@ -310,45 +310,6 @@ def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...], *,
     return result
 
 
-@dataclass(frozen=True, eq=False)
-class JointTrajectoryArrays:
-    """A joint trajectory as arrays; validated on construction, arrays read-only.
-
-    Attributes:
-        joint_names: n unique joint names.
-        times: (K,) time from the trajectory's start [s], K >= 1, >= 0, strictly increasing,
-            at most MAX_TRAJECTORY_DURATION_S.
-        positions: (K, n) [rad or m]; these and the rates within MAX_ABS_VALUE.
-        velocities: (K, n) [rad/s or m/s], or None.
-        accelerations: (K, n) [rad/s^2 or m/s^2], or None.
-    """
-
-    joint_names: tuple[str, ...]
-    times: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray | None = None
-    accelerations: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        names = _check_names('joint_names', self.joint_names)
-        if not names:
-            raise InvalidInputError('joint_names must name at least one joint')
-        times = _frozen('times', self.times, (-1,), max_abs=MAX_TRAJECTORY_DURATION_S)
-        if times.size == 0:
-            raise InvalidInputError('times must hold at least one point, got none')
-        if times[0] < 0.0 or np.any(np.diff(times) <= 0.0):
-            raise InvalidInputError(
-                f'times must be >= 0 s and strictly increasing, got {times.tolist()}')
-        shape = (times.size, len(names))
-        object.__setattr__(self, 'joint_names', names)
-        object.__setattr__(self, 'times', times)
-        object.__setattr__(self, 'positions', _frozen('positions', self.positions, shape))
-        for name in ('velocities', 'accelerations'):
-            value = getattr(self, name)
-            if value is not None:
-                object.__setattr__(self, name, _frozen(name, value, shape))
-
-
 def _durations(times: np.ndarray) -> list[Duration]:
     """Durations of strictly increasing ``times`` [s], checked to stay so at 1 ns."""
     durations = [seconds_to_duration(t) for t in times]
@@ -359,9 +320,10 @@ def _durations(times: np.ndarray) -> list[Duration]:
     return durations
 
 
-def trajectory_to_msg(trajectory: JointTrajectoryArrays, *, stamp: Time | float = 0.0,
+def trajectory_to_msg(trajectory: Trajectory, *, stamp: Time | float = 0.0,
                       frame_id: str = '') -> JointTrajectory:
-    """A JointTrajectory from arrays; stamp 0 means 'start on receipt' to ROS controllers."""
+    """A JointTrajectory of a Trajectory; stamp 0 means 'start on receipt' to ROS
+    controllers."""
     points = []
     for k, duration in enumerate(_durations(trajectory.times)):
         point = JointTrajectoryPoint(time_from_start=duration)
@@ -389,8 +351,10 @@ def _point_rows(msg: JointTrajectory, attribute: str, n: int, *,
     return np.array(rows, dtype=np.float64).reshape(len(rows), n)
 
 
-def msg_to_trajectory(msg: JointTrajectory) -> JointTrajectoryArrays:
-    """Arrays of a JointTrajectory (efforts are ignored); validated as JointTrajectoryArrays."""
+def msg_to_trajectory(msg: JointTrajectory) -> Trajectory:
+    """The Trajectory of a JointTrajectory (efforts are ignored): sizes bounded (MAX_JOINTS,
+    MAX_TRAJECTORY_POINTS), times within MAX_TRAJECTORY_DURATION_S, values within
+    MAX_ABS_VALUE, then validated as a Trajectory (times >= 0 and strictly increasing)."""
     n = len(msg.joint_names)
     if n > MAX_JOINTS:
         raise InvalidInputError(f'JointTrajectory names {n} joints; at most {MAX_JOINTS} accepted')
@@ -399,15 +363,18 @@ def msg_to_trajectory(msg: JointTrajectory) -> JointTrajectoryArrays:
     if len(msg.points) > MAX_TRAJECTORY_POINTS:
         raise InvalidInputError(f'JointTrajectory has {len(msg.points)} points; at most '
                                 f'{MAX_TRAJECTORY_POINTS} accepted')
+    names = _check_names('joint_names', msg.joint_names)
     positions = _point_rows(msg, 'positions', n, optional=False)
     assert positions is not None  # optional=False never gives None
-    return JointTrajectoryArrays(
-        joint_names=tuple(msg.joint_names),
-        times=np.array([duration_to_seconds(p.time_from_start) for p in msg.points]),
-        positions=positions,
-        velocities=_point_rows(msg, 'velocities', n, optional=True),
-        accelerations=_point_rows(msg, 'accelerations', n, optional=True),
-    )
+    times = np.array([duration_to_seconds(p.time_from_start) for p in msg.points])
+    shape = (len(times), n)
+    rates = {name: _point_rows(msg, name, n, optional=True)
+             for name in ('velocities', 'accelerations')}
+    return Trajectory(
+        names, _frozen('times', times, (-1,), max_abs=MAX_TRAJECTORY_DURATION_S),
+        _frozen('positions', positions, shape),
+        *(None if value is None else _frozen(name, value, shape)
+          for name, value in rates.items()))
 
 
 # --- poses, points, vectors ------------------------------------------------------------------

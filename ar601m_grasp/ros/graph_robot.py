@@ -44,7 +44,6 @@ from ar601m_grasp.pipeline.solvers import ArmPlan, PalmCandidate, TargetAnswer
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.ros.conversions import (
-    JointTrajectoryArrays,
     arrays_to_joint_state,
     cloud_to_msg,
     matrix_to_pose_stamped,
@@ -218,9 +217,7 @@ class RosGraphRobot:
                 should_cancel: CancelCheck | None = None) -> MotionResult:
         names, waiter, client = self.names, self.waiter, self._execute
         action = names.execute_action
-        msg = trajectory_to_msg(JointTrajectoryArrays(
-            trajectory.joint_names, trajectory.times, trajectory.positions,
-            trajectory.velocities), stamp=0.0)
+        msg = trajectory_to_msg(trajectory, stamp=0.0)
 
         def on_feedback(feedback_msg) -> None:
             if progress is not None:
@@ -356,15 +353,13 @@ class RemoteSolvers:
             if not exc.answered:
                 raise  # not there, no answer, canceled: no use trying other candidates
             return ArmPlan(success=False, message=str(exc))
-        arrays = msg_to_trajectory(response.trajectory)
-        goal_q = pick_joint_positions(response.goal_state, arrays.joint_names)
-        error = np.max(np.abs(arrays.positions - goal_q), axis=1)
+        trajectory = msg_to_trajectory(response.trajectory)
+        goal_q = pick_joint_positions(response.goal_state, trajectory.joint_names)
+        error = np.max(np.abs(trajectory.positions - goal_q), axis=1)
         hits = np.flatnonzero(error <= GOAL_MATCH_TOLERANCE)
         if hits.size == 0:
             raise InvalidInputError(f'no sample of the plan equals its goal_state (nearest '
                                     f'{error.min():.2e} rad away): cannot find the grasp')
-        trajectory = Trajectory(arrays.joint_names, arrays.times, arrays.positions,
-                                arrays.velocities)
         return ArmPlan(success=True, message=response.message, trajectory=trajectory,
                        grasp_index=int(hits[0]), planning_time=float(response.planning_time))
 

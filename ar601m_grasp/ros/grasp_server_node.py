@@ -39,7 +39,6 @@ from ar601m_grasp.pipeline.selection import HandleSelection
 from ar601m_grasp.pipeline.sequence import GraspOutcome, GraspSequence
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import (
-    JointTrajectoryArrays,
     array_to_vector3,
     arrays_to_joint_state,
     matrix_to_pose_stamped,
@@ -246,9 +245,7 @@ class GraspServerNode(Node):
             result.fingers = outcome.fingers.msg
         plan = outcome.plan
         if plan is not None and plan.trajectory is not None:
-            t = plan.trajectory
-            result.arm_trajectory = trajectory_to_msg(JointTrajectoryArrays(
-                t.joint_names, t.times, t.positions, t.velocities), stamp=0.0)
+            result.arm_trajectory = trajectory_to_msg(plan.trajectory, stamp=0.0)
         result.timings = [StageTiming(stage=r.stage, seconds=float(r.seconds),
                                       success=r.success, message=r.message)
                           for r in outcome.records]

@@ -44,7 +44,7 @@ from ar601m_grasp.ros.parameters import declare_from_dataclass
 from ar601m_grasp.ros.safe_callbacks import goal_callback, service_callback
 from ar601m_grasp.ros.spin import run_node
 from ar601m_grasp.sim.config import SimNodeConfig
-from ar601m_grasp.sim.execution import Trajectory, TrajectoryFollower, start_following
+from ar601m_grasp.sim.execution import TrajectoryFollower, start_following
 from ar601m_grasp.sim.kinect import SimulatedKinect
 from ar601m_grasp.sim.lift import ground_truth
 from ar601m_grasp.sim.placement import TablePose
@@ -293,9 +293,7 @@ class SimNode(Node):
         result = ExecuteTrajectory.Result()
         wall_start = time.monotonic()
         try:
-            arrays = msg_to_trajectory(goal_handle.request.trajectory)
-            trajectory = Trajectory(arrays.joint_names, arrays.times, arrays.positions,
-                                    arrays.velocities)
+            trajectory = msg_to_trajectory(goal_handle.request.trajectory)
             with self._lock:
                 follower = TrajectoryFollower(self._world, trajectory, self.config.execution)
                 start_following(self._world, follower)
