@@ -406,8 +406,10 @@ class _Run:
         plan, target = c['plan'], c['target']
         with self.stage('retreat', f'{failed_stage} failed: opening the hand, backing out') \
                 as note:
+            # Opening moves the fingers as far as closing did: in close_time, not in the
+            # preshape's (0.5 s from closed asked 3 rad/s of the fingers and was refused).
             self._move('retreat', Trajectory.hold(hand, target.preshape_active,
-                                                  self.config.preshape_time))
+                                                  self.config.close_time))
             lift = plan.lift if failed_stage == 'hold' else None
             for motion in (lift, plan.approach):
                 if motion is not None:
