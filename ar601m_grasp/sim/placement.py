@@ -57,18 +57,46 @@ class TablePose:
 # the head camera sees them. The ladle lies with its handle across the table (OBJECTS.md),
 # pointing to the right (-y), the arm's side, with the handle's middle near the shoulder's
 # line; its bowl is further left.
+_PAPER_SPOT = (0.30, -0.20)  # [m] where the paper's upright objects stand
+_HANDLE_TO_RIGHT = -math.pi / 2  # [rad] turns an object's +x handle to -y, the arm's side
+_ONE_YAW_STEP = math.radians(30.0)  # [rad] RegionConfig.yaw_step_deg's default
 _DEFAULT_POSES: dict[str, TablePose] = {
-    'bottle': TablePose(0.30, -0.20, 0.0),
-    'vitamin_box': TablePose(0.30, -0.20, 0.0),
-    'juice_box': TablePose(0.30, -0.20, 0.0),
-    'cup': TablePose(0.30, -0.20, 0.0),
-    'ladle': TablePose(0.30, -0.05, -math.pi / 2),
+    'bottle': TablePose(*_PAPER_SPOT, 0.0),
+    'vitamin_box': TablePose(*_PAPER_SPOT, 0.0),
+    'juice_box': TablePose(*_PAPER_SPOT, 0.0),
+    'cup': TablePose(*_PAPER_SPOT, 0.0),
+    'ladle': TablePose(0.30, -0.05, _HANDLE_TO_RIGHT),
+    # The novel set (sim/objects.py NOVEL_OBJECT_NAMES, docs/objects.md): upright objects on
+    # the paper's spot; a side handle (mug, tin) turned to the arm's side where the camera
+    # sees it; the saucepan like the ladle, its body left and its handle to the right; lying
+    # objects across the table like the ladle. The wide bottle and the hammer are taken as
+    # boxes by the region's generic rule (square approaches only), and square to the table
+    # axes no approach reaches there: they stand turned by 30 deg (one yaw step), which
+    # changes nothing for the round bottle (test_novel_objects checks every pose against the
+    # reachable region).
+    'mug': TablePose(*_PAPER_SPOT, _HANDLE_TO_RIGHT),
+    'wire_handle_tin': TablePose(*_PAPER_SPOT, _HANDLE_TO_RIGHT),
+    'slim_can': TablePose(*_PAPER_SPOT, 0.0),
+    'soda_can': TablePose(*_PAPER_SPOT, 0.0),
+    'food_tin': TablePose(*_PAPER_SPOT, 0.0),
+    'spray_can': TablePose(*_PAPER_SPOT, 0.0),
+    'wide_bottle': TablePose(*_PAPER_SPOT, _ONE_YAW_STEP),
+    'narrow_bottle': TablePose(*_PAPER_SPOT, 0.0),
+    'jar': TablePose(*_PAPER_SPOT, 0.0),
+    'small_carton': TablePose(*_PAPER_SPOT, 0.0),
+    'medium_carton': TablePose(*_PAPER_SPOT, 0.0),
+    'large_carton': TablePose(*_PAPER_SPOT, 0.0),
+    'hammer': TablePose(*_PAPER_SPOT, _ONE_YAW_STEP),
+    'saucepan': TablePose(0.30, -0.05, _HANDLE_TO_RIGHT),
+    'lying_bottle': TablePose(*_PAPER_SPOT, _HANDLE_TO_RIGHT),
+    'thin_rod': TablePose(*_PAPER_SPOT, _HANDLE_TO_RIGHT),
 }
 DEFAULT_POSES: Mapping[str, TablePose] = MappingProxyType(_DEFAULT_POSES)
 
 
 def default_pose(name: str) -> TablePose:
-    """The named default pose of a shipped object; InvalidInputError lists the known names."""
+    """The named default pose of a shipped object (either set); InvalidInputError lists the
+    known names."""
     if name not in DEFAULT_POSES:
         raise InvalidInputError(f'no default pose for {name!r}; objects with one: '
                                 f'{", ".join(DEFAULT_POSES)} (give a pose or a random seed)')

@@ -18,7 +18,7 @@ import numpy as np
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.sim.config import RegionConfig
 from ar601m_grasp.sim.execution import cancel_all
-from ar601m_grasp.sim.objects import OBJECT_NAMES, ObjectInfo, object_info
+from ar601m_grasp.sim.objects import OBJECT_NAMES, SHIPPED_OBJECT_NAMES, ObjectInfo, object_info
 from ar601m_grasp.sim.placement import TablePose, check_on_table, default_pose, random_pose
 from ar601m_grasp.sim.world import SimWorld
 
@@ -71,7 +71,7 @@ def choose_pose(world: SimWorld, request: SceneRequest, *,
         pose = random_pose(info, np.random.default_rng(request.seed), table=table,
                            region=region, model=world.model, accept=accept)
         how = f'a random reachable pose (seed {request.seed})'
-    elif source in OBJECT_NAMES:
+    elif source in SHIPPED_OBJECT_NAMES:
         pose, how = default_pose(source), 'its default pose'
     else:
         raise InvalidInputError(f'{source!r} is not a shipped object, so it has no default '

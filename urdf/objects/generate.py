@@ -238,25 +238,39 @@ def frustum_ring(
     return tuple(boxes)
 
 
+def bottle_profile(
+    *, body_radius: float, body_top: float, shoulder_top: float, shoulder_steps: int,
+    neck_radius: float, cap_radius: float, cap_height: float, height: float,
+) -> tuple[Primitive, ...]:
+    """An upright bottle's primitives, z up from the bottom centre: a cylindrical body up to
+    body_top, a rounded shoulder of stacked discs up to shoulder_top, a neck, and a cap whose
+    top is at height [m]."""
+    parts = [Primitive('cylinder', (body_radius, body_top), (0.0, 0.0, body_top / 2),
+                       name='body')]
+    step = (shoulder_top - body_top) / shoulder_steps
+    for index in range(shoulder_steps):
+        # A quarter-cosine profile from the body's radius down to the neck's: a round shoulder.
+        fraction = (index + 0.5) / shoulder_steps
+        radius = neck_radius + (body_radius - neck_radius) * math.cos(fraction * math.pi / 2)
+        parts.append(Primitive('cylinder', (radius, step),
+                               (0.0, 0.0, body_top + (index + 0.5) * step),
+                               name=f'shoulder_{index}'))
+    cap_bottom = height - cap_height
+    neck_length = cap_bottom - shoulder_top
+    parts.append(Primitive('cylinder', (neck_radius, neck_length),
+                           (0.0, 0.0, shoulder_top + neck_length / 2), name='neck'))
+    parts.append(Primitive('cylinder', (cap_radius, cap_height),
+                           (0.0, 0.0, cap_bottom + cap_height / 2), name='cap'))
+    return tuple(parts)
+
+
 def bottle() -> ObjectModel:
     """0.5 l PET bottle, part full: body, a rounded shoulder of stacked discs, neck, cap."""
-    parts = [Primitive('cylinder', (BOTTLE_BODY_RADIUS, BOTTLE_BODY_TOP),
-                       (0.0, 0.0, BOTTLE_BODY_TOP / 2), name='body')]
-    step = (BOTTLE_SHOULDER_TOP - BOTTLE_BODY_TOP) / BOTTLE_SHOULDER_STEPS
-    for index in range(BOTTLE_SHOULDER_STEPS):
-        # A quarter-cosine profile from the body's radius down to the neck's: a round shoulder.
-        fraction = (index + 0.5) / BOTTLE_SHOULDER_STEPS
-        radius = BOTTLE_NECK_RADIUS + (BOTTLE_BODY_RADIUS - BOTTLE_NECK_RADIUS) * math.cos(
-            fraction * math.pi / 2)
-        parts.append(Primitive('cylinder', (radius, step),
-                               (0.0, 0.0, BOTTLE_BODY_TOP + (index + 0.5) * step),
-                               name=f'shoulder_{index}'))
-    cap_bottom = BOTTLE_HEIGHT - BOTTLE_CAP_HEIGHT
-    neck_length = cap_bottom - BOTTLE_SHOULDER_TOP
-    parts.append(Primitive('cylinder', (BOTTLE_NECK_RADIUS, neck_length),
-                           (0.0, 0.0, BOTTLE_SHOULDER_TOP + neck_length / 2), name='neck'))
-    parts.append(Primitive('cylinder', (BOTTLE_CAP_RADIUS, BOTTLE_CAP_HEIGHT),
-                           (0.0, 0.0, cap_bottom + BOTTLE_CAP_HEIGHT / 2), name='cap'))
+    parts = bottle_profile(
+        body_radius=BOTTLE_BODY_RADIUS, body_top=BOTTLE_BODY_TOP,
+        shoulder_top=BOTTLE_SHOULDER_TOP, shoulder_steps=BOTTLE_SHOULDER_STEPS,
+        neck_radius=BOTTLE_NECK_RADIUS, cap_radius=BOTTLE_CAP_RADIUS,
+        cap_height=BOTTLE_CAP_HEIGHT, height=BOTTLE_HEIGHT)
     water = BOTTLE_MASS - BOTTLE_SHELL_MASS
     fill = water / (WATER_DENSITY * math.pi * BOTTLE_BODY_RADIUS**2)
     liquid = MassElement(
@@ -265,7 +279,7 @@ def bottle() -> ObjectModel:
     notes = (
         f'0.5 l PET bottle, part full: {water:.3f} kg of water fills the body to {fill:.3f} m '
         '(rigid, no sloshing), the shell mass is spread over the solid primitives by volume.')
-    return ObjectModel('bottle', notes, tuple(parts), tuple(parts),
+    return ObjectModel('bottle', notes, parts, parts,
                        (*uniform(parts, BOTTLE_SHELL_MASS), liquid),
                        Friction(FRICTION_PET), (0.55, 0.80, 0.95, 0.6))
 
@@ -412,24 +426,31 @@ def generate() -> dict[str, str]:
     return {f'{name}.urdf': to_urdf(model) for name, model in models().items()}
 
 
+def write_or_check(files: dict[str, str], out: Path, *, check: bool, generator: str) -> int:
+    """Write ``files`` (name -> text) into ``out``, or with ``check`` only compare them with
+    what is there; returns the exit code (1: some file is stale, named on stderr)."""
+    stale = []
+    for file_name, text in files.items():
+        path = out / file_name
+        if check:
+            if not path.is_file() or path.read_text() != text:
+                stale.append(file_name)
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+    if stale:
+        print(f'out of date (run {generator}): {", ".join(stale)}', file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--check', action='store_true',
                         help='compare with the files on disk instead of writing them')
     parser.add_argument('--out', type=Path, default=HERE, help='output folder')
     args = parser.parse_args(argv)
-    stale = []
-    for file_name, text in generate().items():
-        path = args.out / file_name
-        if args.check:
-            if not path.is_file() or path.read_text() != text:
-                stale.append(file_name)
-        else:
-            path.write_text(text)
-    if stale:
-        print(f'out of date (run {GENERATOR}): {", ".join(stale)}', file=sys.stderr)
-        return 1
-    return 0
+    return write_or_check(generate(), args.out, check=args.check, generator=GENERATOR)
 
 
 if __name__ == '__main__':
