@@ -59,7 +59,7 @@ class TablePose:
 # line; its bowl is further left.
 _PAPER_SPOT = (0.30, -0.20)  # [m] where the paper's upright objects stand
 _HANDLE_TO_RIGHT = -math.pi / 2  # [rad] turns an object's +x handle to -y, the arm's side
-_ONE_YAW_STEP = math.radians(30.0)  # [rad] RegionConfig.yaw_step_deg's default
+_ONE_YAW_STEP = math.radians(RegionConfig.yaw_step_deg)  # [rad] the region's yaw bin, default
 _DEFAULT_POSES: dict[str, TablePose] = {
     'bottle': TablePose(*_PAPER_SPOT, 0.0),
     'vitamin_box': TablePose(*_PAPER_SPOT, 0.0),
