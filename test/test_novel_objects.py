@@ -15,7 +15,7 @@ import pytest
 from ar601m_grasp.errors import SimulationError
 from ar601m_grasp.perception import detect_handles
 from ar601m_grasp.sim.config import PhysicalTableConfig, RegionConfig
-from ar601m_grasp.sim.kinect import KinectConfig, SimulatedKinect
+from ar601m_grasp.sim.kinect import KinectConfig, SimulatedKinect, project
 from ar601m_grasp.sim.objects import (
     NOVEL_OBJECT_NAMES,
     OBJECT_NAMES,
@@ -205,6 +205,30 @@ def test_default_pose_is_in_the_reachable_region(name):
     assert region.contains(pose.x, pose.y, pose.yaw)
 
 
+def _box_corners_in_base(info, T_base_object: np.ndarray) -> np.ndarray:
+    """The 8 corners (8, 3) [m] of the object's collision bounding box, in base_link."""
+    low, high = np.asarray(info.bbox_min), np.asarray(info.bbox_max)
+    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1])
+                        for z in (low[2], high[2])])
+    return corners @ T_base_object[:3, :3].T + T_base_object[:3, 3]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', NOVEL_OBJECT_NAMES)
+def test_the_head_camera_sees_the_whole_object_at_its_default_pose(world, name):
+    kinect = SimulatedKinect(KinectConfig(noise=False))
+    corners = _box_corners_in_base(object_info(name),
+                                   DEFAULT_POSES[name].pose_in_base(world.scene.table))
+    T_optical_base = np.linalg.inv(world.to_base(world.camera_pose_world()))
+    optical = corners @ T_optical_base[:3, :3].T + T_optical_base[:3, 3]
+    config = kinect.config
+    # Inside the image; not all in range: the tops of objects taller than about 0.19 m (the
+    # paper's bottle too) come nearer the head Kinect than its 0.5 m minimum range.
+    assert np.all(optical[:, 2] < config.max_range_m)
+    u, v = project(optical, kinect.intrinsics).T
+    assert np.all((u >= 0.0) & (u <= config.width - 1) & (v >= 0.0) & (v <= config.height - 1))
+
+
 @pytest.mark.slow
 def test_a_novel_name_alone_resets_the_scene_to_its_default_pose(world):
     placed = reset_scene(world, SceneRequest('saucepan'))
@@ -235,10 +259,7 @@ def _vertical(handle) -> bool:
 def test_every_handle_found_lies_on_its_object(detections, name, record_property):
     handles, T_base_object, info = detections[name]
     record_property('handles', [f'{h.kind} r{h.radius * 1e3:.1f}mm' for h in handles])
-    low, high = np.asarray(info.bbox_min), np.asarray(info.bbox_max)
-    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1])
-                        for z in (low[2], high[2])])
-    corners_base = corners @ T_base_object[:3, :3].T + T_base_object[:3, 3]
+    corners_base = _box_corners_in_base(info, T_base_object)
     for handle in handles:
         assert np.all(handle.center >= corners_base.min(axis=0) - NEAR_OBJECT_MARGIN)
         assert np.all(handle.center <= corners_base.max(axis=0) + NEAR_OBJECT_MARGIN)
