@@ -36,6 +36,18 @@ def rss_mb() -> float:
     return pages * os.sysconf('SC_PAGE_SIZE') / 1e6
 
 
+def trimmed_rss_mb() -> float:
+    """RSS after glibc's malloc_trim(0) hands freed heap pages back to the system [MB]: what
+    the process really holds, without the allocator's retained free memory (glibc only)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL('libc.so.6').malloc_trim(0)
+    except OSError:
+        pass
+    return rss_mb()
+
+
 def open_fds() -> int:
     return len(os.listdir('/proc/self/fd'))
 
@@ -81,7 +93,7 @@ def main() -> int:
         def grasp(i: int) -> bool:
             return _sim_grasp(solvers, objects, i)
 
-    marks: dict[str, float] = {'start': rss_mb()}
+    marks: dict[str, tuple[float, float]] = {'start': (rss_mb(), trimmed_rss_mb())}
     successes, lost, messages = 0, 0, []
     began = time.perf_counter()
     for i in range(args.grasps):
@@ -91,25 +103,26 @@ def main() -> int:
             lost += 1
             messages.append(f'grasp {i}: {type(exc).__name__}: {exc}')
         if i == 0:
-            marks['after 1'] = rss_mb()
+            marks['after 1'] = (rss_mb(), trimmed_rss_mb())
         if i + 1 == WARM_UP:
-            marks[f'after {WARM_UP}'] = rss_mb()
-    marks['end'] = rss_mb()
+            marks[f'after {WARM_UP}'] = (rss_mb(), trimmed_rss_mb())
+    marks['end'] = (rss_mb(), trimmed_rss_mb())
     seconds = time.perf_counter() - began
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
     print(f'{args.grasps} grasps ({args.robot} robot) in {seconds:.0f} s: {successes} succeeded, '
           f'{lost} raised')
     print()
-    print('| when | RSS [MB] |')
-    print('|---|---:|')
-    for when, value in marks.items():
-        print(f'| {when} | {value:.0f} |')
-    print(f'| peak | {peak:.0f} |')
+    print('| when | RSS [MB] | RSS after malloc_trim [MB] |')
+    print('|---|---:|---:|')
+    for when, (value, trimmed) in marks.items():
+        print(f'| {when} | {value:.0f} | {trimmed:.0f} |')
+    print(f'| peak | {peak:.0f} | |')
     if args.grasps > WARM_UP:
-        growth = (marks['end'] - marks[f'after {WARM_UP}']) / (args.grasps - WARM_UP)
-        print(f'\ngrowth after grasp {WARM_UP}: {marks["end"] - marks[f"after {WARM_UP}"]:.1f} MB '
-              f'({growth * 1e3:.1f} kB per grasp); threads {threading.active_count()}, open '
-              f'descriptors {open_fds()}')
+        for k, label in ((0, 'RSS'), (1, 'RSS after malloc_trim')):
+            grown = marks['end'][k] - marks[f'after {WARM_UP}'][k]
+            print(f'\n{label}: growth after grasp {WARM_UP}: {grown:.1f} MB '
+                  f'({grown / (args.grasps - WARM_UP) * 1e3:.1f} kB per grasp)')
+        print(f'\nthreads {threading.active_count()}, open descriptors {open_fds()}')
     for message in messages[:10]:
         print(f'- {message}')
     return 0 if lost == 0 else 1
