@@ -207,7 +207,11 @@ def _bench(args: argparse.Namespace) -> int:
     if args.min_success is not None and not 0.0 <= args.min_success <= 1.0:
         raise InvalidInputError(f'--min-success must be a fraction in [0, 1] (0.8 = 80 %), '
                                 f'got {args.min_success}')
-    objects = [name.strip() for name in args.objects.split(',') if name.strip()]
+    from ar601m_grasp.sim.objects import NOVEL_OBJECT_NAMES
+
+    sets = {'paper': OBJECT_NAMES, 'novel': NOVEL_OBJECT_NAMES}
+    objects = [item for name in args.objects.split(',') if name.strip()
+               for item in sets.get(name.strip(), (name.strip(),))]
 
     def progress(record: BenchRecord, done: int, total: int) -> None:
         print(progress_line(record, done, total), file=sys.stderr, flush=True)
@@ -288,8 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--trials', type=int, default=20, help='trials per object [20]')
     bench.add_argument('--jobs', type=int, default=None,
                        help='worker processes [the number of CPUs]')
-    bench.add_argument('--objects', default=','.join(OBJECT_NAMES),
-                       help='comma-separated object names or URDFs [all five]')
+    bench.add_argument('--objects', default='paper',
+                       help="comma-separated object names or URDFs; 'paper' is the paper's "
+                            "five, 'novel' the novel set [paper]")
     bench.add_argument('--first-seed', type=int, default=0,
                        help='trial i uses pose and noise seed FIRST_SEED + i [0]')
     bench.add_argument('--json', action='store_true', help='machine-readable output')
