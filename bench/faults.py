@@ -1,0 +1,106 @@
+#!/usr/bin/env python3
+"""Fault run: each node killed in the middle of a goal and restarted, every node its own
+process; prints the time from the kill to the goal's failure and from the restart to the
+next successful goal, per node.
+
+Run (after `make setup`, with AMENT_PREFIX_PATH=.venv as `make` sets it):
+    python bench/faults.py [--nodes sim,arm_planner,...]
+Each node is killed (SIGKILL) as the goal's feedback reports the stage that uses it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+
+import rclpy  # noqa: E402
+from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
+from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from test_kill_restart import Graph, _wait_for_graph  # noqa: E402
+
+from ar601m_grasp.ros.graph import spinning  # noqa: E402
+from ar601m_grasp.ros.grasp_client import GraspClient  # noqa: E402
+from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
+
+# The stage during which each node is at work.
+STAGE_OF = {'handle_detector': 'perceive', 'hand_target': 'target', 'finger_solver': 'fingers',
+            'arm_planner': 'plan', 'sim': 'approach'}
+VIEW_TIMEOUT = 60.0  # [s]
+GOAL_TIMEOUT = 120.0  # [s]
+RECOVERY_TRIES = 3  # goals after the restart until one succeeds
+
+
+def _goal(client: GraspClient, **kwargs):
+    reset = client.reset(ResetScene.Request(object='bottle'), timeout=VIEW_TIMEOUT)
+    client.wait_for_view(reset, timeout=VIEW_TIMEOUT)
+    return client.grasp(Grasp.Goal(mode=Grasp.Goal.MODE_BEST, lift=True),
+                        timeout=GOAL_TIMEOUT, **kwargs)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--nodes', default=','.join(STAGE_OF))
+    args = parser.parse_args()
+    names = [n.strip() for n in args.nodes.split(',') if n.strip()]
+    unknown = sorted(set(names) - set(STAGE_OF))
+    if unknown:
+        parser.error(f'unknown nodes {unknown}; valid: {", ".join(STAGE_OF)}')
+    nodes = Graph(Path(tempfile.mkdtemp(prefix='faults_')))
+    context = Context()
+    rclpy.init(context=context)
+    executor = MultiThreadedExecutor(num_threads=4, context=context)
+    node = rclpy.create_node('fault_bench_client', context=context)
+    executor.add_node(node)
+    client = GraspClient(node)
+    rows = []
+    try:
+        with spinning(executor):
+            _wait_for_graph(client)
+            for name in names:
+                stage, killed = STAGE_OF[name], {}
+
+                def kill_at_stage(feedbacks, name=name, stage=stage, killed=killed) -> bool:
+                    if not killed and any(f.stage == stage for f in feedbacks):
+                        nodes.kill(name)
+                        killed['at'] = time.monotonic()
+                    return False
+
+                outcome = _goal(client, cancel_when=kill_at_stage)
+                failed_after = time.monotonic() - killed.get('at', float('nan'))
+                result = outcome.result
+                restarted = time.monotonic()
+                nodes.start(name)
+                _wait_for_graph(client)
+                recovered = float('nan')
+                for _ in range(RECOVERY_TRIES):
+                    if _goal(client).result.success:
+                        recovered = time.monotonic() - restarted
+                        break
+                rows.append((name, stage, result.failed_stage, failed_after, recovered,
+                             result.message))
+    finally:
+        client.destroy()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        nodes.stop()
+    print('| node killed | during | failed stage | kill to failure [s] | restart to the next '
+          'success [s] |')
+    print('|---|---|---|---:|---:|')
+    for name, stage, failed, after, recovered, _ in rows:
+        print(f'| {name} | {stage} | {failed or "(succeeded)"} | {after:.2f} | {recovered:.1f} |')
+    print()
+    for name, *_, message in rows:
+        print(f'- {name}: {message[:200]}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
