@@ -83,6 +83,13 @@ class CollisionPair:
     modes: frozenset[CollisionMode]
 
 
+class _CheckCounter:
+    """A count the scene's checkers share (see PlanningScene.checks)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+
 class PlanningScene:
     """Collision checks of arm configurations against the scene, compiled (coal via Pinocchio).
 
@@ -115,14 +122,18 @@ class PlanningScene:
         robot_pairs = self._candidate_pairs(self._robot_bodies)
         self.allowed_pairs = tuple((p.first, p.second) for p, hit in zip(
             robot_pairs, self._probe(self._robot_bodies, robot_pairs)) if hit)
-        self.checks = 0  # states checked by is_valid and the fast checkers of state_checker
+        # States checked by is_valid and the fast checkers of state_checker: a counter the
+        # checkers hold instead of the scene (a checker kept in _checkers that held the scene
+        # made a reference cycle per scene, and coal's data waited for the cyclic collector:
+        # 85 MB over 1,000 grasps).
+        self._check_counter = _CheckCounter()
         self._assemble()
 
     def with_object(self, target_object: SceneObject | None) -> PlanningScene:
         """This scene with another target object (or none); the robot's shapes are reused."""
         scene = copy.copy(self)
         scene.target_object = target_object
-        scene.checks = 0
+        scene._check_counter = _CheckCounter()
         scene._data = self.pin_model.createData()
         scene._assemble()
         return scene
@@ -160,7 +171,7 @@ class PlanningScene:
         q_arm = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
         if not self.model.within_limits(q_arm):
             return False
-        self.checks += 1
+        self._check_counter.count += 1
         return not pin.computeCollisions(self.pin_model, self._data, self.geometry_model,
                                          self._geometry_data[mode], q_arm, True)
 
@@ -205,12 +216,12 @@ class PlanningScene:
         q = np.zeros(self.model.n_arm)
         index = range(self.model.n_arm)
         compute = pin.computeCollisions
-        counter = self._counter
+        counter = self._check_counter
 
         def is_valid(state: Sequence[float]) -> bool:
             for i in index:
                 q[i] = state[i]
-            counter()
+            counter.count += 1
             return not compute(model, data, manager, q, True)
 
         return is_valid
@@ -242,8 +253,10 @@ class PlanningScene:
                 return states[k]
         return None
 
-    def _counter(self) -> None:
-        self.checks += 1
+    @property
+    def checks(self) -> int:
+        """States checked so far by is_valid and this scene's fast checkers."""
+        return self._check_counter.count
 
     # --- construction ------------------------------------------------------------------------
     def _bodies(self, urdf: pin.GeometryModel) -> list[_Body]:
