@@ -73,6 +73,10 @@ grasp_server:
       # a finger that stopped at least this short of its command is held by the object (the robot's
       # own contact and hold sense) [rad]; range [0.0, 1.5]
       contact_margin: 0.02
+      # a finger the object held after the close that loses more than this fraction of its
+      # shortfall during the hold says the object moved in the hand (the robot's own slip sense)
+      # [-]; range [0.0, 1.0]
+      slip_fraction: 0.5
       # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]

@@ -231,7 +231,12 @@ def _refused(capsys, path: Path, *extra: str) -> str:
     assert status == 2, (path.name, status, captured)
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('error: '), (path.name, captured.err)
-    assert 'Traceback' not in captured.err and captured.out == ''
+    assert 'Traceback' not in captured.err
+    if '--json' in extra:  # one JSON object on stdout, failures included
+        out = json.loads(captured.out)
+        assert out['success'] is False and out['error'] == 'error', captured.out
+    else:
+        assert captured.out == ''
     return lines[0]
 
 
@@ -329,7 +334,7 @@ def test_the_command_prints_one_line_and_json_alone(tmp_path):
     bad = _write(tmp_path, 'header_only.pcd', _header_only_pcd())
     run = subprocess.run([sys.executable, '-m', 'ar601m_grasp.cli', 'detect', str(bad),
                           '--json'], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 2 and run.stdout == ''
+    assert run.returncode == 2 and json.loads(run.stdout)['error'] == 'error'
     assert len(run.stderr.strip().splitlines()) == 1 and 'Traceback' not in run.stderr
     good = _write(tmp_path, 'table.pcd', pcd_bytes(_grid(), 'binary_compressed'))
     run = subprocess.run([sys.executable, '-m', 'ar601m_grasp.cli', 'detect', str(good),

@@ -385,14 +385,17 @@ class _Run:
                 self._move('hold', Trajectory.hold(model.arm_joint_names, lift.positions[-1],
                                                    config.hold_time))
             short_hold = self._short_of(close, self.robot.finger_state())
-            holding = self._touching(short_hold)
+            slipped = self._slipped(short_close, short_hold)
+            touching = self._touching(short_hold)
+            holding = touching and not slipped
             c['hold'] = HoldSense(short_close, short_hold, holding)
             if not holding:
-                raise _RegraspError('hold', f'the object left the hand: after the hold the '
-                                            f'fingers stopped only {_rad(short_hold)} short of '
-                                            f'their command (needs {config.contact_margin} '
-                                            'rad)', candidate.T_base_palm,
-                                    c.get('handle_index', 0))
+                why = ('the object left the hand' if not touching else
+                       f'{slipped} closed further during the hold: the object moved in the hand')
+                raise _RegraspError('hold', f'{why}: after the hold the fingers stopped '
+                                            f'{_rad(short_hold)} short of their command (after '
+                                            f'the close {_rad(short_close)})',
+                                    candidate.T_base_palm, c.get('handle_index', 0))
             note['message'] = c['verdict'] = (
                 f'held {config.hold_time:.1f} s: the fingers stay {_rad(short_hold)} short of '
                 'their command')
@@ -472,6 +475,16 @@ class _Run:
         names = self.model.finger_names
         positions = check_finite('finger positions', state.positions, shape=(len(names),))
         return tuple(float(command[i] - positions[i]) for i in range(len(names)))
+
+    def _slipped(self, short_close: tuple[float, ...], short_hold: tuple[float, ...]) -> str:
+        """The fingers (names, '' if none) that the object held after the close and that lost
+        more than ``slip_fraction`` of that shortfall by the end of the hold: the object moved
+        between them (a cup turning in the pinch let the thumb close from 0.48 to 0.00 rad
+        short while the index still touched, and slipped 33 mm)."""
+        config = self.config
+        moved = [name for name, c, h in zip(self.model.finger_names, short_close, short_hold)
+                 if c >= config.contact_margin and h < (1.0 - config.slip_fraction) * c]
+        return ', '.join(moved)
 
     def _touching(self, short: tuple[float, ...]) -> bool:
         """Some finger stopped at least contact_margin short of its command: the object holds
