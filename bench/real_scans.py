@@ -13,6 +13,7 @@ Our own ground truth, from the labels and not from the detector:
   when at least CYLINDER_INLIER_FRACTION of its points lie within CYLINDER_INLIER_DISTANCE
   of the fit and its radius is a handle's (detector's target range); a good fit whose radius
   is out of range (a wide bowl) is reported as 'wide', counted neither way.
+- The detector is given the camera's position in base_link (its viewpoint argument).
 - Scoring: a handle belongs to the object with the most points inside its cylinder (radius
   + HANDLE_MARGIN, over its extent). A cylinder-like object is found as a cylinder when a
   cylinder handle of it has its centre within max(CENTRE_TOL_MIN, CENTRE_TOL_FRACTION x r) of
@@ -51,11 +52,6 @@ if __package__ in (None, ''):  # run as a script: the repository on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
-from ar601m_grasp.perception.synthetic import (  # noqa: E402
-    NOISE_DEPTH0,
-    NOISE_QUADRATIC,
-    NOISE_SIGMA0,
-)
 from ar601m_grasp.scene import TABLE_TOP_Z_M  # noqa: E402
 from bench.pcd import read_pcd  # noqa: E402
 
@@ -88,11 +84,6 @@ MUG_RADIUS = 0.0396354
 MUG_PLANE_BAND = 0.01  # [m] points this near the published plane are the table
 MUG_SELECT_RADIUS = 0.1  # [m] from the published axis: the mug's points
 MUG_MIN_HEIGHT = 0.01  # [m] above the table
-
-
-def depth_sigma(depth: np.ndarray | float) -> np.ndarray:
-    """Kinect v1 axial noise [m] at depth [m] (Nguyen, Izadi, Lovell 2012)."""
-    return NOISE_SIGMA0 + NOISE_QUADRATIC * (np.asarray(depth) - NOISE_DEPTH0) ** 2
 
 
 # --- ground truth -------------------------------------------------------------------------
@@ -374,7 +365,8 @@ def evaluate(scan: Scan, config: HandleDetectorConfig, runs: int
     records, handles = [], []
     for _ in range(runs):
         timings: dict = {}
-        handles = detect_handles(scan.cloud_base, config, timings=timings)
+        handles = detect_handles(scan.cloud_base, config, timings=timings,
+                                 viewpoint=scan.camera_base)
         records.append(timings)
     timing = {key: float(np.median([r[key] for r in records])) for key in records[0]}
     if scan.name == 'mug':  # one object, scored against the published cylinder

@@ -19,6 +19,12 @@ handle_detector:
     workspace_z_max: 0.6
     # Points farther than this from the base_link origin are dropped [m]; range [0.1, 20.0]
     max_range: 1.5
+    # The camera in base_link, x [m] (noise and view angles; the URDF head camera's; detect_handles' viewpoint overrides it); range [-5.0, 5.0]
+    viewpoint_x: 0.06
+    # The camera in base_link, y [m]; range [-5.0, 5.0]
+    viewpoint_y: 0.0
+    # The camera in base_link, z [m]; range [-5.0, 5.0]
+    viewpoint_z: 0.485
     # Seed of the random sampling (same cloud + seed = same handles); range [0, 2147483647]
     seed: 0
     # RANSAC inlier distance of the table plane [m]; range [0.001, 0.05]
@@ -47,8 +53,10 @@ handle_detector:
     cluster_min_neighbours: 4
     # Clusters with fewer voxel points are dropped as noise; range [1, 100000]
     cluster_min_points: 40
-    # Sample points on the objects (all points if fewer); range [10, 100000]
+    # Sample points on the objects, shared by their sizes (all points if fewer); range [10, 100000]
     num_samples: 400
+    # Each object (cluster) gets at least this many of the samples (all its points if fewer); range [1, 100000]
+    cluster_min_samples: 150
     # Neighbourhood radius of the first quadric pass [m] (original: 0.025); range [0.003, 0.2]
     neighbourhood_radius: 0.025
     # Second pass neighbourhood radius = this x the first pass curvature radius; range [0.2, 5.0]
@@ -83,6 +91,8 @@ handle_detector:
     clearance_step: 0.002
     # Largest growth of the inner radius in the clearance test [m]; range [0.0, 0.1]
     clearance_max_growth: 0.008
+    # Shells within this angle of the table normal ignore the table in the clearance test (it lies across their end) [deg]; range [0.0, 90.0]
+    clearance_upright_deg: 45.0
     # Shells whose centre lies within this of a seed shell axis align [m]; range [0.001, 0.2]
     alignment_distance: 0.02
     # Shells whose axes differ by at most this sine of the angle align; range [0.0, 1.0]
@@ -97,6 +107,8 @@ handle_detector:
     max_handles: 10
     # Gauss-Newton iterations of the cylinder fit to a handle's points; range [0, 100]
     refine_iterations: 6
+    # A cylinder's radius is corrected by its width across the view when narrower (real depth cameras flatten curved surfaces); range [0, 1]
+    refine_silhouette: true
     # Points within this of the handle surface join its cylinder fit [m]; range [0.0005, 0.05]
     refine_band: 0.006
     # Objects without a cylinder handle get a box handle if they fit a box; range [0, 1]

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.perception.sensor import HEAD_CAMERA_XYZ
 
 # The open hand's thumb-index tip distance (ROBOT.md) caps the graspable diameter.
 HAND_MAX_APERTURE = 0.118  # [m]
@@ -40,6 +41,11 @@ class HandleDetectorConfig:
     workspace_z_max: float = _param(0.6, 'Workspace box in base_link: z max [m]', -5.0, 5.0)
     max_range: float = _param(
         1.5, 'Points farther than this from the base_link origin are dropped [m]', 0.1, 20.0)
+    viewpoint_x: float = _param(
+        HEAD_CAMERA_XYZ[0], 'The camera in base_link, x [m] (noise and view angles; the URDF '
+        "head camera's; detect_handles' viewpoint overrides it)", -5.0, 5.0)
+    viewpoint_y: float = _param(HEAD_CAMERA_XYZ[1], 'The camera in base_link, y [m]', -5.0, 5.0)
+    viewpoint_z: float = _param(HEAD_CAMERA_XYZ[2], 'The camera in base_link, z [m]', -5.0, 5.0)
     seed: int = _param(0, 'Seed of the random sampling (same cloud + seed = same handles)', 0,
                        2**31 - 1)
     # --- table plane ---
@@ -76,7 +82,11 @@ class HandleDetectorConfig:
         40, 'Clusters with fewer voxel points are dropped as noise', 1, 100_000)
     # --- samples and quadrics ---
     num_samples: int = _param(
-        400, 'Sample points on the objects (all points if fewer)', 10, 100_000)
+        400, 'Sample points on the objects, shared by their sizes (all points if fewer)', 10,
+        100_000)
+    cluster_min_samples: int = _param(
+        150, 'Each object (cluster) gets at least this many of the samples (all its points if '
+        'fewer)', 1, 100_000)
     neighbourhood_radius: float = _param(
         0.025, 'Neighbourhood radius of the first quadric pass [m] (original: 0.025)', 0.003,
         0.2)
@@ -120,6 +130,9 @@ class HandleDetectorConfig:
         0.002, 'Step by which the clearance test grows the inner radius [m]', 0.0005, 0.05)
     clearance_max_growth: float = _param(
         0.008, 'Largest growth of the inner radius in the clearance test [m]', 0.0, 0.1)
+    clearance_upright_deg: float = _param(
+        45.0, 'Shells within this angle of the table normal ignore the table in the clearance '
+        'test (it lies across their end) [deg]', 0.0, 90.0)
     # --- alignment into handles ---
     alignment_distance: float = _param(
         0.02, 'Shells whose centre lies within this of a seed shell axis align [m]', 0.001, 0.2)
@@ -137,6 +150,9 @@ class HandleDetectorConfig:
         10, 'At most this many cylinder handles (alignment runs; original: 3-15)', 1, 1_000)
     refine_iterations: int = _param(
         6, "Gauss-Newton iterations of the cylinder fit to a handle's points", 0, 100)
+    refine_silhouette: bool = _param(
+        True, "A cylinder's radius is corrected by its width across the view when narrower "
+        '(real depth cameras flatten curved surfaces)', 0, 1)
     refine_band: float = _param(
         0.006, 'Points within this of the handle surface join its cylinder fit [m]', 0.0005,
         0.05)
@@ -188,6 +204,11 @@ class HandleDetectorConfig:
     def workspace_min(self) -> tuple[float, float, float]:
         """Lower corner of the workspace box [m] in base_link."""
         return (self.workspace_x_min, self.workspace_y_min, self.workspace_z_min)
+
+    @property
+    def viewpoint(self) -> tuple[float, float, float]:
+        """The camera's position [m] in base_link."""
+        return (self.viewpoint_x, self.viewpoint_y, self.viewpoint_z)
 
     @property
     def workspace_max(self) -> tuple[float, float, float]:

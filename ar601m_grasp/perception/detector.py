@@ -12,12 +12,14 @@ cylinder handle).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import numpy as np
 
+from ar601m_grasp.errors import check_finite
 from ar601m_grasp.perception.boxes import fit_upright_box
 from ar601m_grasp.perception.cloud import (
     VoxelGrid,
@@ -77,7 +79,7 @@ class _Clock:
 
 def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                    rng: np.random.Generator | None = None,
-                   timings: dict | None = None) -> list[Handle]:
+                   timings: dict | None = None, viewpoint=None) -> list[Handle]:
     """Handles in a point cloud, best first (highest score).
 
     Args:
@@ -90,12 +92,16 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             and counts ('n_input', 'n_cropped', 'n_table_near', 'n_objects',
             'n_voxels', 'n_clusters', 'n_samples', 'n_curved', 'n_shells', 'n_clear',
             'n_handles').
+        viewpoint: the camera's position (3,) [m] in base_link; config.viewpoint if None.
+            It sets the depth noise the thresholds allow for and the view angles.
 
     Raises:
         PerceptionError: the cloud is not (N, 3) / (H, W, 3) numbers, or has no finite point.
         A valid cloud with nothing graspable in the workspace gives an empty list.
     """
     config = config or HandleDetectorConfig()
+    camera = check_finite('viewpoint', config.viewpoint if viewpoint is None else viewpoint,
+                          shape=(3,))
     rng = rng if rng is not None else np.random.default_rng(config.seed)
     clock = _Clock(timings)
     with clock('crop'):
@@ -150,8 +156,8 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     if num_clusters == 0:
         return clock.finish([])
     with clock('quadric1'):
-        count = min(config.num_samples, len(object_points))
-        chosen = np.sort(rng.choice(len(object_points), count, replace=False))
+        chosen = _sample_per_cluster(object_labels, num_clusters, config, rng)
+        count = len(chosen)
         samples, sample_labels = object_points[chosen], object_labels[chosen]
         patches, curvature_radius, curved = _first_pass(
             samples, sample_labels, base_points, base_labels, base_weights, config)
@@ -164,11 +170,14 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
         clear_parts = []
+        upright_cos = math.cos(math.radians(config.clearance_upright_deg))
         for level_l, shells_l in zip(levels, shells_by_level, strict=True):
+            upright = (np.abs(shells_l.axis @ table.normal) >= upright_cos if table is not None
+                       else None)
             clear, _, _ = clearance(
                 shells_l, level_l, gap=config.affordance_gap, step=config.clearance_step,
                 max_growth=config.clearance_max_growth, max_gap_points=config.gap_max_points,
-                min_inner_points=config.shell_min_points)
+                min_inner_points=config.shell_min_points, table_exempt=upright)
             clear_parts.append(shells_l.take(clear))
         shells = ShellArray.concatenate(clear_parts)
     clock.count('clear', len(shells))
@@ -188,7 +197,8 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             handle = cylinder_handle(
                 shells.take(members), object_points[object_labels == cluster_id],
                 cluster_id=cluster_id, band=config.refine_band,
-                iterations=config.refine_iterations, min_shells=config.alignment_min_shells)
+                iterations=config.refine_iterations, min_shells=config.alignment_min_shells,
+                viewpoint=camera if config.refine_silhouette else None)
             if handle is not None:
                 handles.append(handle)
         handles = suppress_duplicates(handles, distance=config.alignment_distance,
@@ -241,6 +251,21 @@ def _with_table_nearby(points, labels, weights, table_points, config):
     return (np.concatenate([points, table_grid.points[near]]),
             np.concatenate([labels, np.full(np.count_nonzero(near), TABLE_LABEL)]),
             np.concatenate([weights, table_grid.counts[near]]))
+
+
+def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,
+                        rng: np.random.Generator) -> np.ndarray:
+    """Sorted indices of the sample points: num_samples shared by the clusters' sizes, but at
+    least cluster_min_samples per cluster (all its points if fewer), so that a small object
+    beside a big bowl still gets enough shells to align."""
+    sizes = np.bincount(labels, minlength=num_clusters)
+    share = np.round(config.num_samples * sizes / max(1, sizes.sum())).astype(np.int64)
+    wanted = np.minimum(sizes, np.maximum(share, config.cluster_min_samples))
+    order = np.argsort(labels, kind='stable')
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    chosen = [order[start + rng.choice(size, k, replace=False)]
+              for start, size, k in zip(starts, sizes, wanted, strict=True) if k > 0]
+    return np.sort(np.concatenate(chosen)) if chosen else np.empty(0, dtype=np.int64)
 
 
 def _first_pass(samples, labels, base_points, base_labels, base_weights,

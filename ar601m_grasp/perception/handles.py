@@ -31,6 +31,10 @@ _FIT_MIN_POINTS = 12
 _PART_WIDER_BY = 0.01
 _PART_MIN_POINTS = 20
 _REGATHER_ROUNDS = 2
+TAPER_MIN_LENGTH = 1.5  # [radii] of shell centres' span for a taper to be fitted
+SILHOUETTE_PERCENTILES = (1.0, 99.0)  # the inliers' width across the view, robust to strays
+_SILHOUETTE_EDGE_FRACTION = 0.8  # both edges seen: points reach this x the half width each side
+_MIN_VIEW_ACROSS = 0.2  # sine of the view-axis angle below which there is no silhouette
 
 
 def frozen_array(array) -> np.ndarray:
@@ -234,8 +238,11 @@ def fit_cylinder(points: np.ndarray, point: np.ndarray, axis: np.ndarray, radius
 
 
 def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, band: float,
-                    iterations: int, min_shells: int) -> Handle | None:
-    """The handle of one set of aligned shells, refined on its object's points (N, 3) [m]."""
+                    iterations: int, min_shells: int, viewpoint: np.ndarray | None = None
+                    ) -> Handle | None:
+    """The handle of one set of aligned shells, refined on its object's points (N, 3) [m];
+    with the camera's viewpoint (3,) [m], its radius is checked by its silhouette (see
+    silhouette_radius)."""
     seed_axis = shells.axis[0]
     signs = np.where(shells.axis @ seed_axis < 0, -1.0, 1.0)
     axis = (shells.axis * signs[:, None]).mean(axis=0)
@@ -245,8 +252,11 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     # Only between the shells' centres: beyond them a cap's rim would pass the band test.
     along = (shells.center - point) @ axis
     axial_range = (float(along.min()), float(along.max()))
+    # A taper and a tilt both explain a radius that changes along a short, half-seen patch:
+    # on one shorter than TAPER_MIN_LENGTH radii, the taper is not fitted.
+    long_enough = axial_range[1] - axial_range[0] >= TAPER_MIN_LENGTH * radius
     fit = fit_cylinder(points, point, axis, radius, band=band, axial_range=axial_range,
-                       iterations=iterations, fit_taper=True)
+                       iterations=iterations, fit_taper=long_enough)
     if fit is None or not fit.radius > 0:
         return None
     axis = canonical_axis(fit.axis)
@@ -261,6 +271,13 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     middle = (lo + hi) / 2
     center = fit.point + axis * middle
     radius = fit.radius_at(-middle if flipped else middle)
+    if viewpoint is not None:
+        offsets = points - center
+        along_c = offsets @ axis
+        radial = np.linalg.norm(offsets - np.outer(along_c, axis), axis=1)
+        near = (np.abs(along_c) <= (hi - lo) / 2) & (radial <= radius + band)
+        center, radius = silhouette_radius(points[near], center, axis, radius,
+                                           np.asarray(viewpoint, dtype=float))
     if not radius > 0:
         return None
     support = len(shells) / (len(shells) + min_shells)
@@ -275,6 +292,40 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
                   int(np.count_nonzero(fit.inliers)),
                   object_span=(min(float(object_lo), -half), max(float(object_hi), half)),
                   object_parts=wide_parts(points, center, axis, radius, taper, half))
+
+
+def silhouette_radius(points: np.ndarray, center: np.ndarray, axis: np.ndarray,
+                      radius: float, viewpoint: np.ndarray) -> tuple[np.ndarray, float]:
+    """The centre (3,) and radius [m] of a fitted cylinder corrected by its silhouette.
+
+    A real Kinect v1 flattens a convex surface's depth (its disparity is matched over a
+    window): on the real mOSD mugs the surface facing the camera fits a cylinder 5-8 mm too
+    wide, while the visible width across the line of sight stays within 1-2 mm of the
+    diameter. So the radius becomes half the width across the view (between the
+    SILHOUETTE_PERCENTILES) of points (N, 3) [m] (the object's, inside the fitted surface
+    plus its band over the handle's extent, grazing ones included: they are the edges), the
+    centre moves sideways to the middle of that width and along the view so that the
+    surface point nearest the camera stays; only if the width is narrower than the fit (a
+    wider one means a part sticks out, such as a mug's handle) and both edges were seen
+    (the points spread to either side of the fitted centre).
+    """
+    view = center - viewpoint
+    view -= (view @ axis) * axis
+    norm = float(np.linalg.norm(view))
+    if norm < _MIN_VIEW_ACROSS * float(np.linalg.norm(center - viewpoint)):
+        return center, radius  # looking along the axis: no silhouette across it
+    view /= norm
+    side = np.cross(axis, view)
+    lateral = (points - center) @ side
+    if len(lateral) < _FIT_MIN_POINTS:
+        return center, radius
+    lo, hi = np.percentile(lateral, SILHOUETTE_PERCENTILES)
+    width_radius = float(hi - lo) / 2
+    both_edges = min(-lo, hi) >= _SILHOUETTE_EDGE_FRACTION * width_radius
+    if not both_edges or not 0 < width_radius < radius:
+        return center, radius
+    shifted = center + side * float(hi + lo) / 2 + view * (width_radius - radius)
+    return shifted, width_radius
 
 
 def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius: float,

@@ -19,6 +19,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.perception.sensor import (  # noqa: F401 (re-exported for the tests)
+    HEAD_CAMERA_XYZ,
+    NOISE_DEPTH0,
+    NOISE_QUADRATIC,
+    NOISE_SIGMA0,
+)
 
 # Kinect v1 (OBJECTS.md): 640 x 480, about 57 x 43 degrees, 0.5-4 m; Nguyen et al. 2012 noise.
 KINECT_WIDTH = 640
@@ -27,13 +33,7 @@ KINECT_FOV_X_DEG = 57.0
 KINECT_FOV_Y_DEG = 43.0
 KINECT_MIN_DEPTH = 0.5
 KINECT_MAX_DEPTH = 4.0
-NOISE_SIGMA0 = 0.0012  # [m]
-NOISE_QUADRATIC = 0.0019  # [1/m]
-NOISE_DEPTH0 = 0.4  # [m]
-
-# The head camera of urdf/ar601m_right_arm.urdf: head 0.415 m above base_link, camera_link
-# at (0.06, 0, 0.07) from the head with rpy (0, 55 deg, -20 deg), optical rpy (-pi/2, 0, -pi/2).
-HEAD_CAMERA_XYZ = (0.06, 0.0, 0.485)  # [m] in base_link
+# The noise model and the head camera's place: one definition, in sensor.py.
 HEAD_CAMERA_RPY = (0.0, math.radians(55.0), math.radians(-20.0))  # [rad], URDF fixed axes
 OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)
 # Our synthetic table top in base_link [m]: where that camera sees it 0.6-1.0 m away.
