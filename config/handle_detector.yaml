@@ -81,6 +81,8 @@ handle_detector:
     curvature_radius_factor: 2.0
     # Shells whose circle fit residual (rms) exceeds this are dropped: a box's cross-section is no circle [m]; range [0.0002, 0.05]
     shell_max_rms: 0.003
+    # Or this x the depth noise at the range of the shell from the camera, if more (sensor.depth_sigma); range [0.0, 10.0]
+    shell_rms_noise: 1.5
     # Width of the ring around a shell that must be empty [m] (original: 0.008); range [0.001, 0.1]
     affordance_gap: 0.008
     # A clear shell has at most this many points in its gap ring (original: < 5); range [0, 1000]

@@ -117,6 +117,9 @@ class HandleDetectorConfig:
     shell_max_rms: float = _param(
         0.003, "Shells whose circle fit residual (rms) exceeds this are dropped: a box's "
         'cross-section is no circle [m]', 0.0002, 0.05)
+    shell_rms_noise: float = _param(
+        1.5, 'Or this x the depth noise at the range of the shell from the camera, if more '
+        '(sensor.depth_sigma)', 0.0, 10.0)
     affordance_gap: float = _param(
         0.008, 'Width of the ring around a shell that must be empty [m] (original: 0.008)',
         0.001, 0.1)

@@ -45,6 +45,7 @@ from ar601m_grasp.perception.neighbourhoods import (
     level_radii,
 )
 from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
+from ar601m_grasp.perception.sensor import depth_sigma
 from ar601m_grasp.perception.shells import ShellArray, clearance, fit_shells
 from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
 
@@ -166,7 +167,7 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     with clock('quadric2'):
         levels, shells_by_level = _second_pass(
             samples[curved], sample_labels[curved], curvature_radius[curved], base_points,
-            base_labels, base_weights, config)
+            base_labels, base_weights, config, camera)
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
         clear_parts = []
@@ -294,8 +295,15 @@ def _first_pass(samples, labels, base_points, base_labels, base_weights,
 
 
 def _second_pass(samples, labels, curvature_radius, base_points, base_labels, base_weights,
-                 config: HandleDetectorConfig):
-    """Shells fitted at each sample's own scale level: (levels, shells per level)."""
+                 config: HandleDetectorConfig, camera: np.ndarray):
+    """Shells fitted at each sample's own scale level: (levels, shells per level).
+
+    A shell's circle fit may leave an rms residual of shell_max_rms, or shell_rms_noise x
+    the depth noise at the sample's range from the camera if that is more (a real Kinect
+    1.5 m away has sigma_z = 3.6 mm).
+    """
+    max_rms = np.maximum(config.shell_max_rms, config.shell_rms_noise * depth_sigma(
+        np.linalg.norm(samples - camera, axis=1)))
     radii = level_radii(config.neighbourhood_radius_min, config.neighbourhood_radius_max,
                         config.scale_level_ratio)
     wanted = np.clip(config.adaptive_scale * curvature_radius, radii[0], radii[-1])
@@ -315,7 +323,7 @@ def _second_pass(samples, labels, curvature_radius, base_points, base_labels, ba
         good = (patches.curvature_valid & (near.count >= config.min_neighbours)
                 & (fitted.radius >= config.target_radius_min)
                 & (fitted.radius <= config.target_radius_max)
-                & (fitted.rms <= config.shell_max_rms))
+                & (fitted.rms <= max_rms[mine]))
         levels.append(level)
         shells.append(fitted.take(good))
     return levels, shells

@@ -33,6 +33,9 @@ _PART_MIN_POINTS = 20
 _REGATHER_ROUNDS = 2
 TAPER_MIN_LENGTH = 1.5  # [radii] of shell centres' span for a taper to be fitted
 SILHOUETTE_PERCENTILES = (1.0, 99.0)  # the inliers' width across the view, robust to strays
+# [m]: a half width this much narrower than the fit corrects it (on synthetic clouds the
+# two agree within 1 mm; on the real mOSD mugs the fit is 5-8 mm wider)
+SILHOUETTE_MARGIN = 0.002
 _SILHOUETTE_EDGE_FRACTION = 0.8  # both edges seen: points reach this x the half width each side
 _MIN_VIEW_ACROSS = 0.2  # sine of the view-axis angle below which there is no silhouette
 
@@ -305,9 +308,10 @@ def silhouette_radius(points: np.ndarray, center: np.ndarray, axis: np.ndarray,
     SILHOUETTE_PERCENTILES) of points (N, 3) [m] (the object's, inside the fitted surface
     plus its band over the handle's extent, grazing ones included: they are the edges), the
     centre moves sideways to the middle of that width and along the view so that the
-    surface point nearest the camera stays; only if the width is narrower than the fit (a
-    wider one means a part sticks out, such as a mug's handle) and both edges were seen
-    (the points spread to either side of the fitted centre).
+    surface point nearest the camera stays; only if the width is narrower than the fit by
+    more than SILHOUETTE_MARGIN (a wider one means a part sticks out, such as a mug's
+    handle; within the margin the fit is the better estimate: edge pixels are sparse) and
+    both edges were seen (the points spread to either side of the fitted centre).
     """
     view = center - viewpoint
     view -= (view @ axis) * axis
@@ -322,7 +326,7 @@ def silhouette_radius(points: np.ndarray, center: np.ndarray, axis: np.ndarray,
     lo, hi = np.percentile(lateral, SILHOUETTE_PERCENTILES)
     width_radius = float(hi - lo) / 2
     both_edges = min(-lo, hi) >= _SILHOUETTE_EDGE_FRACTION * width_radius
-    if not both_edges or not 0 < width_radius < radius:
+    if not both_edges or not 0 < width_radius < radius - SILHOUETTE_MARGIN:
         return center, radius
     shifted = center + side * float(hi + lo) / 2 + view * (width_radius - radius)
     return shifted, width_radius

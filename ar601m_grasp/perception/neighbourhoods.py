@@ -19,6 +19,12 @@ from ar601m_grasp.perception.cloud import voxel_downsample
 TABLE_LABEL = -1  # table points near objects: they count in the clearance test only
 
 
+def build_tree(points: np.ndarray) -> cKDTree:
+    """A KD-tree for a level's few queries: unbalanced and uncompacted nodes build about
+    twice as fast (median splits and bounding-box shrinking are not worth it here)."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
 @dataclass(frozen=True)
 class ScaleLevel:
     """Points (M, 3) [m] on a voxel grid, their cluster labels (M,) (TABLE_LABEL for the
@@ -43,10 +49,10 @@ def build_level(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, *,
     """
     voxel = radius / points_per_radius
     if voxel <= min_voxel * (1 + 1e-9):
-        return ScaleLevel(radius, min_voxel, points, labels, weights, cKDTree(points))
+        return ScaleLevel(radius, min_voxel, points, labels, weights, build_tree(points))
     grid = voxel_downsample(points, voxel, labels, weights)
     return ScaleLevel(radius, voxel, grid.points, grid.labels, grid.counts,
-                      cKDTree(grid.points))
+                      build_tree(grid.points))
 
 
 def level_radii(radius_min: float, radius_max: float, ratio: float) -> np.ndarray:

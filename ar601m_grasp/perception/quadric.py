@@ -55,6 +55,8 @@ def _gradient_tensor() -> np.ndarray:
 
 
 _N_TENSOR = _gradient_tensor()
+# (10, 100): N = (sum m) @ this, one BLAS product (einsum over the tensor is 10x slower).
+_N_TENSOR_FLAT = np.ascontiguousarray(_N_TENSOR.reshape(NUM_MONOMIALS**2, NUM_MONOMIALS).T)
 
 
 def monomials(q: np.ndarray) -> np.ndarray:
@@ -116,7 +118,7 @@ def fit_quadrics_taubin(q: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """
     m = _monomials_transposed(q, weights)
     M = m @ np.swapaxes(m, 1, 2)
-    N = np.einsum('abc,sc->sab', _N_TENSOR, M[:, 0, :])
+    N = (M[:, 0, :] @ _N_TENSOR_FLAT).reshape(-1, NUM_MONOMIALS, NUM_MONOMIALS)
     m00 = np.maximum(M[:, 0, 0], 1e-300)
     M_red = M[:, 1:, 1:] - M[:, 1:, :1] * M[:, :1, 1:] / m00[:, None, None]
     eye = np.eye(NUM_MONOMIALS - 1)

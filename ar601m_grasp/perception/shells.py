@@ -100,6 +100,8 @@ def fit_circles_taubin(u: np.ndarray, v: np.ndarray, weights: np.ndarray
             root = np.where(step_ok, new_root, root)
             value = np.where(step_ok, new_value, value)
             active = step_ok
+            if not active.any():  # every root has converged (or stalled)
+                break
         det = root * root - root * Mz + cov_xy
         det = np.where(np.abs(det) > _MIN_DETERMINANT * np.maximum(Mz * Mz, 1e-300), det,
                        np.nan)

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from ar601m_grasp.perception.cloud import voxel_downsample
+from ar601m_grasp.perception.neighbourhoods import build_tree
 
 _UP = np.array([0.0, 0.0, 1.0])
 _PLANE_REFITS = 2  # least-squares refits on the inliers after the RANSAC winner
@@ -106,7 +106,7 @@ def cluster_points(points: np.ndarray, *, distance: float, min_neighbours: int,
     labels = np.full(n, -1, dtype=np.int64)
     if n == 0:
         return labels
-    pairs = cKDTree(points).query_pairs(distance, output_type='ndarray')
+    pairs = build_tree(points).query_pairs(distance, output_type='ndarray')
     degree = np.bincount(pairs.ravel(), minlength=n) + 1
     core = degree >= min_neighbours
     both = core[pairs[:, 0]] & core[pairs[:, 1]]
