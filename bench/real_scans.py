@@ -84,6 +84,10 @@ MUG_RADIUS = 0.0396354
 MUG_PLANE_BAND = 0.01  # [m] points this near the published plane are the table
 MUG_SELECT_RADIUS = 0.1  # [m] from the published axis: the mug's points
 MUG_MIN_HEIGHT = 0.01  # [m] above the table
+# test/fixtures/learn33_mugs.npz: the two mugs of learn33 (a tuning scan) and the table round
+# them, image rows 220-390 and columns 345-500.
+FIXTURE_SCAN = 'learn33'
+FIXTURE_WINDOW = ((220, 390), (345, 500))
 
 
 # --- ground truth -------------------------------------------------------------------------
@@ -310,7 +314,13 @@ def _organised(fields: dict[str, np.ndarray]) -> np.ndarray:
 
 def load_mosd(path: Path, config: HandleDetectorConfig) -> Scan:
     """A labelled mOSD scan, levelled on its table labels."""
-    fields = read_pcd(path)
+    return labelled_scan(path.stem, read_pcd(path), config)
+
+
+def labelled_scan(name: str, fields: dict[str, np.ndarray], config: HandleDetectorConfig
+                  ) -> Scan:
+    """A scan from organised mOSD fields ('x', 'y', 'z', 'label'; camera frame), levelled
+    on its table labels, with its objects' ground truth."""
     cloud = _organised(fields)
     label = fields['label'].astype(np.int64)
     finite = np.isfinite(cloud).all(axis=-1)
@@ -328,7 +338,7 @@ def load_mosd(path: Path, config: HandleDetectorConfig) -> Scan:
         depth = float(np.median(cloud[mine][:, 2]))
         objects.append(object_truth(int(object_id), cloud_base[mine], depth, config))
         points.append(cloud_base[mine])
-    return Scan(path.stem, cloud_base, T[:3, 3].copy(), objects, points)
+    return Scan(name, cloud_base, T[:3, 3].copy(), objects, points)
 
 
 def load_mug(path: Path, config: HandleDetectorConfig) -> Scan:
@@ -441,6 +451,14 @@ def load(name: str, data: Path, config: HandleDetectorConfig) -> Scan:
     return load_mosd(data / MOSD_DIR / f'{name}.pcd', config)
 
 
+def write_fixture(data: Path, path: Path) -> None:
+    """Write the test fixture: FIXTURE_WINDOW (rows, columns) of FIXTURE_SCAN's fields."""
+    fields = read_pcd(data / MOSD_DIR / f'{FIXTURE_SCAN}.pcd')
+    rows, columns = (slice(*FIXTURE_WINDOW[0]), slice(*FIXTURE_WINDOW[1]))
+    np.savez_compressed(path, **{name: fields[name][rows, columns]
+                                 for name in ('x', 'y', 'z', 'label')})
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--data', type=Path, default=DATA_DIR, help='the shared data folder')
@@ -450,10 +468,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--runs', type=int, default=3, help='timed runs per scan')
     parser.add_argument('--objects', action='store_true', help='print every object too')
     parser.add_argument('--json', type=Path, help='write every figure to this file')
+    parser.add_argument('--write-fixture', type=Path, help='write the test fixture and stop')
     args = parser.parse_args(argv)
     if not (args.data / MOSD_DIR).is_dir():
         print(f'no scans in {args.data / MOSD_DIR}: pass --data', file=sys.stderr)
         return 2
+    if args.write_fixture:
+        write_fixture(args.data, args.write_fixture)
+        return 0
     config = HandleDetectorConfig()
     names = tuple(args.scans) if args.scans else scan_names(args.set)
     rows, all_scores, all_times, per_scan = [], [], [], {}
