@@ -16,8 +16,6 @@ from scipy.spatial import cKDTree
 
 from ar601m_grasp.perception.cloud import voxel_downsample
 
-TABLE_LABEL = -1  # table points near objects: they count in the clearance test only
-
 
 def build_tree(points: np.ndarray) -> cKDTree:
     """A KD-tree for a level's few queries: unbalanced and uncompacted nodes build about
@@ -27,9 +25,9 @@ def build_tree(points: np.ndarray) -> cKDTree:
 
 @dataclass(frozen=True)
 class ScaleLevel:
-    """Points (M, 3) [m] on a voxel grid, their cluster labels (M,) (TABLE_LABEL for the
-    table), weights (M,) (raw points per cell), a KD-tree over them, and the neighbourhood
-    radius [m] and cell [m] the grid is made for."""
+    """Points (M, 3) [m] on a voxel grid, their cluster labels (M,), weights (M,) (raw
+    points per cell), a KD-tree over them, and the neighbourhood radius [m] and cell [m]
+    the grid is made for."""
 
     radius: float
     voxel: float
