@@ -31,6 +31,7 @@ _FIT_MIN_POINTS = 12
 _PART_WIDER_BY = 0.01
 _PART_MIN_POINTS = 20
 _REGATHER_ROUNDS = 2
+_PREFILTER_REACH = 1.0  # the fit's points: within this x (radius + band) of the shells' surface
 TAPER_MIN_LENGTH = 1.5  # [radii] of shell centres' span for a taper to be fitted
 SILHOUETTE_PERCENTILES = (1.0, 99.0)  # the inliers' width across the view, robust to strays
 # [m]: a half width this much narrower than the fit corrects it (on synthetic clouds the
@@ -258,10 +259,21 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     # A taper and a tilt both explain a radius that changes along a short, half-seen patch:
     # on one shorter than TAPER_MIN_LENGTH radii, the taper is not fitted.
     long_enough = axial_range[1] - axial_range[0] >= TAPER_MIN_LENGTH * radius
-    fit = fit_cylinder(points, point, axis, radius, band=band, axial_range=axial_range,
-                       iterations=iterations, fit_taper=long_enough)
+    # The fit looks only near the shells (it tilts and shifts little): the rest of a big
+    # object's points need not be visited at every iteration.
+    offsets = points - point
+    along_all = offsets @ axis
+    radial_all = np.linalg.norm(offsets - np.outer(along_all, axis), axis=1)
+    reach = radius + _PREFILTER_REACH * (radius + band)
+    nearby = np.flatnonzero((radial_all <= reach) & (along_all >= axial_range[0] - reach)
+                            & (along_all <= axial_range[1] + reach))
+    fit = fit_cylinder(points[nearby], point, axis, radius, band=band,
+                       axial_range=axial_range, iterations=iterations, fit_taper=long_enough)
     if fit is None or not fit.radius > 0:
         return None
+    inliers = np.zeros(len(points), dtype=bool)
+    inliers[nearby[fit.inliers]] = True
+    fit = dataclasses.replace(fit, inliers=inliers)
     axis = canonical_axis(fit.axis)
     flipped = float(axis @ fit.axis) < 0.0  # the taper runs along fit.axis
     along_points = (points[fit.inliers] - fit.point) @ axis
