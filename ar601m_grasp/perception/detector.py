@@ -108,7 +108,9 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     clock = _Clock(timings)
     with clock('crop'):
         flat = as_cloud_array(points_base)
-        columns = np.ascontiguousarray(flat.T)
+        # float32 rows: what a depth camera's PointCloud2 holds (0.1 um at 1 m), and half the
+        # memory traffic of float64 for the passes over the whole frame.
+        columns = np.ascontiguousarray(flat.T, dtype=np.float32)
         inside = workspace_mask(columns, lower=config.workspace_min,
                                 upper=config.workspace_max, max_range=config.max_range)
         if not inside.any():

@@ -163,11 +163,17 @@ def _regather(shells: ShellArray, members: np.ndarray, alive: np.ndarray, *, dis
     return np.flatnonzero(aligned) if aligned.sum() >= len(members) else members
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross's generality costs 20 us a call, here per step)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
-    e1 = np.cross(axis, helper)
+    e1 = _cross(axis, helper)
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(axis, e1)
+    return e1, _cross(axis, e1)
 
 
 @dataclass(frozen=True)
@@ -225,7 +231,11 @@ def fit_cylinder(points: np.ndarray, point: np.ndarray, axis: np.ndarray, radius
         columns = [-u @ e1, -u @ e2, -s * (u @ e1), -s * (u @ e2), -np.ones(len(s))]
         if fit_taper:
             columns.append(-s)
-        step, *_ = np.linalg.lstsq(np.column_stack(columns), -residual[inliers], rcond=None)
+        J = np.column_stack(columns)
+        try:  # normal equations: a 5-6 unknown solve, not an SVD of the (N, 6) Jacobian
+            step = np.linalg.solve(J.T @ J, -(J.T @ residual[inliers]))
+        except np.linalg.LinAlgError:
+            step, *_ = np.linalg.lstsq(J, -residual[inliers], rcond=None)
         point = point + step[0] * e1 + step[1] * e2
         axis = axis + step[2] * e1 + step[3] * e2
         axis /= np.linalg.norm(axis)
