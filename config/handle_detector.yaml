@@ -52,7 +52,7 @@ handle_detector:
     # Clusters with fewer voxel points are dropped as noise; range [1, 100000]
     cluster_min_points: 40
     # Sample points on the objects, shared by their sizes (all points if fewer); range [10, 100000]
-    num_samples: 400
+    num_samples: 250
     # Each object (cluster) gets at least this many of the samples (all its points if fewer); range [1, 100000]
     cluster_min_samples: 120
     # Neighbourhood radius of the first quadric pass [m] (original: 0.025); range [0.003, 0.2]

@@ -79,7 +79,7 @@ class HandleDetectorConfig:
         40, 'Clusters with fewer voxel points are dropped as noise', 1, 100_000)
     # --- samples and quadrics ---
     num_samples: int = _param(
-        400, 'Sample points on the objects, shared by their sizes (all points if fewer)', 10,
+        250, 'Sample points on the objects, shared by their sizes (all points if fewer)', 10,
         100_000)
     cluster_min_samples: int = _param(
         120, 'Each object (cluster) gets at least this many of the samples (all its points if '
