@@ -39,6 +39,7 @@ STAGE_POINTS = {'crop': 'n_input', 'table': 'n_cropped', 'voxel': 'n_objects',
                 'box': 'n_clusters'}
 SIZES = (50_000, 100_000, 200_000, 300_000)  # input points for the scaling table
 WARMUP = 2
+KINECT_FRAME_S = 1 / 30  # [s] the Kinect v1's 30 Hz
 
 
 def scene() -> synthetic.TabletopScene:
@@ -93,6 +94,10 @@ def main(argv: list[str] | None = None) -> None:
               f'{1e3 * medians[f"{stage}_s"]:.1f} |')
     print(f'| **total** (CPU {1e3 * cpu:.1f}) | {counts["n_input"]:,} | '
           f'**{1e3 * medians["total_s"]:.1f}** |')
+    print()
+    print(f'{medians["total_s"] / KINECT_FRAME_S:.2f} x the Kinect\'s frame period '
+          f'({1e3 * KINECT_FRAME_S:.0f} ms); load average {os.getloadavg()[0]:.1f} on '
+          f'{os.cpu_count()} cores')
     print()
     print('Found: ' + '; '.join(
         f'{h.kind} r={1e3 * h.radius:.1f} mm extent={1e3 * h.extent:.0f} mm '

@@ -7,12 +7,15 @@ Our own ground truth, from the labels and not from the detector:
   (up, towards the camera), x along the camera's view direction across the table, and its
   origin such that the table top is at scene.TABLE_TOP_Z_M and the objects' middle at
   OBJECTS_XY_BASE, inside the detector's default workspace box (no workspace is passed).
-- Objects (label // 10 for labels >= 20): a robust (soft-L1) least-squares cylinder fitted
-  to each object's points in base_link, started upright (the scans' objects stand on the
-  table) and from the points' principal axis, the better kept. An object is cylinder-like
-  when at least CYLINDER_INLIER_FRACTION of its points lie within CYLINDER_INLIER_DISTANCE
-  of the fit and its radius is a handle's (detector's target range); a good fit whose radius
-  is out of range (a wide bowl) is reported as 'wide', counted neither way.
+- Objects (label // 10 for labels >= 20): a robust (soft-L1, scale FIT_LOSS_SCALE 3 mm)
+  least-squares closed cylinder (side and both caps: a can's lid, a mug's inside bottom)
+  fitted to each object's points in base_link, started upright and lying along and across
+  its footprint, the lowest cost kept. An object is cylinder-like when at least
+  CYLINDER_INLIER_FRACTION (70 %) of its points lie within CYLINDER_INLIER_DISTANCE (4 mm;
+  the Kinect's sigma_z is 1.3-2 mm at these 0.6-1 m) of that surface and its radius is a
+  handle's (the detector's target range, 5-50 mm); a good fit whose radius is out of range
+  (the tins and pots, r 57-100 mm) is 'wide', counted neither way (its cylinder handles
+  are counted apart); every other object (bowls, pots with ears) is not cylinder-like.
 - The detector is given the camera's position in base_link (its viewpoint argument).
 - Scoring: a handle belongs to the object with the most points inside its cylinder (radius
   + HANDLE_MARGIN, over its extent). A cylinder-like object is found as a cylinder when a
@@ -504,6 +507,8 @@ def main(argv: list[str] | None = None) -> int:
                       f'{_fmt(s.centre_error_mm)} mm {s.handles}', file=sys.stderr)
     total = summary(all_scores, all_times)
     print_table([*rows, ('**total (learn scans)**', total)])
+    print(f'\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; time: median of '
+          f'{args.runs} runs per scan, one thread')
     if args.json:
         args.json.write_text(json.dumps({'scans': per_scan, 'total': total,
                                          'config': asdict(config)}, indent=1))

@@ -1,8 +1,11 @@
 """Perception: handles in a point cloud (after ten Pas and Platt's handle_detector, ISER 2014).
 
-The public API: ``detect_handles(points_base, config, *, rng=None, timings=None)`` returns
-``Handle`` values, best first; ``HandleDetectorConfig`` holds every threshold. The synthetic
-Kinect in ``ar601m_grasp.perception.synthetic`` makes test clouds. No rclpy in here.
+The public API: ``detect_handles(points_base, config, *, rng=None, timings=None,
+viewpoint=None)`` returns ``Handle`` values, best first (viewpoint: the camera's position in
+base_link, for the depth noise and the silhouette; the config's head camera if None);
+``HandleDetectorConfig`` holds every threshold; ``sensor`` the Kinect's noise model. The
+synthetic Kinect in ``ar601m_grasp.perception.synthetic`` makes test clouds. No rclpy in
+here.
 """
 
 from ar601m_grasp.perception.boxes import BoxFit, fit_upright_box
