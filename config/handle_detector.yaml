@@ -41,6 +41,8 @@ handle_detector:
     object_min_height: 0.01
     # Points higher above the table are ignored [m]; range [0.01, 3.0]
     object_max_height: 0.5
+    # Table points this close to an object (xy) take part in the clearance test [m]; range [0.0, 0.5]
+    table_margin: 0.07
     # Cell of the voxel grid of object points [m]; range [0.0005, 0.05]
     voxel_size: 0.003
     # More object voxels are randomly subsampled to this many (bounds the time a cluttered or garbage cloud takes; a table-top scene has about 10,000); range [100, 10000000]
@@ -52,7 +54,7 @@ handle_detector:
     # Clusters with fewer voxel points are dropped as noise; range [1, 100000]
     cluster_min_points: 40
     # Sample points on the objects, shared by their sizes (all points if fewer); range [10, 100000]
-    num_samples: 250
+    num_samples: 400
     # Each object (cluster) gets at least this many of the samples (all its points if fewer); range [1, 100000]
     cluster_min_samples: 120
     # Neighbourhood radius of the first quadric pass [m] (original: 0.025); range [0.003, 0.2]
@@ -91,7 +93,7 @@ handle_detector:
     clearance_step: 0.002
     # Largest growth of the inner radius in the clearance test [m]; range [0.0, 0.1]
     clearance_max_growth: 0.008
-    # Shells within this angle of the table normal need no gap to the table (it lies across their end); others need affordance_gap [deg]; range [0.0, 90.0]
+    # Shells within this angle of the table normal ignore the table in the clearance test (it lies across their end) [deg]; range [0.0, 90.0]
     clearance_upright_deg: 45.0
     # Shells whose centre lies within this of a seed shell axis align [m]; range [0.001, 0.2]
     alignment_distance: 0.02

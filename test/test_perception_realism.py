@@ -1,5 +1,5 @@
 """What makes the detector hold on real scans: the silhouette check of a flattened fit, samples
-per cluster, the table plane in the clearance test (upright shells need no gap), the noise-aware
+per cluster, upright shells that ignore the table in the clearance test, the noise-aware
 shell residual, and the viewpoint argument."""
 
 import dataclasses
@@ -10,11 +10,11 @@ import pytest
 
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles, synthetic
-from ar601m_grasp.perception.detector import _clear_of_table, _sample_per_cluster
+from ar601m_grasp.perception.detector import _sample_per_cluster
 from ar601m_grasp.perception.handles import SILHOUETTE_MARGIN, silhouette_radius
+from ar601m_grasp.perception.neighbourhoods import TABLE_LABEL, build_level
 from ar601m_grasp.perception.sensor import depth_sigma
-from ar601m_grasp.perception.shells import ShellArray, table_gap
-from ar601m_grasp.perception.table import TablePlane
+from ar601m_grasp.perception.shells import ShellArray, clearance
 
 UP = np.array([0.0, 0.0, 1.0])
 CAMERA = np.array([-0.5, 0.0, 0.4])
@@ -76,27 +76,45 @@ def test_each_cluster_gets_its_minimum_share_of_the_samples():
     assert np.all(np.diff(chosen) > 0)
 
 
-def _shell(center, axis, radius=0.02, half_length=0.02):
-    return ShellArray(np.array([center], float), np.array([axis], float), np.array([radius]),
-                      np.array([half_length]), np.array([0.001]), np.array([50]),
-                      np.array([0], dtype=np.int64))
+def _ring_scene():
+    """An upright shell (r 31 mm, its wall at 30) whose gap ring holds table points only
+    (its lower end reaches the table), as on a short mug."""
+    rng = np.random.default_rng(5)
+    angle = rng.uniform(0, 2 * math.pi, 400)
+    wall = np.column_stack([0.03 * np.cos(angle), 0.03 * np.sin(angle),
+                            rng.uniform(0.0, 0.06, 400)])
+    r = rng.uniform(0.032, 0.07, 800)
+    t = rng.uniform(0, 2 * math.pi, 800)
+    table = np.column_stack([r * np.cos(t), r * np.sin(t), np.zeros(800)])
+    points = np.concatenate([wall, table])
+    labels = np.concatenate([np.zeros(400, dtype=np.int64), np.full(800, TABLE_LABEL)])
+    level = build_level(points, labels, np.ones(len(points)), radius=0.03,
+                        points_per_radius=4.5, min_voxel=0.05)
+    shells = ShellArray(np.array([[0.0, 0.0, 0.025]]), UP[None, :], np.array([0.031]),
+                        np.array([0.03]), np.array([0.001]), np.array([50]),
+                        np.array([0], dtype=np.int64))
+    return shells, level
 
 
-def test_the_gap_to_the_table_of_a_lying_a_tilted_and_an_upright_shell():
-    table = TablePlane(UP, 0.13, 1000)  # z = -0.13
-    lying = _shell([0.4, 0.0, -0.13 + 0.03], [1.0, 0.0, 0.0])
-    assert table_gap(lying, UP, 0.13)[0] == pytest.approx(0.01)  # 3 cm axis, 2 cm radius
-    tilt = math.radians(30)
-    tilted = _shell([0.4, 0.0, -0.10], [math.cos(tilt), 0.0, math.sin(tilt)])
-    expected = 0.03 - 0.02 * math.cos(tilt) - 0.02 * math.sin(tilt)
-    assert table_gap(tilted, UP, 0.13)[0] == pytest.approx(expected)
+def test_an_upright_shell_ignores_the_table_across_its_end_when_exempt():
+    shells, level = _ring_scene()
+    kwargs = dict(gap=0.008, step=0.002, max_growth=0.0, max_gap_points=4,
+                  min_inner_points=40)
+    blocked, _, gap = clearance(shells, level, **kwargs)
+    assert not blocked[0] and gap[0] > 4  # the table fills the ring
+    clear, _, gap = clearance(shells, level, table_exempt=np.array([True]), **kwargs)
+    assert clear[0] and gap[0] == 0
+
+
+def test_a_lying_handle_flush_on_the_table_is_no_handle_an_upright_one_is():
     config = HandleDetectorConfig()
-    assert _clear_of_table(lying, table, config)[0]  # 10 mm >= the 8 mm gap
-    flush = _shell([0.4, 0.0, -0.13 + 0.025], [1.0, 0.0, 0.0])  # 5 mm above the table
-    assert not _clear_of_table(flush, table, config)[0]
-    upright = _shell([0.4, 0.0, -0.12], UP)  # reaching into the table: fingers go above
-    assert table_gap(upright, UP, 0.13)[0] < 0
-    assert _clear_of_table(upright, table, config)[0]
+    for clearance_m, found in ((0.0, False), (0.03, True)):
+        rod = synthetic.lying_cylinder(synthetic.DEFAULT_OBJECT_XY, 0.015, 0.2, 0.6,
+                                       clearance_m)
+        cloud = synthetic.render_scene(synthetic.TabletopScene(objects=(rod,)), seed=3).points
+        lying = [h for h in detect_handles(cloud, config)
+                 if h.kind == 'cylinder' and abs(h.axis[2]) < 0.5]
+        assert bool(lying) == found, clearance_m
 
 
 def test_the_shell_residual_allowed_grows_with_the_depth_noise_at_range():

@@ -64,6 +64,9 @@ class HandleDetectorConfig:
         0.01, 'Points this high above the table or higher belong to objects [m]', 0.0, 0.1)
     object_max_height: float = _param(
         0.5, 'Points higher above the table are ignored [m]', 0.01, 3.0)
+    table_margin: float = _param(
+        0.07, 'Table points this close to an object (xy) take part in the clearance test [m]',
+        0.0, 0.5)
     # --- voxel grid and clusters ---
     voxel_size: float = _param(
         0.003, 'Cell of the voxel grid of object points [m]', 0.0005, 0.05)
@@ -79,7 +82,7 @@ class HandleDetectorConfig:
         40, 'Clusters with fewer voxel points are dropped as noise', 1, 100_000)
     # --- samples and quadrics ---
     num_samples: int = _param(
-        250, 'Sample points on the objects, shared by their sizes (all points if fewer)', 10,
+        400, 'Sample points on the objects, shared by their sizes (all points if fewer)', 10,
         100_000)
     cluster_min_samples: int = _param(
         120, 'Each object (cluster) gets at least this many of the samples (all its points if '
@@ -131,8 +134,8 @@ class HandleDetectorConfig:
     clearance_max_growth: float = _param(
         0.008, 'Largest growth of the inner radius in the clearance test [m]', 0.0, 0.1)
     clearance_upright_deg: float = _param(
-        45.0, 'Shells within this angle of the table normal need no gap to the table (it lies '
-        'across their end); others need affordance_gap [deg]', 0.0, 90.0)
+        45.0, 'Shells within this angle of the table normal ignore the table in the clearance '
+        'test (it lies across their end) [deg]', 0.0, 90.0)
     # --- alignment into handles ---
     alignment_distance: float = _param(
         0.02, 'Shells whose centre lies within this of a seed shell axis align [m]', 0.001, 0.2)

@@ -2,11 +2,11 @@
 
 The stages (each timed into ``timings`` when given):
 crop (validation; workspace box and range, which also drop NaN) -> table (seeded RANSAC
-plane; the objects above it) -> voxel (object points on the base
+plane; the objects above it, the table near them) -> voxel (object points on the base
 grid) -> cluster (DBSCAN on a coarse grid) -> quadric1 (Taubin fits at the first radius on
 seeded samples: curvature) -> quadric2 (second fits with the radius scaled to each sample's
-curvature radius, on the scale level made for it; circle fits: shells) -> clearance (of
-the other objects' points, and of the table plane) ->
+curvature radius, on the scale level made for it; circle fits: shells) -> clearance (the
+table counts for shells that are not upright) ->
 align -> refine (cylinder fits: handles; duplicates dropped) -> box (objects without a
 cylinder handle).
 """
@@ -40,13 +40,16 @@ from ar601m_grasp.perception.handles import (
     suppress_duplicates,
 )
 from ar601m_grasp.perception.neighbourhoods import (
+    TABLE_LABEL,
+    ScaleLevel,
     build_level,
+    build_tree,
     gather,
     level_radii,
 )
 from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
 from ar601m_grasp.perception.sensor import depth_sigma
-from ar601m_grasp.perception.shells import ShellArray, clearance, fit_shells, table_gap
+from ar601m_grasp.perception.shells import ShellArray, clearance, fit_shells
 from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
 
 
@@ -90,8 +93,7 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         rng: the random source of the sampling; a Generator seeded with config.seed if None,
             so that the same cloud gives the same handles.
         timings: if given, filled with each stage's time ('<stage>_s' [s], and 'total_s')
-            and counts ('n_input', 'n_cropped', 'n_table_near' (cropped points on the table
-            plane), 'n_objects',
+            and counts ('n_input', 'n_cropped', 'n_table_near', 'n_objects',
             'n_voxels', 'n_clusters', 'n_samples', 'n_curved', 'n_shells', 'n_clear',
             'n_handles').
         viewpoint: the camera's position (3,) [m] in base_link; config.viewpoint if None.
@@ -130,13 +132,14 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             max_tilt_deg=config.table_max_tilt_deg, min_fraction=config.table_min_fraction,
             rng=rng)
         if table is None:
-            objects, on_table = _points(columns, inside), 0
+            objects, table_points = _points(columns, inside), np.empty((0, 3))
         else:
             height = table.height_of_columns(columns)
             objects = _points(columns, inside & (height >= config.object_min_height)
                               & (height <= config.object_max_height))
-            on_table = int(np.count_nonzero(inside & (np.abs(height) <= config.table_distance)))
-    clock.count('table_near', on_table)
+            table_points = _table_near(columns, inside & (np.abs(height) <= config.table_distance),
+                                       objects, config.table_margin)
+    clock.count('table_near', len(table_points))
     clock.count('objects', len(objects))
     with clock('voxel'):
         grid = voxel_downsample(objects, config.voxel_size)
@@ -153,6 +156,7 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         on_object = labels >= 0
         object_points, object_labels = grid.points[on_object], labels[on_object]
         object_weights = grid.counts[on_object]
+        table_grid = _table_nearby(object_points, object_labels, table_points, config)
     num_clusters = int(object_labels.max()) + 1 if len(object_labels) else 0
     clock.count('clusters', num_clusters)
     if num_clusters == 0:
@@ -172,13 +176,20 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
         clear_parts = []
+        upright_cos = math.cos(math.radians(config.clearance_upright_deg))
         for level_l, shells_l in zip(levels, shells_by_level, strict=True):
+            # An upright shell's fingers close above the table, which lies across its end,
+            # not around it: only the others count the table's points (a handle lying flush
+            # on the table is no handle). On a real scan the table at a mug's foot blocked
+            # every upright shell reaching down to it.
+            upright = (np.abs(shells_l.axis @ table.normal) >= upright_cos if table is not None
+                       else np.ones(len(shells_l), dtype=bool))
+            if not upright.all() and len(table_grid.points):
+                level_l = _with_table(level_l, table_grid, config)
             clear, _, _ = clearance(
                 shells_l, level_l, gap=config.affordance_gap, step=config.clearance_step,
                 max_growth=config.clearance_max_growth, max_gap_points=config.gap_max_points,
-                min_inner_points=config.shell_min_points)
-            if table is not None:
-                clear &= _clear_of_table(shells_l, table, config)
+                min_inner_points=config.shell_min_points, table_exempt=upright)
             clear_parts.append(shells_l.take(clear))
         shells = ShellArray.concatenate(clear_parts)
     clock.count('clear', len(shells))
@@ -226,17 +237,50 @@ def _points(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(columns[:, mask].T, dtype=np.float64)
 
 
-def _clear_of_table(shells: ShellArray, table: TablePlane, config: HandleDetectorConfig
-                    ) -> np.ndarray:
-    """(S,) which shells leave the fingers room above the table: an upright one always (the
-    fingers close above the table, which lies across its end, not around it), any other
-    one if its surface is affordance_gap or more above the plane (a handle lying flush on
-    the table is no handle). The plane, not the table's points: the table under a lying
-    handle is often in its shadow, and on a real scan its points near an object's foot
-    would block every upright shell that reaches down to it."""
-    upright = np.abs(shells.axis @ table.normal) >= math.cos(
-        math.radians(config.clearance_upright_deg))
-    return upright | (table_gap(shells, table.normal, table.offset) >= config.affordance_gap)
+def _table_near(columns: np.ndarray, on_table: np.ndarray, objects: np.ndarray,
+                margin: float) -> np.ndarray:
+    """The table points (mask on_table over (3, N) rows) within margin [m] (xy) of all
+    objects, as (M, 3)."""
+    if len(objects) == 0:
+        return np.empty((0, 3))
+    lo, hi = objects[:, :2].min(axis=0) - margin, objects[:, :2].max(axis=0) + margin
+    near = on_table & (columns[0] >= lo[0]) & (columns[0] <= hi[0])
+    near &= (columns[1] >= lo[1]) & (columns[1] <= hi[1])
+    return _points(columns, near)
+
+
+def _table_nearby(points, labels, table_points, config) -> VoxelGrid:
+    """The table points within table_margin (xy) of each object's box, on the voxel grid.
+
+    The raw table points are selected first and only those are put on the grid: the table
+    round a whole scene's objects is most of a real frame (90,000 points on mOSD).
+    """
+    if len(table_points) == 0 or len(points) == 0:
+        return voxel_downsample(np.empty((0, 3)), config.voxel_size)
+    order = np.argsort(labels, kind='stable')
+    starts = np.flatnonzero(np.r_[True, np.diff(labels[order]) != 0])
+    xy = points[order, :2]
+    lo = np.minimum.reduceat(xy, starts, axis=0) - config.table_margin
+    hi = np.maximum.reduceat(xy, starts, axis=0) + config.table_margin
+    tx, ty = np.ascontiguousarray(table_points[:, 0]), np.ascontiguousarray(table_points[:, 1])
+    near = np.zeros(len(table_points), dtype=bool)
+    for (x0, y0), (x1, y1) in zip(lo, hi, strict=True):
+        near |= (tx >= x0) & (tx <= x1) & (ty >= y0) & (ty <= y1)
+    return voxel_downsample(table_points[near], config.voxel_size)
+
+
+def _with_table(level: ScaleLevel, table_grid: VoxelGrid, config: HandleDetectorConfig
+                ) -> ScaleLevel:
+    """The level with the nearby table on its grid (label TABLE_LABEL), for the clearance
+    test of shells that are not upright. Built only when such shells exist: the fits never
+    look at the table, so the levels hold the objects alone."""
+    table = build_level(table_grid.points, np.full(len(table_grid.points), TABLE_LABEL),
+                        table_grid.counts, radius=level.radius,
+                        points_per_radius=config.points_per_radius, min_voxel=config.voxel_size)
+    points = np.concatenate([level.points, table.points])
+    return ScaleLevel(level.radius, level.voxel, points,
+                      np.concatenate([level.labels, table.labels]),
+                      np.concatenate([level.weights, table.weights]), build_tree(points))
 
 
 def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,

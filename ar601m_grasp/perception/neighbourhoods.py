@@ -16,6 +16,8 @@ from scipy.spatial import cKDTree
 
 from ar601m_grasp.perception.cloud import voxel_downsample
 
+TABLE_LABEL = -1  # table points near objects: they count in the clearance test only
+
 
 def build_tree(points: np.ndarray) -> cKDTree:
     """A KD-tree for a level's few queries: unbalanced and uncompacted nodes build about

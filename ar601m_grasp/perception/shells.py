@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ar601m_grasp.perception.neighbourhoods import Neighbourhoods, ScaleLevel
+from ar601m_grasp.perception.neighbourhoods import TABLE_LABEL, Neighbourhoods, ScaleLevel
 from ar601m_grasp.perception.quadric import SurfacePatches
 
 _NEWTON_ITERATIONS = 20
@@ -138,18 +138,9 @@ def fit_shells(neighbourhoods: Neighbourhoods, patches: SurfacePatches, centres:
                       neighbourhoods.count, clusters)
 
 
-def table_gap(shells: ShellArray, normal: np.ndarray, offset: float) -> np.ndarray:
-    """(S,) the least distance [m] between each shell's surface and the table plane
-    n . p + offset = 0 (n unit, up): the axis' height at the shell's centre, less its
-    cross-section's reach downwards and its length's tilt."""
-    along = shells.axis @ normal
-    height = shells.center @ normal + offset
-    across = np.sqrt(np.maximum(1.0 - along**2, 0.0))
-    return height - shells.radius * across - shells.half_length * np.abs(along)
-
-
 def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
-              max_growth: float, max_gap_points: int, min_inner_points: int
+              max_growth: float, max_gap_points: int, min_inner_points: int,
+              table_exempt: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which shells a hand can get around: (clear (S,), inner (S,), in_gap (S,) counts).
 
@@ -158,6 +149,7 @@ def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
     r_k = r, r + step, ... r + max_growth (the growth absorbs depth noise and thin walls);
     a shell is clear if some r_k has at most max_gap_points in the ring and at least
     min_inner_points inside. The counts returned are those of the first clear r_k (else r).
+    Shells marked in table_exempt (S,) do not count the table's points (TABLE_LABEL).
     """
     S = len(shells)
     steps = int(np.floor(max_growth / step + 1e-9)) + 1
@@ -175,6 +167,8 @@ def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
     axial = np.einsum('ij,ij->i', d, shells.axis[shell])
     radial = np.sqrt(np.maximum(pairs['v'] ** 2 - axial**2, 0.0))
     keep = np.abs(axial) <= shells.half_length[shell]
+    if table_exempt is not None:
+        keep &= ~(table_exempt[shell] & (level.labels[index] == TABLE_LABEL))
     shell, excess = shell[keep], radial[keep] - shells.radius[shell[keep]]
     clear = np.zeros(S, dtype=bool)
     inner_out, gap_out = empty.copy(), empty.copy()
