@@ -72,7 +72,7 @@ handle_detector:
     # Neighbourhoods with fewer points are rejected (original: 10); range [6, 1000]
     min_neighbours: 10
     # At most this many nearest points make a neighbourhood; range [10, 2000]
-    max_neighbours: 48
+    max_neighbours: 64
     # Smallest handle radius [m]; range [0.001, 0.2]
     target_radius_min: 0.005
     # Largest handle radius [m] (open hand 0.118 m across, minus margins); range [0.001, 0.059]

@@ -69,11 +69,21 @@ def test_each_cluster_gets_its_minimum_share_of_the_samples():
     labels = np.repeat([0, 1, 2], [9000, 300, 50])
     chosen = _sample_per_cluster(labels, 3, config, np.random.default_rng(0))
     counts = np.bincount(labels[chosen], minlength=3)
-    assert counts[0] == round(400 * 9000 / 9350)  # its share by size
+    # 400 drawn over all points (about 385 of them on the big cluster), then topped up
+    assert 360 <= counts[0] <= 400
     assert counts[1] == 100  # the minimum
     assert counts[2] == 50  # all its points
+    assert len(chosen) == 400 + (100 + 50) - (400 - counts[0])
     assert len(np.unique(chosen)) == len(chosen)
     assert np.all(np.diff(chosen) > 0)
+
+
+def test_one_cluster_with_enough_points_is_sampled_as_a_whole_scene_is():
+    config = HandleDetectorConfig(num_samples=400, cluster_min_samples=100)
+    labels = np.zeros(5000, dtype=np.int64)
+    chosen = _sample_per_cluster(labels, 1, config, np.random.default_rng(7))
+    expected = np.sort(np.random.default_rng(7).choice(5000, 400, replace=False))
+    assert np.array_equal(chosen, expected)
 
 
 def _ring_scene():

@@ -104,7 +104,7 @@ class HandleDetectorConfig:
     min_neighbours: int = _param(
         10, 'Neighbourhoods with fewer points are rejected (original: 10)', 6, 1_000)
     max_neighbours: int = _param(
-        48, 'At most this many nearest points make a neighbourhood', 10, 2_000)
+        64, 'At most this many nearest points make a neighbourhood', 10, 2_000)
     # --- shells ---
     target_radius_min: float = _param(
         0.005, 'Smallest handle radius [m]', 0.001, 0.2)

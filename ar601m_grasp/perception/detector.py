@@ -285,17 +285,24 @@ def _with_table(level: ScaleLevel, table_grid: VoxelGrid, config: HandleDetector
 
 def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,
                         rng: np.random.Generator) -> np.ndarray:
-    """Sorted indices of the sample points: num_samples shared by the clusters' sizes, but at
-    least cluster_min_samples per cluster (all its points if fewer), so that a small object
-    beside a big bowl still gets enough shells to align."""
+    """Sorted indices of the sample points: num_samples drawn over all the objects' points
+    (so shared by their sizes), then each cluster topped up to cluster_min_samples (all its
+    points if fewer), so that a small object beside a big bowl still gets enough shells."""
+    count = min(config.num_samples, len(labels))
+    chosen = rng.choice(len(labels), count, replace=False)
+    have = np.bincount(labels[chosen], minlength=num_clusters)
     sizes = np.bincount(labels, minlength=num_clusters)
-    share = np.round(config.num_samples * sizes / max(1, sizes.sum())).astype(np.int64)
-    wanted = np.minimum(sizes, np.maximum(share, config.cluster_min_samples))
-    order = np.argsort(labels, kind='stable')
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    chosen = [order[start + rng.choice(size, k, replace=False)]
-              for start, size, k in zip(starts, sizes, wanted, strict=True) if k > 0]
-    return np.sort(np.concatenate(chosen)) if chosen else np.empty(0, dtype=np.int64)
+    short = np.flatnonzero(have < np.minimum(sizes, config.cluster_min_samples))
+    if len(short) == 0:
+        return np.sort(chosen)
+    taken = np.zeros(len(labels), dtype=bool)
+    taken[chosen] = True
+    extra = []
+    for cluster_id in short:
+        free = np.flatnonzero((labels == cluster_id) & ~taken)
+        wanted = min(int(sizes[cluster_id]), config.cluster_min_samples) - int(have[cluster_id])
+        extra.append(rng.choice(free, wanted, replace=False))
+    return np.sort(np.concatenate([chosen, *extra]))
 
 
 def _first_pass(samples, labels, base_points, base_labels, base_weights,
