@@ -5,10 +5,9 @@ crop (validation; workspace box and range, which also drop NaN) -> table (seeded
 plane; the objects above it, the table near them) -> voxel (object points on the base
 grid) -> cluster (DBSCAN on a coarse grid) -> quadric1 (Taubin fits at the first radius on
 seeded samples: curvature) -> quadric2 (second fits with the radius scaled to each sample's
-curvature radius, on the scale level made for it; circle fits: shells) -> clearance (the
-table counts for shells that are not upright) ->
-align -> refine (cylinder fits: handles; duplicates dropped) -> box (objects without a
-cylinder handle).
+curvature radius, on the scale level made for it; circle fits: shells) -> clearance ->
+align (cylinder fits: handles) -> refine (objects without one: again, their upright shells
+ignoring the table; duplicates dropped) -> box (objects without a cylinder handle).
 """
 
 from __future__ import annotations
@@ -175,44 +174,34 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             object_labels, object_weights, config, camera)
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
-        clear_parts = []
+        strict_parts, exempt_parts = [], []
         upright_cos = math.cos(math.radians(config.clearance_upright_deg))
         for level_l, shells_l in zip(levels, shells_by_level, strict=True):
-            # An upright shell's fingers close above the table, which lies across its end,
-            # not around it: only the others count the table's points (a handle lying flush
-            # on the table is no handle). On a real scan the table at a mug's foot blocked
-            # every upright shell reaching down to it.
-            upright = (np.abs(shells_l.axis @ table.normal) >= upright_cos if table is not None
-                       else np.ones(len(shells_l), dtype=bool))
-            if not upright.all() and len(table_grid.points):
+            if len(table_grid.points):
                 level_l = _with_table(level_l, table_grid, config)
-            clear, _, _ = clearance(
-                shells_l, level_l, gap=config.affordance_gap, step=config.clearance_step,
-                max_growth=config.clearance_max_growth, max_gap_points=config.gap_max_points,
-                min_inner_points=config.shell_min_points, table_exempt=upright)
-            clear_parts.append(shells_l.take(clear))
-        shells = ShellArray.concatenate(clear_parts)
+            clear, _, _ = _clearance(shells_l, level_l, config, None)
+            strict_parts.append(shells_l.take(clear))
+            if table is not None:
+                upright = np.abs(shells_l.axis @ table.normal) >= upright_cos
+                exempt, _, _ = _clearance(shells_l, level_l, config, upright)
+                exempt_parts.append(shells_l.take(exempt & ~clear))
+        shells = ShellArray.concatenate(strict_parts)
+        exempt_shells = ShellArray.concatenate(exempt_parts)
     clock.count('clear', len(shells))
     with clock('align'):
-        if len(shells) > config.alignment_max_shells:
-            shells = shells.take(np.sort(rng.choice(len(shells), config.alignment_max_shells,
-                                                    replace=False)))
-        sets = align_shells(shells, distance=config.alignment_distance,
-                            orientation=config.alignment_orientation,
-                            radius_tolerance=config.alignment_radius,
-                            min_shells=config.alignment_min_shells,
-                            max_sets=config.max_handles)
+        handles = _cylinder_handles(shells, object_points, object_labels, config, camera, rng)
     with clock('refine'):
-        handles = []
-        for members in sets:
-            cluster_id = int(shells.cluster[members[0]])
-            handle = cylinder_handle(
-                shells.take(members), object_points[object_labels == cluster_id],
-                cluster_id=cluster_id, band=config.refine_band,
-                iterations=config.refine_iterations, min_shells=config.alignment_min_shells,
-                viewpoint=camera if config.refine_silhouette else None)
-            if handle is not None:
-                handles.append(handle)
+        # Objects without a handle try again with their upright shells ignoring the table:
+        # the table lies across such a shell's end, not around it (on a real scan the table
+        # at a mug's foot blocked every upright shell reaching down to it). Only then, so
+        # that a handle found with the table counted (the fingers need room above it, where
+        # the sequence grasps) is kept as it was.
+        found = np.array(sorted({h.cluster_id for h in handles}), dtype=np.int64)
+        retry = exempt_shells.take(~np.isin(exempt_shells.cluster, found))
+        if len(retry):
+            own = shells.take(~np.isin(shells.cluster, found))
+            handles += _cylinder_handles(ShellArray.concatenate([own, retry]), object_points,
+                                         object_labels, config, camera, rng)
         handles = suppress_duplicates(handles, distance=config.alignment_distance,
                                       orientation=config.alignment_orientation,
                                       radius_tolerance=config.alignment_radius)
@@ -230,6 +219,38 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                     handles.append(box)
     handles.sort(key=lambda h: (-h.score, h.cluster_id))
     return clock.finish(handles)
+
+
+def _clearance(shells: ShellArray, level: ScaleLevel, config: HandleDetectorConfig,
+               table_exempt: np.ndarray | None):
+    return clearance(shells, level, gap=config.affordance_gap, step=config.clearance_step,
+                     max_growth=config.clearance_max_growth,
+                     max_gap_points=config.gap_max_points,
+                     min_inner_points=config.shell_min_points, table_exempt=table_exempt)
+
+
+def _cylinder_handles(shells: ShellArray, object_points: np.ndarray,
+                      object_labels: np.ndarray, config: HandleDetectorConfig,
+                      camera: np.ndarray, rng: np.random.Generator) -> list[Handle]:
+    """Clear shells aligned into sets and refined into cylinder handles."""
+    if len(shells) > config.alignment_max_shells:
+        shells = shells.take(np.sort(rng.choice(len(shells), config.alignment_max_shells,
+                                                replace=False)))
+    sets = align_shells(shells, distance=config.alignment_distance,
+                        orientation=config.alignment_orientation,
+                        radius_tolerance=config.alignment_radius,
+                        min_shells=config.alignment_min_shells, max_sets=config.max_handles)
+    handles = []
+    for members in sets:
+        cluster_id = int(shells.cluster[members[0]])
+        handle = cylinder_handle(
+            shells.take(members), object_points[object_labels == cluster_id],
+            cluster_id=cluster_id, band=config.refine_band,
+            iterations=config.refine_iterations, min_shells=config.alignment_min_shells,
+            viewpoint=camera if config.refine_silhouette else None)
+        if handle is not None:
+            handles.append(handle)
+    return handles
 
 
 def _points(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
