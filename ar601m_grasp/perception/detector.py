@@ -42,7 +42,6 @@ from ar601m_grasp.perception.neighbourhoods import (
     TABLE_LABEL,
     ScaleLevel,
     build_level,
-    build_tree,
     gather,
     level_radii,
 )
@@ -154,8 +153,13 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                                  min_points=config.cluster_min_points)
         on_object = labels >= 0
         object_points, object_labels = grid.points[on_object], labels[on_object]
-        object_weights = grid.counts[on_object]
         table_grid = _table_nearby(object_points, object_labels, table_points, config)
+        # The scale levels hold the table near the objects too: fits only gather their own
+        # cluster's points, the clearance test counts the table's.
+        base_points = np.concatenate([object_points, table_grid.points])
+        base_labels = np.concatenate([object_labels,
+                                      np.full(len(table_grid.points), TABLE_LABEL)])
+        base_weights = np.concatenate([grid.counts[on_object], table_grid.counts])
     num_clusters = int(object_labels.max()) + 1 if len(object_labels) else 0
     clock.count('clusters', num_clusters)
     if num_clusters == 0:
@@ -165,20 +169,18 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         count = len(chosen)
         samples, sample_labels = object_points[chosen], object_labels[chosen]
         patches, curvature_radius, curved = _first_pass(
-            samples, sample_labels, object_points, object_labels, object_weights, config)
+            samples, sample_labels, base_points, base_labels, base_weights, config)
     clock.count('samples', count)
     clock.count('curved', int(np.count_nonzero(curved)))
     with clock('quadric2'):
         levels, shells_by_level = _second_pass(
-            samples[curved], sample_labels[curved], curvature_radius[curved], object_points,
-            object_labels, object_weights, config, camera)
+            samples[curved], sample_labels[curved], curvature_radius[curved], base_points,
+            base_labels, base_weights, config, camera)
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
         strict_parts, exempt_parts = [], []
         upright_cos = math.cos(math.radians(config.clearance_upright_deg))
         for level_l, shells_l in zip(levels, shells_by_level, strict=True):
-            if len(table_grid.points):
-                level_l = _with_table(level_l, table_grid, config)
             clear, _, _ = _clearance(shells_l, level_l, config, None)
             strict_parts.append(shells_l.take(clear))
             if table is not None:
@@ -288,20 +290,6 @@ def _table_nearby(points, labels, table_points, config) -> VoxelGrid:
     for (x0, y0), (x1, y1) in zip(lo, hi, strict=True):
         near |= (tx >= x0) & (tx <= x1) & (ty >= y0) & (ty <= y1)
     return voxel_downsample(table_points[near], config.voxel_size)
-
-
-def _with_table(level: ScaleLevel, table_grid: VoxelGrid, config: HandleDetectorConfig
-                ) -> ScaleLevel:
-    """The level with the nearby table on its grid (label TABLE_LABEL), for the clearance
-    test of shells that are not upright. Built only when such shells exist: the fits never
-    look at the table, so the levels hold the objects alone."""
-    table = build_level(table_grid.points, np.full(len(table_grid.points), TABLE_LABEL),
-                        table_grid.counts, radius=level.radius,
-                        points_per_radius=config.points_per_radius, min_voxel=config.voxel_size)
-    points = np.concatenate([level.points, table.points])
-    return ScaleLevel(level.radius, level.voxel, points,
-                      np.concatenate([level.labels, table.labels]),
-                      np.concatenate([level.weights, table.weights]), build_tree(points))
 
 
 def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,

@@ -32,7 +32,7 @@ _PART_WIDER_BY = 0.01
 _PART_MIN_POINTS = 20
 _REGATHER_ROUNDS = 2
 _PREFILTER_REACH = 1.0  # the fit's points: within this x (radius + band) of the shells' surface
-TAPER_MIN_LENGTH = 1.5  # [radii] of shell centres' span for a taper to be fitted
+TAPER_MIN_LENGTH = 1.0  # [radii] of shell centres' span for a taper to be fitted
 SILHOUETTE_PERCENTILES = (1.0, 99.0)  # the inliers' width across the view, robust to strays
 # [m]: a half width this much narrower than the fit corrects it (on synthetic clouds the
 # two agree within 1 mm; on the real mOSD mugs the fit is 5-8 mm wider)
