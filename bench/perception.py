@@ -31,12 +31,12 @@ from ar601m_grasp.perception import (  # noqa: E402
 )
 
 STAGES = ('crop', 'table', 'voxel', 'cluster', 'quadric1', 'quadric2', 'clearance', 'align',
-          'refine', 'box')
+          'refine', 'box', 'retry')
 # The points each stage starts from, as detect_handles counts them.
 STAGE_POINTS = {'crop': 'n_input', 'table': 'n_cropped', 'voxel': 'n_objects',
                 'cluster': 'n_voxels', 'quadric1': 'n_samples', 'quadric2': 'n_curved',
                 'clearance': 'n_shells', 'align': 'n_clear', 'refine': 'n_clear',
-                'box': 'n_clusters'}
+                'box': 'n_clusters', 'retry': 'n_clusters'}
 SIZES = (50_000, 100_000, 200_000, 300_000)  # input points for the scaling table
 WARMUP = 2
 KINECT_FRAME_S = 1 / 30  # [s] the Kinect v1's 30 Hz
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     print('|---|---:|---:|')
     for stage in STAGES:
         print(f'| {stage} | {counts[STAGE_POINTS[stage]]:,} | '
-              f'{1e3 * medians[f"{stage}_s"]:.1f} |')
+              f'{1e3 * medians.get(f"{stage}_s", 0.0):.1f} |')
     print(f'| **total** (CPU {1e3 * cpu:.1f}) | {counts["n_input"]:,} | '
           f'**{1e3 * medians["total_s"]:.1f}** |')
     print()

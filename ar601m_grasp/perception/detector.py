@@ -6,8 +6,8 @@ plane; the objects above it, the table near them) -> voxel (object points on the
 grid) -> cluster (DBSCAN on a coarse grid) -> quadric1 (Taubin fits at the first radius on
 seeded samples: curvature) -> quadric2 (second fits with the radius scaled to each sample's
 curvature radius, on the scale level made for it; circle fits: shells) -> clearance ->
-align (cylinder fits: handles) -> refine (objects without one: again, their upright shells
-ignoring the table; duplicates dropped) -> box (objects without a cylinder handle).
+align (cylinder fits: handles) -> refine (duplicates dropped) -> box (objects without a
+cylinder handle) -> retry (objects with no handle: their upright shells ignoring the table).
 """
 
 from __future__ import annotations
@@ -193,17 +193,6 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     with clock('align'):
         handles = _cylinder_handles(shells, object_points, object_labels, config, camera, rng)
     with clock('refine'):
-        # Objects without a handle try again with their upright shells ignoring the table:
-        # the table lies across such a shell's end, not around it (on a real scan the table
-        # at a mug's foot blocked every upright shell reaching down to it). Only then, so
-        # that a handle found with the table counted (the fingers need room above it, where
-        # the sequence grasps) is kept as it was.
-        found = np.array(sorted({h.cluster_id for h in handles}), dtype=np.int64)
-        retry = exempt_shells.take(~np.isin(exempt_shells.cluster, found))
-        if len(retry):
-            own = shells.take(~np.isin(shells.cluster, found))
-            handles += _cylinder_handles(ShellArray.concatenate([own, retry]), object_points,
-                                         object_labels, config, camera, rng)
         handles = suppress_duplicates(handles, distance=config.alignment_distance,
                                       orientation=config.alignment_orientation,
                                       radius_tolerance=config.alignment_radius)
@@ -219,6 +208,21 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                                   config)
                 if box is not None:
                     handles.append(box)
+    with clock('retry'):
+        # Objects with no handle at all try again with their upright shells ignoring the
+        # table: it lies across such a shell's end, not around it (on a real scan the table
+        # at a mug's foot blocked every upright shell reaching down to it). Only then: a
+        # cylinder or box found with the table counted (the fingers need room above it)
+        # is kept as it was; a retry on a box found a cylinder at its foot.
+        found = np.array(sorted({h.cluster_id for h in handles}), dtype=np.int64)
+        retry = exempt_shells.take(~np.isin(exempt_shells.cluster, found))
+        if len(retry):
+            own = shells.take(~np.isin(shells.cluster, found))
+            handles += suppress_duplicates(
+                _cylinder_handles(ShellArray.concatenate([own, retry]), object_points,
+                                  object_labels, config, camera, rng),
+                distance=config.alignment_distance, orientation=config.alignment_orientation,
+                radius_tolerance=config.alignment_radius)
     handles.sort(key=lambda h: (-h.score, h.cluster_id))
     return clock.finish(handles)
 
