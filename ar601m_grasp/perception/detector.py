@@ -6,18 +6,20 @@ plane; the objects above it, the table near them) -> voxel (object points on the
 grid) -> cluster (DBSCAN on a coarse grid) -> quadric1 (Taubin fits at the first radius on
 seeded samples: curvature) -> quadric2 (second fits with the radius scaled to each sample's
 curvature radius, on the scale level made for it; circle fits: shells) -> clearance ->
-align -> refine (cylinder fits: handles; duplicates dropped) -> box (objects without a
-cylinder handle).
+align (cylinder fits: handles) -> refine (duplicates dropped) -> box (objects without a
+cylinder handle) -> retry (objects with no handle: their upright shells ignoring the table).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import numpy as np
 
+from ar601m_grasp.errors import check_finite
 from ar601m_grasp.perception.boxes import fit_upright_box
 from ar601m_grasp.perception.cloud import (
     VoxelGrid,
@@ -38,11 +40,13 @@ from ar601m_grasp.perception.handles import (
 )
 from ar601m_grasp.perception.neighbourhoods import (
     TABLE_LABEL,
+    ScaleLevel,
     build_level,
     gather,
     level_radii,
 )
 from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
+from ar601m_grasp.perception.sensor import depth_sigma
 from ar601m_grasp.perception.shells import ShellArray, clearance, fit_shells
 from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
 
@@ -77,7 +81,7 @@ class _Clock:
 
 def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                    rng: np.random.Generator | None = None,
-                   timings: dict | None = None) -> list[Handle]:
+                   timings: dict | None = None, viewpoint=None) -> list[Handle]:
     """Handles in a point cloud, best first (highest score).
 
     Args:
@@ -90,17 +94,23 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             and counts ('n_input', 'n_cropped', 'n_table_near', 'n_objects',
             'n_voxels', 'n_clusters', 'n_samples', 'n_curved', 'n_shells', 'n_clear',
             'n_handles').
+        viewpoint: the camera's position (3,) [m] in base_link; config.viewpoint if None.
+            It sets the depth noise the thresholds allow for and the view angles.
 
     Raises:
         PerceptionError: the cloud is not (N, 3) / (H, W, 3) numbers, or has no finite point.
         A valid cloud with nothing graspable in the workspace gives an empty list.
     """
     config = config or HandleDetectorConfig()
+    camera = check_finite('viewpoint', config.viewpoint if viewpoint is None else viewpoint,
+                          shape=(3,))
     rng = rng if rng is not None else np.random.default_rng(config.seed)
     clock = _Clock(timings)
     with clock('crop'):
         flat = as_cloud_array(points_base)
-        columns = np.ascontiguousarray(flat.T)
+        # float32 rows: what a depth camera's PointCloud2 holds (0.1 um at 1 m), and half the
+        # memory traffic of float64 for the passes over the whole frame.
+        columns = np.ascontiguousarray(flat.T, dtype=np.float32)
         inside = workspace_mask(columns, lower=config.workspace_min,
                                 upper=config.workspace_max, max_range=config.max_range)
         if not inside.any():
@@ -143,15 +153,20 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                                  min_points=config.cluster_min_points)
         on_object = labels >= 0
         object_points, object_labels = grid.points[on_object], labels[on_object]
-        base_points, base_labels, base_weights = _with_table_nearby(
-            object_points, object_labels, grid.counts[on_object], table_points, config)
+        table_grid = _table_nearby(object_points, object_labels, table_points, config)
+        # The scale levels hold the table near the objects too: fits only gather their own
+        # cluster's points, the clearance test counts the table's.
+        base_points = np.concatenate([object_points, table_grid.points])
+        base_labels = np.concatenate([object_labels,
+                                      np.full(len(table_grid.points), TABLE_LABEL)])
+        base_weights = np.concatenate([grid.counts[on_object], table_grid.counts])
     num_clusters = int(object_labels.max()) + 1 if len(object_labels) else 0
     clock.count('clusters', num_clusters)
     if num_clusters == 0:
         return clock.finish([])
     with clock('quadric1'):
-        count = min(config.num_samples, len(object_points))
-        chosen = np.sort(rng.choice(len(object_points), count, replace=False))
+        chosen = _sample_per_cluster(object_labels, num_clusters, config, rng)
+        count = len(chosen)
         samples, sample_labels = object_points[chosen], object_labels[chosen]
         patches, curvature_radius, curved = _first_pass(
             samples, sample_labels, base_points, base_labels, base_weights, config)
@@ -160,37 +175,24 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
     with clock('quadric2'):
         levels, shells_by_level = _second_pass(
             samples[curved], sample_labels[curved], curvature_radius[curved], base_points,
-            base_labels, base_weights, config)
+            base_labels, base_weights, config, camera)
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
-        clear_parts = []
+        strict_parts, exempt_parts = [], []
+        upright_cos = math.cos(math.radians(config.clearance_upright_deg))
         for level_l, shells_l in zip(levels, shells_by_level, strict=True):
-            clear, _, _ = clearance(
-                shells_l, level_l, gap=config.affordance_gap, step=config.clearance_step,
-                max_growth=config.clearance_max_growth, max_gap_points=config.gap_max_points,
-                min_inner_points=config.shell_min_points)
-            clear_parts.append(shells_l.take(clear))
-        shells = ShellArray.concatenate(clear_parts)
+            clear, _, _ = _clearance(shells_l, level_l, config, None)
+            strict_parts.append(shells_l.take(clear))
+            if table is not None:
+                upright = np.abs(shells_l.axis @ table.normal) >= upright_cos
+                exempt, _, _ = _clearance(shells_l, level_l, config, upright)
+                exempt_parts.append(shells_l.take(exempt & ~clear))
+        shells = ShellArray.concatenate(strict_parts)
+        exempt_shells = ShellArray.concatenate(exempt_parts)
     clock.count('clear', len(shells))
     with clock('align'):
-        if len(shells) > config.alignment_max_shells:
-            shells = shells.take(np.sort(rng.choice(len(shells), config.alignment_max_shells,
-                                                    replace=False)))
-        sets = align_shells(shells, distance=config.alignment_distance,
-                            orientation=config.alignment_orientation,
-                            radius_tolerance=config.alignment_radius,
-                            min_shells=config.alignment_min_shells,
-                            max_sets=config.max_handles)
+        handles = _cylinder_handles(shells, object_points, object_labels, config, camera, rng)
     with clock('refine'):
-        handles = []
-        for members in sets:
-            cluster_id = int(shells.cluster[members[0]])
-            handle = cylinder_handle(
-                shells.take(members), object_points[object_labels == cluster_id],
-                cluster_id=cluster_id, band=config.refine_band,
-                iterations=config.refine_iterations, min_shells=config.alignment_min_shells)
-            if handle is not None:
-                handles.append(handle)
         handles = suppress_duplicates(handles, distance=config.alignment_distance,
                                       orientation=config.alignment_orientation,
                                       radius_tolerance=config.alignment_radius)
@@ -206,8 +208,55 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                                   config)
                 if box is not None:
                     handles.append(box)
+    with clock('retry'):
+        # Objects with no handle at all try again with their upright shells ignoring the
+        # table: it lies across such a shell's end, not around it (on a real scan the table
+        # at a mug's foot blocked every upright shell reaching down to it). Only then: a
+        # cylinder or box found with the table counted (the fingers need room above it)
+        # is kept as it was; a retry on a box found a cylinder at its foot.
+        found = np.array(sorted({h.cluster_id for h in handles}), dtype=np.int64)
+        retry = exempt_shells.take(~np.isin(exempt_shells.cluster, found))
+        if len(retry):
+            own = shells.take(~np.isin(shells.cluster, found))
+            handles += suppress_duplicates(
+                _cylinder_handles(ShellArray.concatenate([own, retry]), object_points,
+                                  object_labels, config, camera, rng),
+                distance=config.alignment_distance, orientation=config.alignment_orientation,
+                radius_tolerance=config.alignment_radius)
     handles.sort(key=lambda h: (-h.score, h.cluster_id))
     return clock.finish(handles)
+
+
+def _clearance(shells: ShellArray, level: ScaleLevel, config: HandleDetectorConfig,
+               table_exempt: np.ndarray | None):
+    return clearance(shells, level, gap=config.affordance_gap, step=config.clearance_step,
+                     max_growth=config.clearance_max_growth,
+                     max_gap_points=config.gap_max_points,
+                     min_inner_points=config.shell_min_points, table_exempt=table_exempt)
+
+
+def _cylinder_handles(shells: ShellArray, object_points: np.ndarray,
+                      object_labels: np.ndarray, config: HandleDetectorConfig,
+                      camera: np.ndarray, rng: np.random.Generator) -> list[Handle]:
+    """Clear shells aligned into sets and refined into cylinder handles."""
+    if len(shells) > config.alignment_max_shells:
+        shells = shells.take(np.sort(rng.choice(len(shells), config.alignment_max_shells,
+                                                replace=False)))
+    sets = align_shells(shells, distance=config.alignment_distance,
+                        orientation=config.alignment_orientation,
+                        radius_tolerance=config.alignment_radius,
+                        min_shells=config.alignment_min_shells, max_sets=config.max_handles)
+    handles = []
+    for members in sets:
+        cluster_id = int(shells.cluster[members[0]])
+        handle = cylinder_handle(
+            shells.take(members), object_points[object_labels == cluster_id],
+            cluster_id=cluster_id, band=config.refine_band,
+            iterations=config.refine_iterations, min_shells=config.alignment_min_shells,
+            viewpoint=camera if config.refine_silhouette else None)
+        if handle is not None:
+            handles.append(handle)
+    return handles
 
 
 def _points(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -227,20 +276,46 @@ def _table_near(columns: np.ndarray, on_table: np.ndarray, objects: np.ndarray,
     return _points(columns, near)
 
 
-def _with_table_nearby(points, labels, weights, table_points, config):
-    """Object points plus the table points within table_margin (xy) of each object's box."""
+def _table_nearby(points, labels, table_points, config) -> VoxelGrid:
+    """The table points within table_margin (xy) of each object's box, on the voxel grid.
+
+    The raw table points are selected first and only those are put on the grid: the table
+    round a whole scene's objects is most of a real frame (90,000 points on mOSD).
+    """
     if len(table_points) == 0 or len(points) == 0:
-        return points, labels, weights
-    table_grid = voxel_downsample(table_points, config.voxel_size)
-    near = np.zeros(len(table_grid.points), dtype=bool)
-    for cluster_id in range(int(labels.max()) + 1):
-        mine = points[labels == cluster_id, :2]
-        lo, hi = mine.min(axis=0) - config.table_margin, mine.max(axis=0) + config.table_margin
-        near |= np.all((table_grid.points[:, :2] >= lo) & (table_grid.points[:, :2] <= hi),
-                       axis=1)
-    return (np.concatenate([points, table_grid.points[near]]),
-            np.concatenate([labels, np.full(np.count_nonzero(near), TABLE_LABEL)]),
-            np.concatenate([weights, table_grid.counts[near]]))
+        return voxel_downsample(np.empty((0, 3)), config.voxel_size)
+    order = np.argsort(labels, kind='stable')
+    starts = np.flatnonzero(np.r_[True, np.diff(labels[order]) != 0])
+    xy = points[order, :2]
+    lo = np.minimum.reduceat(xy, starts, axis=0) - config.table_margin
+    hi = np.maximum.reduceat(xy, starts, axis=0) + config.table_margin
+    tx, ty = np.ascontiguousarray(table_points[:, 0]), np.ascontiguousarray(table_points[:, 1])
+    near = np.zeros(len(table_points), dtype=bool)
+    for (x0, y0), (x1, y1) in zip(lo, hi, strict=True):
+        near |= (tx >= x0) & (tx <= x1) & (ty >= y0) & (ty <= y1)
+    return voxel_downsample(table_points[near], config.voxel_size)
+
+
+def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,
+                        rng: np.random.Generator) -> np.ndarray:
+    """Sorted indices of the sample points: num_samples drawn over all the objects' points
+    (so shared by their sizes), then each cluster topped up to cluster_min_samples (all its
+    points if fewer), so that a small object beside a big bowl still gets enough shells."""
+    count = min(config.num_samples, len(labels))
+    chosen = rng.choice(len(labels), count, replace=False)
+    have = np.bincount(labels[chosen], minlength=num_clusters)
+    sizes = np.bincount(labels, minlength=num_clusters)
+    short = np.flatnonzero(have < np.minimum(sizes, config.cluster_min_samples))
+    if len(short) == 0:
+        return np.sort(chosen)
+    taken = np.zeros(len(labels), dtype=bool)
+    taken[chosen] = True
+    extra = []
+    for cluster_id in short:
+        free = np.flatnonzero((labels == cluster_id) & ~taken)
+        wanted = min(int(sizes[cluster_id]), config.cluster_min_samples) - int(have[cluster_id])
+        extra.append(rng.choice(free, wanted, replace=False))
+    return np.sort(np.concatenate([chosen, *extra]))
 
 
 def _first_pass(samples, labels, base_points, base_labels, base_weights,
@@ -269,8 +344,15 @@ def _first_pass(samples, labels, base_points, base_labels, base_weights,
 
 
 def _second_pass(samples, labels, curvature_radius, base_points, base_labels, base_weights,
-                 config: HandleDetectorConfig):
-    """Shells fitted at each sample's own scale level: (levels, shells per level)."""
+                 config: HandleDetectorConfig, camera: np.ndarray):
+    """Shells fitted at each sample's own scale level: (levels, shells per level).
+
+    A shell's circle fit may leave an rms residual of shell_max_rms, or shell_rms_noise x
+    the depth noise at the sample's range from the camera if that is more (a real Kinect
+    1.5 m away has sigma_z = 3.6 mm).
+    """
+    max_rms = np.maximum(config.shell_max_rms, config.shell_rms_noise * depth_sigma(
+        np.linalg.norm(samples - camera, axis=1)))
     radii = level_radii(config.neighbourhood_radius_min, config.neighbourhood_radius_max,
                         config.scale_level_ratio)
     wanted = np.clip(config.adaptive_scale * curvature_radius, radii[0], radii[-1])
@@ -290,7 +372,7 @@ def _second_pass(samples, labels, curvature_radius, base_points, base_labels, ba
         good = (patches.curvature_valid & (near.count >= config.min_neighbours)
                 & (fitted.radius >= config.target_radius_min)
                 & (fitted.radius <= config.target_radius_max)
-                & (fitted.rms <= config.shell_max_rms))
+                & (fitted.rms <= max_rms[mine]))
         levels.append(level)
         shells.append(fitted.take(good))
     return levels, shells
