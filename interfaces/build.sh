@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# Build the interface package ar601m_grasp_interfaces with the venv's cmake and install it
-# into the venv prefix, where rclpy (from the PyPI ROS wheels) and ament_index find it with
-# no environment variables at run time.
+# Build the interface packages with the venv's cmake and install them into the venv prefix,
+# where rclpy (from the PyPI ROS wheels) and ament_index find them with no environment
+# variables at run time: tf2_msgs (upstream's TFMessage, under upstream/: the wheels have no
+# tf2_msgs) and ar601m_grasp_interfaces.
 #   usage: bash interfaces/build.sh <venv_prefix>
-# Build folder: <repo>/build/interfaces. Quiet on success; on failure prints the log and
+# Build folders: <repo>/build/interfaces/<package>. Quiet on success; on failure prints the log and
 # exits non-zero. Safe to run again: an unchanged package rebuilds and reinstalls nothing.
-# (In a ROS 2 workspace, build it with colcon instead: colcon build --paths <repo>/interfaces)
+# (In a ROS 2 workspace, build ours with colcon instead: colcon build --paths <repo>/interfaces;
+# there tf2_msgs comes with ROS, e.g. apt's ros-<distro>-tf2-msgs.)
 set -euo pipefail
 
 if [ $# -ne 1 ]; then
@@ -15,8 +17,7 @@ fi
 SRC_DIR=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 ROOT=$(dirname "$SRC_DIR")
 PREFIX=$(cd "$1" && pwd)
-BUILD_DIR=$ROOT/build/interfaces
-LOG=$BUILD_DIR/build.log
+BUILD_ROOT=$ROOT/build/interfaces
 CMAKE=$PREFIX/bin/cmake
 PYTHON=$PREFIX/bin/python
 JOBS=2
@@ -33,8 +34,19 @@ export AMENT_PREFIX_PATH=$PREFIX
 export CMAKE_PREFIX_PATH=$PREFIX
 unset PYTHONPATH
 
-mkdir -p "$BUILD_DIR"
-: > "$LOG"
+build() {  # build <source folder> <package name>
+  local src=$1 build_dir=$BUILD_ROOT/$2
+  LOG=$build_dir/build.log
+  mkdir -p "$build_dir"
+  : > "$LOG"
+  run "$CMAKE" -S "$src" -B "$build_dir" \
+    -DCMAKE_BUILD_TYPE=Release \
+    -DCMAKE_INSTALL_PREFIX="$PREFIX" \
+    -DPython3_EXECUTABLE="$PYTHON" \
+    -DBUILD_TESTING=OFF
+  run "$CMAKE" --build "$build_dir" -j "$JOBS"
+  run "$CMAKE" --install "$build_dir"
+}
 run() {
   echo "+ $*" >> "$LOG"
   if ! "$@" >> "$LOG" 2>&1; then
@@ -43,10 +55,5 @@ run() {
     exit 1
   fi
 }
-run "$CMAKE" -S "$SRC_DIR" -B "$BUILD_DIR" \
-  -DCMAKE_BUILD_TYPE=Release \
-  -DCMAKE_INSTALL_PREFIX="$PREFIX" \
-  -DPython3_EXECUTABLE="$PYTHON" \
-  -DBUILD_TESTING=OFF
-run "$CMAKE" --build "$BUILD_DIR" -j "$JOBS"
-run "$CMAKE" --install "$BUILD_DIR"
+build "$SRC_DIR/upstream/tf2_msgs" tf2_msgs
+build "$SRC_DIR" ar601m_grasp_interfaces
