@@ -2,7 +2,8 @@
 # dataclasses (ar601m_grasp.ros.arm_planner_node.ArmPlannerNodeConfig, with
 # ar601m_grasp.planning.config), then kept by hand; test_arm_planner_node checks that
 # they load and match the defaults.
-arm_planner:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     # frame of target poses, handles and trajectories (the URDF root); read-only
     planning_frame: 'base_link'

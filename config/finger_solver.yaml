@@ -1,7 +1,8 @@
 # Parameters of the finger_solver node (ROS 2 parameter file). Generated from the config
 # dataclasses of ar601m_grasp.grasp.config, then kept by hand; test_grasp_nodes checks
 # that they load and match the defaults.
-finger_solver:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     robot:
       # URDF of the arm and hand; empty: the shipped AR-601M right arm

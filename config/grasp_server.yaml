@@ -1,6 +1,7 @@
 # Parameters of the grasp_server node: the fields of GraspServerConfig (ar601m_grasp.ros.grasp_server_node),
 # with their descriptions, units and ranges there (written by scripts/write_params_yaml.py).
-grasp_server:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     # name of the Grasp action served; read-only
     action_name: 'grasp'

@@ -2,7 +2,8 @@
 # ar601m_grasp.ros.hand_target_node.HandTargetParameters (target.*: the pipeline's
 # HandTargetConfig, ar601m_grasp.pipeline.pipeline_target_config), generated from the
 # dataclasses; test_graph checks that they load and match the defaults.
-hand_target:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     robot:
       # URDF of the arm and hand; empty: the shipped AR-601M right arm

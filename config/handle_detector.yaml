@@ -1,7 +1,8 @@
 # Parameters of the handle_detector node (ROS 2 format): the names, defaults and ranges of
 # ar601m_grasp.perception.config.HandleDetectorConfig (test_perception_config keeps them
 # equal). Lengths in metres in base_link, angles in degrees.
-handle_detector:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     # More points inside the workspace are randomly subsampled to this many; range [1000, 50000000]
     max_points: 2000000

@@ -1,7 +1,8 @@
 # Parameters of the sim node (ar601m_grasp/ros/sim_node.py); the fields of
 # ar601m_grasp.sim.config.SimNodeConfig, with their descriptions, units and ranges there.
 # Poses and table extents are in base_link (x forward, y left, z up).
-sim:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     # object placed at start-up: a shipped name or a URDF path, '' for an empty table
     object: 'bottle'

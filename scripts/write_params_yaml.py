@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 
 from ar601m_grasp.ros.graph import NODES
-from ar601m_grasp.ros.parameter_schema import parameter_specs
+from ar601m_grasp.ros.parameter_schema import ANY_NODE_KEY, parameter_specs
 
 WIDTH = 99
 
@@ -26,9 +26,10 @@ def _value(value) -> str:
     return repr(value)
 
 
-def render(node_name: str, config_cls: type, header: str) -> str:
+def render(config_cls: type, header: str) -> str:
     lines = [f'# {line}' if line else '#' for line in header.splitlines()]
-    lines += [f'{node_name}:', '  ros__parameters:']
+    lines += [f'# Keyed {ANY_NODE_KEY} (any namespace, any node name): give this file to this '
+              'node only (ros/graph.py).', f'{ANY_NODE_KEY}:', '  ros__parameters:']
     tree: dict = {}
     for spec in parameter_specs(config_cls):
         *groups, leaf = spec.name.split('.')
@@ -67,7 +68,7 @@ def main(names: list[str]) -> int:
         header = (f'Parameters of the {name} node: the fields of {cls.__name__} '
                   f'({cls.__module__}),\nwith their descriptions, units and ranges there '
                   '(written by scripts/write_params_yaml.py).')
-        path.write_text(render(name, cls, header))
+        path.write_text(render(cls, header))
         print(f'wrote {path}')
     return 0
 

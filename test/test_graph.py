@@ -4,6 +4,7 @@ on the command line of each node process."""
 
 import os
 import runpy
+import signal
 import subprocess
 import sys
 import time
@@ -19,11 +20,12 @@ from ar601m_grasp.pipeline import PREGRASP_DISTANCE_M, PipelineConfig, pipeline_
 from ar601m_grasp.ros.graph import (
     NODES,
     UNWATCHED_PARAMETERS,
-    parameter_arguments,
+    node_arguments,
     process_command,
     select,
     start_in_process,
 )
+from ar601m_grasp.ros.parameter_schema import ANY_NODE_KEY
 from ar601m_grasp.ros.parameters import load_yaml_config
 
 REPO = Path(__file__).resolve().parent.parent
@@ -36,11 +38,16 @@ def test_every_node_has_a_launcher_and_every_launcher_a_node():
         assert f'from {spec.module} import main' in launchers[spec.name]
 
 
-def test_every_parameter_file_is_keyed_by_its_node():
+def test_every_parameter_file_is_keyed_for_any_namespace_and_name():
     for spec in NODES:
         content = yaml.safe_load(config_path(spec.params_file).read_text())
-        assert list(content) == [spec.name]
-        assert 'ros__parameters' in content[spec.name]
+        assert list(content) == [ANY_NODE_KEY], spec.params_file
+        assert 'ros__parameters' in content[ANY_NODE_KEY]
+        # The reader without ROS matches it for the node under a namespace and a rename.
+        config_cls = spec.node_class().PARAMETERS
+        for name in (spec.name, f'/robot1/{spec.name}', '/robot1/renamed'):
+            assert load_yaml_config(config_path(spec.params_file), name, config_cls) == \
+                config_cls()
 
 
 def test_every_parameter_file_holds_its_nodes_defaults():
@@ -62,18 +69,21 @@ def test_grasp_execution_defaults_are_the_pipelines():
     assert target.pregrasp_distance == PREGRASP_DISTANCE_M
 
 
-def test_parameter_arguments_address_one_node_each_and_keep_their_types():
-    arguments = parameter_arguments({'sim': {'real_time_factor': 4.0, 'gui': False,
-                                             'seed': 3, 'object': "it's"},
-                                     'arm_planner': {'planner.acceleration_limits': [1.0, 2.5]}})
-    assert arguments == ['--ros-args', '-p', 'sim:real_time_factor:=4.0', '-p', 'sim:gui:=false',
-                         '-p', 'sim:seed:=3', '-p', "sim:object:='it''s'",
-                         '-p', 'arm_planner:planner.acceleration_limits:=[1.0, 2.5]']
-    assert parameter_arguments({}) == []
+def test_node_arguments_give_one_node_its_file_and_its_values_with_their_types():
+    sim, planner = select(['sim', 'arm_planner'])
+    parameters = {'sim': {'real_time_factor': 4.0, 'gui': False, 'seed': 3, 'object': "it's"},
+                  'arm_planner': {'planner.acceleration_limits': [1.0, 2.5]}}
+    file_arguments = ['--ros-args', '--params-file', str(config_path('sim.yaml'))]
+    assert node_arguments(sim, parameters) == [
+        *file_arguments, '-p', 'real_time_factor:=4.0', '-p', 'gui:=false', '-p', 'seed:=3',
+        '-p', "object:='it''s'"]
+    assert node_arguments(planner, parameters)[-2:] == [
+        '-p', 'planner.acceleration_limits:=[1.0, 2.5]']
+    assert node_arguments(sim) == file_arguments
     with pytest.raises(InvalidInputError, match="unknown node.*'gazebo'"):
-        parameter_arguments({'gazebo': {'x': 1.0}})
+        node_arguments(sim, {'gazebo': {'x': 1.0}})
     with pytest.raises(InvalidInputError, match='has no ROS type'):
-        parameter_arguments({'sim': {'x': None}})
+        node_arguments(sim, {'sim': {'x': None}})
 
 
 def test_process_command_is_the_launcher_with_its_file_and_only_its_overrides(tmp_path):
@@ -81,8 +91,8 @@ def test_process_command_is_the_launcher_with_its_file_and_only_its_overrides(tm
     command = process_command(sim, tmp_path, UNWATCHED_PARAMETERS)
     assert command[0] == str(tmp_path / 'sim')
     assert command[1:4] == ['--ros-args', '--params-file', str(config_path('sim.yaml'))]
-    assert 'sim:real_time_factor:=100.0' in command
-    assert not any('handle_detector:' in part for part in command)
+    assert 'real_time_factor:=100.0' in command
+    assert not any('detect_on_receive' in part for part in command)
     assert process_command(detector, tmp_path) == [
         str(tmp_path / 'handle_detector'), '--ros-args', '--params-file',
         str(config_path('handle_detector.yaml'))]
@@ -152,10 +162,15 @@ def test_all_nodes_run_in_one_process_and_offer_their_services():
         assert offered(), probe.get_service_names_and_types()
         assert [n.get_name() for n in graph.nodes] == [spec.name for spec in NODES] + [
             'graph_probe']
-        # The overrides come after the parameter files, so they win.
+        # The overrides come after each node's own file, so they win; and a node is given no
+        # other node's file (each is keyed /**: on one context they would reach every node).
         sim = graph.node('sim')
         assert sim.config.real_time_factor == UNWATCHED_PARAMETERS['sim']['real_time_factor']
         assert not graph.node('handle_detector').node_config.detect_on_receive
+        # (rclpy keeps a node's initial values in _parameter_overrides; no public accessor.)
+        assert 'real_time_factor' not in graph.node('handle_detector')._parameter_overrides
+        assert 'planner.timeout' not in sim._parameter_overrides
+        assert 'planner.timeout' in graph.node('arm_planner')._parameter_overrides
         with pytest.raises(InvalidInputError, match="no node 'gazebo'"):
             graph.node('gazebo')
     assert not graph.context.ok()
@@ -196,3 +211,59 @@ def test_shutting_down_under_a_storm_of_callbacks_leaves_no_stray_exception():
     assert 'never retrieved' not in result.stderr and 'Traceback' not in result.stderr, \
         result.stderr
     assert 'was never awaited' not in result.stderr, result.stderr
+
+
+def test_a_node_process_under_a_namespace_and_a_rename_takes_its_files_values(tmp_path):
+    """The shipped file's layout, with one value changed: it applies to /robot1/renamed."""
+    import rclpy
+    from ament_index_python.packages import get_package_prefix
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.context import Context
+
+    from ar601m_grasp.ros.graph import spinning
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor
+
+    pytest.importorskip('tf2_msgs')
+    if not os.environ.get('AMENT_PREFIX_PATH'):
+        pytest.fail('AMENT_PREFIX_PATH is not set: run the tests with `make test`')
+    (spec,) = select(['state_publisher'])
+    shipped = config_path(spec.params_file).read_text()
+    assert "joint_states_topic: 'joint_states'" in shipped
+    params_file = tmp_path / 'state_publisher.yaml'
+    params_file.write_text(shipped.replace("joint_states_topic: 'joint_states'",
+                                           "joint_states_topic: 'arm/joint_states'"))
+    launcher = Path(get_package_prefix('ar601m_grasp')) / 'lib' / 'ar601m_grasp' / spec.name
+    env = dict(os.environ, PATH=f'{Path(sys.executable).parent}:{os.environ.get("PATH", "")}')
+    log = tmp_path / 'node.log'
+    with open(log, 'w') as out:
+        process = subprocess.Popen(
+            [str(launcher), '--ros-args', '-r', '__ns:=/robot1', '-r', '__node:=renamed',
+             '--params-file', str(params_file)], stdout=out, stderr=subprocess.STDOUT, env=env)
+    context = Context()
+    rclpy.init(context=context)
+    executor = MultiThreadedExecutor(num_threads=2, context=context)
+    try:
+        probe = rclpy.create_node('params_probe', context=context)
+        executor.add_node(probe)
+        client = probe.create_client(GetParameters, '/robot1/renamed/get_parameters')
+        with spinning(executor):
+            assert client.wait_for_service(timeout_sec=60.0), log.read_text()
+            future = client.call_async(GetParameters.Request(names=['joint_states_topic']))
+            deadline = time.monotonic() + 10.0
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert future.done(), 'GetParameters was not answered'
+            assert [v.string_value for v in future.result().values] == ['arm/joint_states']
+            # And the node acts on it: it subscribes the namespaced, renamed-file topic.
+            topics = {name for name, _ in probe.get_subscriber_names_and_types_by_node(
+                'renamed', '/robot1')}
+            assert '/robot1/arm/joint_states' in topics, topics
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        rclpy.try_shutdown(context=context)
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()

@@ -64,6 +64,8 @@ class NodeSpec:
 
 NODES: tuple[NodeSpec, ...] = (
     NodeSpec('sim', 'ar601m_grasp.ros.sim_node', 'SimNode', 'sim.yaml'),
+    NodeSpec('state_publisher', 'ar601m_grasp.ros.state_publisher_node', 'StatePublisherNode',
+             'state_publisher.yaml'),
     NodeSpec('handle_detector', 'ar601m_grasp.ros.handle_detector_node', 'HandleDetectorNode',
              'handle_detector.yaml'),
     NodeSpec('hand_target', 'ar601m_grasp.ros.hand_target_node', 'HandTargetNode',
@@ -89,7 +91,12 @@ def select(names: Sequence[str] | None = None) -> tuple[NodeSpec, ...]:
 
 
 def params_arguments(specs: Sequence[NodeSpec]) -> list[str]:
-    """ROS arguments that load each node's parameter file (each file is keyed by its node)."""
+    """ROS arguments that load the parameter files of ``specs``.
+
+    The files are keyed ``/**`` (they apply under any namespace and node name), so give a
+    process (or, in one process, a node's own ``cli_args``: see node_arguments) only the file
+    of the node it runs: two files on one context would give each node both.
+    """
     arguments = ['--ros-args']
     for spec in specs:
         arguments += ['--params-file', str(config_path(spec.params_file))]
@@ -110,20 +117,23 @@ def _parameter_text(value: Any) -> str:
                             'type; valid: bool, int, float, str or a list of them')
 
 
-def parameter_arguments(parameters: ParameterValues) -> list[str]:
-    """ROS arguments that set parameters of named nodes (``-p node:name:=value``).
-
-    They must come after params_arguments: of two assignments ROS keeps the last.
-    """
+def check_parameter_nodes(parameters: ParameterValues | None) -> None:
+    """InvalidInputError if ``parameters`` name a node the graph does not have."""
     known = {spec.name for spec in NODES}
-    unknown = sorted(set(parameters) - known)
+    unknown = sorted(set(parameters or {}) - known)
     if unknown:
         raise InvalidInputError(f'parameters for unknown node(s) {unknown}; the graph has '
                                 f'{sorted(known)}')
-    arguments = ['--ros-args'] if parameters else []
-    for node, values in parameters.items():
-        for name, value in values.items():
-            arguments += ['-p', f'{node}:{name}:={_parameter_text(value)}']
+
+
+def node_arguments(spec: NodeSpec, parameters: ParameterValues | None = None) -> list[str]:
+    """The ROS arguments of one node: its parameter file, then its values in ``parameters``
+    (``-p name:=value``, unprefixed: they are the node's own, whatever it is renamed to; of two
+    assignments ROS keeps the last, so these override the file)."""
+    check_parameter_nodes(parameters)
+    arguments = params_arguments([spec])
+    for name, value in (parameters or {}).get(spec.name, {}).items():
+        arguments += ['-p', f'{name}:={_parameter_text(value)}']
     return arguments
 
 
@@ -135,14 +145,15 @@ def process_command(spec: NodeSpec, launcher_dir: str | Path,
     Args:
         launcher_dir: where the launchers are installed (``<prefix>/lib/ar601m_grasp``).
     """
-    own = {spec.name: dict((parameters or {}).get(spec.name, {}))}
-    return [str(Path(launcher_dir) / spec.name), *params_arguments([spec]),
-            *parameter_arguments(own if own[spec.name] else {})]
+    return [str(Path(launcher_dir) / spec.name), *node_arguments(spec, parameters)]
 
 
-def create_nodes(context, specs: Sequence[NodeSpec]) -> list:
-    """The nodes of ``specs`` on ``context`` (whose arguments should carry params_arguments)."""
-    return [spec.node_class()(context=context) for spec in specs]
+def create_nodes(context, specs: Sequence[NodeSpec],
+                 parameters: ParameterValues | None = None) -> list:
+    """The nodes of ``specs`` on ``context``, each given its own file and ``parameters``
+    as node-local arguments (node_arguments)."""
+    return [spec.node_class()(context=context, cli_args=node_arguments(spec, parameters))
+            for spec in specs]
 
 
 def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = None, *,
@@ -151,8 +162,9 @@ def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = 
     """Run the graph's nodes (all, or ``names``) in this process until Ctrl-C.
 
     Args:
-        args: further ROS arguments (before the parameter files).
-        parameters: values that override the parameter files (see parameter_arguments).
+        args: process-wide ROS arguments (remaps, use_sim_time...); a node's own file and
+            ``parameters`` (node-local arguments) take precedence over their values.
+        parameters: values that override the parameter files (see node_arguments).
     """
     import rclpy
     from rclpy.context import Context
@@ -161,13 +173,13 @@ def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = 
     from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
 
     specs = select(names)
+    check_parameter_nodes(parameters)  # before ROS starts
     context = Context()
-    rclpy.init(args=[*(args or []), *params_arguments(specs),
-                     *parameter_arguments(parameters or {})], context=context)
+    rclpy.init(args=args or [], context=context)
     executor = MultiThreadedExecutor(num_threads=threads, context=context)
     nodes = []
     try:
-        nodes = create_nodes(context, specs)
+        nodes = create_nodes(context, specs, parameters)
         for node in nodes:
             executor.add_node(node)
         executor.spin()
@@ -220,14 +232,15 @@ def start_in_process(names: Sequence[str] | None = None, *,
     from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
 
     specs = select(names)
+    check_parameter_nodes(parameters)  # before ROS starts
     context = Context()
-    rclpy.init(args=[*params_arguments(specs), *parameter_arguments(parameters or {})],
-               context=context)
+    rclpy.init(args=[], context=context)
     executor = MultiThreadedExecutor(num_threads=threads, context=context)
     graph = InProcessGraph(context, executor)
     try:
         for spec in specs:  # one by one: a node that fails to start leaves the others to clean
-            graph.add_node(spec.node_class()(context=context))
+            graph.add_node(spec.node_class()(context=context,
+                                             cli_args=node_arguments(spec, parameters)))
         with spinning(executor):
             yield graph
     finally:

@@ -46,6 +46,9 @@ ConfigT = TypeVar('ConfigT')
 
 METADATA_KEYS = ('description', 'range', 'choices', 'read_only')
 ROS_PARAMETERS_KEY = 'ros__parameters'  # the standard ROS 2 parameter file layout
+# The key of our parameter files: any node in any namespace (rcl's wildcard), so a file
+# applies to its node under a namespace and a rename; each node is given only its own file.
+ANY_NODE_KEY = '/**'
 # Parameters every rclpy/rclcpp node declares itself; a parameter file may set them for all
 # nodes ('/**'), so they are not typos of ours.
 ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
