@@ -108,3 +108,62 @@ def test_bad_clouds_are_failed_answers_and_the_node_keeps_running(ros_executor, 
     answer = call(ros_executor, client, DetectHandles.Request(use_latest=False,
                                                               cloud=camera_cloud))
     assert answer.success and len(answer.handles.handles) >= 1  # still working
+
+
+def test_a_cloud_in_a_frame_only_tf_knows_gives_the_same_handles(ros_executor, detector,
+                                                                   robot_model):
+    """A static transform of our own (base_link -> test_camera) on tf_static: the cloud in
+    test_camera is accepted and gives the handles of the same points in base_link."""
+    from geometry_msgs.msg import TransformStamped
+    from scipy.spatial.transform import Rotation
+    from tf2_msgs.msg import TFMessage
+
+    from ar601m_grasp.ros.conversions import matrix_to_transform
+    from ar601m_grasp.ros.tf_buffer import LATCHED_QOS
+
+    node, client_node = detector
+    # Looking down at the table from the front-left, 1 m up: no frame of the URDF.
+    T_base_camera = np.eye(4)
+    T_base_camera[:3, :3] = Rotation.from_euler('xyz', [np.pi - 0.6, 0.0, -2.2]).as_matrix()
+    T_base_camera[:3, 3] = (1.0, 0.6, 0.7)
+    scene = TabletopScene(objects=(upright_cylinder(BOTTLE_XY, BOTTLE_RADIUS, 0.15),))
+    points_base = render_scene(scene, T_base_optical=robot_model.forward_kinematics(
+        np.zeros(7), 'camera_depth_optical_frame'), seed=3).points.astype(np.float32)
+    flat = points_base.reshape(-1, 3).astype(np.float64)
+    T_camera_base = np.linalg.inv(T_base_camera)
+    points_camera = (flat @ T_camera_base[:3, :3].T + T_camera_base[:3, 3]).reshape(
+        points_base.shape).astype(np.float32)
+    client = client_node.create_client(DetectHandles, 'detect_handles')
+    in_camera = cloud_to_msg(points_camera, frame_id='test_camera', stamp=1.0)
+
+    # Before any TF: the frame is unknown, and the error says what TF and the URDF know.
+    answer = call(ros_executor, client, DetectHandles.Request(use_latest=False, cloud=in_camera))
+    assert not answer.success and "'test_camera' is unknown" in answer.message
+    assert 'TF knows []' in answer.message
+
+    static = TransformStamped(child_frame_id='test_camera',
+                              transform=matrix_to_transform(T_base_camera))
+    static.header.frame_id = 'base_link'
+    publisher = client_node.create_publisher(TFMessage, 'tf_static', LATCHED_QOS)
+    publisher.publish(TFMessage(transforms=[static]))
+    assert spin_until(ros_executor, lambda: node.frames.tf.can_transform(
+        'base_link', 'test_camera'), 10.0)
+
+    from_camera = call(ros_executor, client, DetectHandles.Request(use_latest=False,
+                                                                   cloud=in_camera))
+    assert from_camera.success, from_camera.message
+    in_base = cloud_to_msg(points_base, frame_id='base_link', stamp=1.0)
+    from_base = call(ros_executor, client, DetectHandles.Request(use_latest=False,
+                                                                 cloud=in_base))
+    assert from_base.success, from_base.message
+    assert len(from_camera.handles.handles) == len(from_base.handles.handles) >= 1
+    for a, b in zip(from_camera.handles.handles, from_base.handles.handles):
+        assert a.radius == pytest.approx(b.radius, abs=1e-4)
+        assert np.allclose([a.center.x, a.center.y, a.center.z],
+                           [b.center.x, b.center.y, b.center.z], atol=1e-4)
+    best = from_camera.handles.handles[0]
+    assert best.radius == pytest.approx(BOTTLE_RADIUS, abs=0.002)
+    assert np.hypot(best.center.x - BOTTLE_XY[0], best.center.y - BOTTLE_XY[1]) < 0.005
+    # The URDF's camera frame still works when TF does not know it (the fallback).
+    assert not node.frames.tf.can_transform('base_link', 'camera_depth_optical_frame')
+

@@ -1,8 +1,9 @@
 """The handle_detector node: point clouds in, handles out (HandleArray + MarkerArray).
 
-Subscribes to a PointCloud2 (any frame the robot's URDF fixes relative to its base frame,
-e.g. the head camera's ``camera_depth_optical_frame``), transforms it into the base frame
-with the URDF's fixed transform (there is no tf2 on these machines), runs
+Subscribes to a PointCloud2 in any frame that TF (``tf`` / ``tf_static`` in the node's
+namespace, see ros/tf_buffer.py) connects to the base frame, or, when TF does not know it,
+that the robot's URDF fixes relative to the base (e.g. the head camera's
+``camera_depth_optical_frame``); transforms it into the base frame, runs
 ``ar601m_grasp.perception.detect_handles`` and publishes the handles and their markers.
 Service ``detect_handles`` (ar601m_grasp_interfaces/srv/DetectHandles) runs the detector on
 the latest received cloud or on one given in the request, and publishes its answer on the
@@ -38,6 +39,7 @@ from ar601m_grasp.ros.handle_msgs import handles_to_markers, handles_to_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
 from ar601m_grasp.ros.safe_callbacks import service_callback, subscription_callback
 from ar601m_grasp.ros.spin import run_node
+from ar601m_grasp.ros.tf_buffer import TransformBuffer, listen
 
 NODE_NAME = 'handle_detector'
 
@@ -70,26 +72,34 @@ class HandleDetectorNodeConfig:
 
 
 class CloudFrames:
-    """Fixed transforms from the URDF's frames into its root frame (base_link)."""
+    """Transforms of cloud frames into the base frame: from TF (``tf`` / ``tf_static``),
+    else, for a frame the URDF fixes to the base, from the URDF."""
 
-    def __init__(self, model: RobotModel, base_frame: str) -> None:
+    def __init__(self, model: RobotModel, base_frame: str,
+                 tf: TransformBuffer | None = None) -> None:
         self._model = model
         self._base = base_frame
+        self.tf = tf if tf is not None else TransformBuffer()
         self._cache: dict[str, np.ndarray] = {base_frame: np.eye(4)}
         self._rest = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
 
     def transform_to_base(self, frame: str) -> np.ndarray:
-        """T_base_frame (4x4) for a frame fixed to the base; InvalidInputError otherwise."""
+        """T_base_frame (4x4): TF's latest when TF connects the frame to the base, else the
+        URDF's for a frame fixed to the base; InvalidInputError naming the known frames."""
         frame = frame.lstrip('/')
+        if frame != self._base and self.tf.can_transform(self._base, frame):
+            return self.tf.lookup(self._base, frame)
         if frame not in self._cache:
             if not frame or not self._model.pin_model.existFrame(frame):
                 raise InvalidInputError(
-                    f"cloud frame '{frame}' is unknown; valid: '{self._base}' or a frame of "
+                    f"cloud frame '{frame}' is unknown; valid: '{self._base}', a frame TF "
+                    f'connects to it (TF knows {self.tf.frames()}), or a frame of '
                     f'{self._model.path.name} fixed to it, such as camera_depth_optical_frame')
             moved = self._model.forward_kinematics(self._rest + 0.1, frame)
             here = self._model.forward_kinematics(self._rest, frame)
             if not np.allclose(moved, here, atol=1e-9):
-                raise InvalidInputError(f"cloud frame '{frame}' moves with the arm; clouds "
+                raise InvalidInputError(f"cloud frame '{frame}' moves with the arm and TF does "
+                                        f"not connect it to '{self._base}'; without TF, clouds "
                                         'must come from a sensor fixed to the robot base')
             self._cache[frame] = here
         return self._cache[frame]
@@ -107,6 +117,7 @@ class HandleDetectorNode(Node):
         declare_from_dataclass(self, HandleDetectorConfig)
         model = RobotModel(self.node_config.urdf_path or None)
         self.frames = CloudFrames(model, self.node_config.base_frame)
+        listen(self, self.frames.tf, callback_group=MutuallyExclusiveCallbackGroup())
         self._latest: PointCloud2 | None = None
         self._lock = threading.Lock()  # one detection at a time; the latest cloud is shared
         group = MutuallyExclusiveCallbackGroup()
