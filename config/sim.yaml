@@ -38,6 +38,13 @@
     camera_info_topic: 'camera/depth/camera_info'
     # sensor_msgs/JointState of all 20 joints
     joint_states_topic: 'joint_states'
+    # publish the simulated time (rosgraph_msgs/Clock) on clock_topic at joint_state_rate, for
+    # nodes run with use_sim_time
+    publish_clock: true
+    # the simulated time's topic; relative: /clock at the root, /robot1/clock under /robot1,
+    # where nodes with use_sim_time need -r /clock:=clock (rclpy's clock follows the absolute
+    # /clock)
+    clock_topic: 'clock'
     # our ExecuteTrajectory action
     execute_action: 'execute_trajectory'
     # our ResetScene service

@@ -16,9 +16,9 @@ FIELDS = dataclasses.fields(HandleDetectorConfig)
 
 def _yaml_parameters() -> dict:
     document = yaml.safe_load(YAML_PATH.read_text())
-    assert list(document) == ['handle_detector']
-    assert list(document['handle_detector']) == ['ros__parameters']
-    return document['handle_detector']['ros__parameters']
+    assert list(document) == ['/**']
+    assert list(document['/**']) == ['ros__parameters']
+    return document['/**']['ros__parameters']
 
 
 def test_yaml_has_exactly_the_dataclass_fields():

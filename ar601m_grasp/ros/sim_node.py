@@ -2,8 +2,9 @@
 
 Publishes the Kinect's organised PointCloud2 and its CameraInfo (``cloud_rate``, and once
 right after every scene reset, so that a client need not wait a period for a view of the new
-scene), /joint_states and the simulated time on /clock (rosgraph_msgs/Clock, both at
-``joint_state_rate``); executes arm and hand trajectories through our ExecuteTrajectory
+scene), joint_states and the simulated time on ``clock`` (rosgraph_msgs/Clock, both at
+``joint_state_rate``; relative, so /robot1/clock under /robot1: two sims keep two clocks;
+``publish_clock`` false: none); executes arm and hand trajectories through our ExecuteTrajectory
 action; resets the scene (ResetScene) and reports ground truth (GetGroundTruth). All numbers
 are parameters (SimNodeConfig, config/sim.yaml); ``gui`` opens PyBullet's window.
 
@@ -13,8 +14,9 @@ then; a faster pace would only take the CPU from the nodes that perceive and pla
 as the CPU allows (a backlog beyond ``max_steps_per_cycle`` is dropped); timers publish;
 the action's execute callback only starts a follower and waits for it (Reentrant group, so
 an arm and a hand trajectory can run together). One lock guards every PyBullet call. Stamps
-are the node clock's time (wall time unless this node is given use_sim_time); /clock carries
-the simulated time, for nodes run with ``use_sim_time``.
+are wall time, or the simulated time when this node runs with use_sim_time (its timers run
+on the wall clock either way: on the clock they drive they would never fire). Nodes run with
+``use_sim_time`` follow the absolute /clock: under a namespace, give them -r /clock:=clock.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from ar601m_grasp_interfaces.action import ExecuteTrajectory
 from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -64,8 +68,6 @@ EXECUTOR_THREADS = 6
 CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=qos_profile_sensor_data.durability)
-# The topic rclpy's TimeSource follows when use_sim_time is true (fixed by ROS 2).
-CLOCK_TOPIC = '/clock'
 # Simulated seconds per wall second at most while no trajectory runs.
 IDLE_REAL_TIME_FACTOR = 1.0
 # Linux's limits.h: a path's longest component (NAME_MAX) and longest path (PATH_MAX)
@@ -121,12 +123,16 @@ class SimNode(Node):
         self._info_pub = self.create_publisher(CameraInfo, config.camera_info_topic,
                                                qos_profile_sensor_data)
         self._joint_pub = self.create_publisher(JointState, config.joint_states_topic, 10)
-        self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self._clock_pub = (self.create_publisher(Clock, config.clock_topic, 10)
+                           if config.publish_clock else None)
+        # The timers run on the wall (steady) clock: with use_sim_time the node's own clock
+        # follows /clock, which these timers drive; on that clock they would never fire.
+        wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
         self._cloud_timer = self.create_timer(1.0 / config.cloud_rate, self._publish_cloud,
-                                              MutuallyExclusiveCallbackGroup())
+                                              MutuallyExclusiveCallbackGroup(), clock=wall_clock)
         self._joint_timer = self.create_timer(1.0 / config.joint_state_rate,
                                               self._publish_joint_states,
-                                              MutuallyExclusiveCallbackGroup())
+                                              MutuallyExclusiveCallbackGroup(), clock=wall_clock)
         services = MutuallyExclusiveCallbackGroup()
         self.create_service(ResetScene, config.reset_service, self._on_reset,
                             callback_group=services)
@@ -196,7 +202,8 @@ class SimNode(Node):
                 return
             T_world_optical = self._world.camera_pose_world()
             _, cloud = self._kinect.capture(self._world.client, T_world_optical, self._noise)
-        stamp = self.get_clock().now().to_msg()
+            sim_time = self._world.time
+        stamp = self._stamp(sim_time)
         message = cloud_to_msg(cloud, frame_id=config.camera_frame, stamp=stamp)
         with self._publish_lock:
             if self._running:
@@ -223,11 +230,20 @@ class SimNode(Node):
             names, positions, velocities, efforts = self._world.joint_state()
             sim_time = self._world.time
         message = arrays_to_joint_state(names, positions, velocities=velocities,
-                                        efforts=efforts, stamp=self.get_clock().now().to_msg())
+                                        efforts=efforts, stamp=self._stamp(sim_time))
         with self._publish_lock:
             if self._running:
                 self._joint_pub.publish(message)
-                self._clock_pub.publish(Clock(clock=seconds_to_time(sim_time)))
+                if self._clock_pub is not None:
+                    self._clock_pub.publish(Clock(clock=seconds_to_time(sim_time)))
+
+    def _stamp(self, sim_time: float):
+        """A header stamp: the simulated time ``sim_time`` [s] when this node runs with
+        use_sim_time (it is the clock's source: no round trip through /clock, no remap
+        needed), else the node clock's (wall) time."""
+        if self.get_parameter('use_sim_time').value:
+            return seconds_to_time(sim_time)
+        return self.get_clock().now().to_msg()
 
     # --- services -------------------------------------------------------------------------
     def _reset(self, request: SceneRequest) -> str:
@@ -253,7 +269,7 @@ class SimNode(Node):
                 T_base_object = self._world.object_pose()
             response.object_pose = matrix_to_pose_stamped(
                 T_base_object, frame_id=self.config.base_frame,
-                stamp=self.get_clock().now().to_msg())
+                stamp=self._stamp(self._world.time))
             response.success = True
         except GraspError as exc:
             response.success, response.message = False, f'reset failed: {exc}'
@@ -273,7 +289,7 @@ class SimNode(Node):
         except GraspError as exc:
             response.success, response.message = False, f'no ground truth: {exc}'
             return response
-        stamp, frame = self.get_clock().now().to_msg(), self.config.base_frame
+        stamp, frame = self._stamp(sim_time), self.config.base_frame
         response.object = truth.object_source
         response.object_pose = matrix_to_pose_stamped(truth.T_base_object, frame_id=frame,
                                                       stamp=stamp)

@@ -190,6 +190,13 @@ class SimNodeConfig:
     cloud_topic: str = _param('camera/depth/points', 'organised sensor_msgs/PointCloud2')
     camera_info_topic: str = _param('camera/depth/camera_info', 'sensor_msgs/CameraInfo')
     joint_states_topic: str = _param('joint_states', 'sensor_msgs/JointState of all 20 joints')
+    publish_clock: bool = _param(True, 'publish the simulated time (rosgraph_msgs/Clock) on '
+                                 'clock_topic at joint_state_rate, for nodes run with '
+                                 'use_sim_time')
+    clock_topic: str = _param(
+        'clock', "the simulated time's topic; relative: /clock at the root, /robot1/clock under "
+        "/robot1, where nodes with use_sim_time need -r /clock:=clock (rclpy's clock follows "
+        'the absolute /clock)')
     execute_action: str = _param('execute_trajectory', 'our ExecuteTrajectory action')
     reset_service: str = _param('reset_scene', 'our ResetScene service')
     ground_truth_service: str = _param('get_ground_truth', 'our GetGroundTruth service')
