@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip('ar601m_grasp_interfaces')
@@ -20,9 +21,18 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from ar601m_grasp.robot.model import AR601M_CAMERA_FRAME  # noqa: E402
 from ar601m_grasp.ros.conversions import time_to_seconds  # noqa: E402
-from ar601m_grasp.ros.graph import process_command, select, spinning  # noqa: E402
+from ar601m_grasp.ros.graph import (  # noqa: E402
+    NODES,
+    UNWATCHED_PARAMETERS,
+    process_command,
+    select,
+    spinning,
+    start_in_process,
+)
 from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
+from ar601m_grasp.ros.tf_buffer import TF_QOS, TransformBuffer, listen  # noqa: E402
 
 pytestmark = pytest.mark.slow
 NAMESPACES = ('/robot1', '/robot2')
@@ -32,6 +42,8 @@ STARTUP = 90.0  # both sims publishing [s]
 LISTEN = 3.0  # wall time the clocks are watched [s]
 MIN_MESSAGES = 20  # of 50 Hz clocks in LISTEN: far fewer means a frozen sim
 WALL_EPOCH = 1.0e9  # stamps beyond this [s] are wall time (2001 on), not simulated time
+# TF against FK of the last JointState: the resting arm sags a little between the two [m].
+REST_TOLERANCE = 1e-3
 
 
 def monotonic(values: list[float]) -> bool:
@@ -134,3 +146,45 @@ def test_two_sims_in_two_namespaces_have_two_monotonic_clocks(tmp_path):
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
+
+
+def test_every_node_runs_with_sim_time_in_one_process_and_tf_follows_the_sim(robot_model):
+    """use_sim_time for every node of the graph: the services are offered, the sim runs,
+    and the transforms on tf are stamped with the simulated time and match the FK of the
+    sim's joint_states."""
+    pytest.importorskip('tf2_msgs')
+    from tf2_msgs.msg import TFMessage
+
+    parameters = {spec.name: {**UNWATCHED_PARAMETERS.get(spec.name, {}), 'use_sim_time': True}
+                  for spec in NODES}
+    with start_in_process(parameters=parameters) as graph:
+        assert all(node.get_parameter('use_sim_time').value for node in graph.nodes)
+        probe = rclpy.create_node('sim_time_graph_probe', context=graph.context)
+        buffer = TransformBuffer()
+        listen(probe, buffer)
+        tf_stamps: list[float] = []
+        probe.create_subscription(TFMessage, 'tf', lambda m: tf_stamps.append(
+            time_to_seconds(m.transforms[0].header.stamp)), TF_QOS)
+        states: list[JointState] = []
+        probe.create_subscription(JointState, 'joint_states', states.append, 10)
+        graph.add_node(probe)
+        wanted = {'/reset_scene', '/detect_handles', '/compute_hand_target', '/solve_fingers',
+                  '/plan_arm'}
+        deadline = time.monotonic() + STARTUP
+        while time.monotonic() < deadline and not (
+                len(tf_stamps) >= MIN_MESSAGES
+                and wanted <= {name for name, _ in probe.get_service_names_and_types()}
+                and buffer.can_transform('base_link', AR601M_CAMERA_FRAME)):
+            time.sleep(0.1)
+        assert len(tf_stamps) >= MIN_MESSAGES, f'{len(tf_stamps)} tf messages'
+        assert wanted <= {name for name, _ in probe.get_service_names_and_types()}
+        assert monotonic(tf_stamps) and tf_stamps[-1] < WALL_EPOCH
+        # The sim's arm stands still here: TF's palm is the FK of its joint_states.
+        state = states[-1]
+        positions = dict(zip(state.name, state.position))
+        q_arm = np.array([positions[name] for name in robot_model.arm_joint_names])
+        active = np.array([positions[name] for name in robot_model.finger_active_names])
+        for frame in (AR601M_CAMERA_FRAME, robot_model.palm_frame):
+            np.testing.assert_allclose(buffer.lookup('base_link', frame),
+                                       robot_model.forward_kinematics(q_arm, frame, active),
+                                       atol=REST_TOLERANCE, err_msg=frame)
