@@ -7,7 +7,8 @@ computes its RIHS01 hash with the same generators rosidl_generate_interfaces run
 (rosidl_adapter .msg -> .idl, rosidl_generator_type_description), against the installed
 geometry_msgs descriptions, and compares it with the hash our built type support
 advertises on the ROS graph (a publisher's TopicEndpointInfo), so that both the copy under
-interfaces/ and the build are checked.
+interfaces/ and the build are checked. The computed hash is also checked against the one
+seen on real ROS 2 graphs (PUBLISHED_HASH).
 """
 
 import json
@@ -21,6 +22,10 @@ from rosidl_generator_type_description import generate_type_hash
 FIXTURE_PACKAGE = Path(__file__).parent / 'fixtures' / 'upstream' / 'tf2_msgs'
 OUR_COPY = Path(__file__).parent.parent / 'interfaces' / 'upstream' / 'tf2_msgs'
 TYPE_NAME = 'tf2_msgs/msg/TFMessage'
+# The hash real ROS 2 nodes advertise for TFMessage: the same string is in several public
+# repositories' records of live endpoints (e.g. rmw_zenoh liveliness tokens of a Jazzy
+# static_transform_publisher on tf_static), an observation independent of our generators.
+PUBLISHED_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
 # Where a publisher's endpoint shows up in its own graph cache: well within this [s].
 GRAPH_WAIT = 5.0
 
@@ -60,7 +65,7 @@ def test_the_hash_advertised_on_the_graph_is_upstreams(tmp_path, ros_context):
     from tf2_msgs.msg import TFMessage
 
     expected = upstream_type_hash(tmp_path)
-    assert expected.startswith('RIHS01_')
+    assert expected == PUBLISHED_HASH
     node = rclpy.create_node('tf2_msgs_hash_probe', context=ros_context)
     try:
         node.create_publisher(TFMessage, 'tf2_msgs_hash_probe', 1)
