@@ -103,6 +103,24 @@ def test_a_joint_type_without_one_position_is_refused(tmp_path):
         JointTransforms(RobotModel(path))
 
 
+def test_batched_transform_conversion_is_the_one_by_one_one():
+    from ar601m_grasp.ros.conversions import matrices_to_transforms, matrix_to_transform
+
+    rng = np.random.default_rng(SEED + 3)
+    model = RobotModel()
+    Ts = np.array([model.forward_kinematics(model.random_arm_configuration(rng), frame)
+                   for frame in checked_frames(model)])
+    for batched, T in zip(matrices_to_transforms(Ts), Ts):
+        assert batched == matrix_to_transform(T)
+    assert matrices_to_transforms(np.zeros((0, 4, 4))) == []
+    sheared = Ts.copy()
+    sheared[1, 0, 1] += 0.1
+    with pytest.raises(InvalidInputError, match='not all rigid'):
+        matrices_to_transforms(sheared)
+    with pytest.raises(InvalidInputError, match=r'shape \(n, 4, 4\)'):
+        matrices_to_transforms(np.eye(4))
+
+
 # --- the buffer ----------------------------------------------------------------------------------
 
 def test_the_buffer_inverts_chains_and_names_unknown_and_unconnected_frames():

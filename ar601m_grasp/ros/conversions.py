@@ -536,3 +536,26 @@ def matrix_to_transform(T: np.ndarray) -> Transform:
     """A geometry_msgs Transform of a homogeneous transform (4, 4) [m]."""
     quaternion, p = _split_homogeneous('T', T)
     return Transform(translation=array_to_vector3(p), rotation=quaternion)
+
+
+def matrices_to_transforms(Ts: np.ndarray) -> list[Transform]:
+    """geometry_msgs Transforms of n homogeneous transforms (n, 4, 4) [m], checked and
+    converted at once (matrix_to_transform's result for each; a TF message of 20 joints took
+    1.7 ms one by one, most of it per-call overhead)."""
+    Ts = check_finite('Ts', Ts)
+    if Ts.ndim != 3 or Ts.shape[1:] != (4, 4):
+        raise InvalidInputError(f'Ts must have shape (n, 4, 4), got {Ts.shape}')
+    if not len(Ts):
+        return []
+    R = Ts[:, :3, :3]
+    error = max(float(np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max()),
+                float(np.abs(np.linalg.det(R) - 1.0).max()),
+                float(np.abs(Ts[:, 3] - [0.0, 0.0, 0.0, 1.0]).max()))
+    if error > ROTATION_TOLERANCE:
+        raise InvalidInputError(f'Ts are not all rigid transforms (rotation or last-row error '
+                                f'{error:.3g} > {ROTATION_TOLERANCE})')
+    quaternions = Rotation.from_matrix(R).as_quat(canonical=True)
+    return [Transform(translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                      rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                          w=float(q[3])))
+            for p, q in zip(Ts[:, :3, 3], quaternions)]

@@ -17,6 +17,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 
+import numpy as np
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -25,7 +26,7 @@ from tf2_msgs.msg import TFMessage
 
 from ar601m_grasp.robot.link_transforms import JointTransforms, LinkTransform
 from ar601m_grasp.robot.model import RobotModel
-from ar601m_grasp.ros.conversions import joint_state_to_arrays, matrix_to_transform
+from ar601m_grasp.ros.conversions import joint_state_to_arrays, matrices_to_transforms
 from ar601m_grasp.ros.parameters import declare_from_dataclass
 from ar601m_grasp.ros.safe_callbacks import subscription_callback
 from ar601m_grasp.ros.spin import run_node
@@ -53,9 +54,10 @@ class StatePublisherNodeConfig:
 def transforms_to_msg(transforms: tuple[LinkTransform, ...], *, stamp) -> TFMessage:
     """A TFMessage of parent -> child transforms, all stamped ``stamp``."""
     message = TFMessage()
-    for link in transforms:
-        entry = TransformStamped(child_frame_id=link.child,
-                                 transform=matrix_to_transform(link.matrix))
+    converted = matrices_to_transforms(np.array([link.matrix for link in transforms])
+                                       .reshape(-1, 4, 4))
+    for link, transform in zip(transforms, converted):
+        entry = TransformStamped(child_frame_id=link.child, transform=transform)
         entry.header.frame_id = link.parent
         entry.header.stamp = stamp
         message.transforms.append(entry)
