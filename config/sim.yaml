@@ -1,7 +1,8 @@
 # Parameters of the sim node (ar601m_grasp/ros/sim_node.py); the fields of
 # ar601m_grasp.sim.config.SimNodeConfig, with their descriptions, units and ranges there.
 # Poses and table extents are in base_link (x forward, y left, z up).
-sim:
+# Keyed /** (any namespace, any node name): give this file to this node only (ros/graph.py).
+/**:
   ros__parameters:
     # object placed at start-up: a shipped name or a URDF path, '' for an empty table
     object: 'bottle'
@@ -37,6 +38,13 @@ sim:
     camera_info_topic: 'camera/depth/camera_info'
     # sensor_msgs/JointState of all 20 joints
     joint_states_topic: 'joint_states'
+    # publish the simulated time (rosgraph_msgs/Clock) on clock_topic at joint_state_rate, for
+    # nodes run with use_sim_time
+    publish_clock: true
+    # the simulated time's topic; relative: /clock at the root, /robot1/clock under /robot1,
+    # where nodes with use_sim_time need -r /clock:=clock (rclpy's clock follows the absolute
+    # /clock)
+    clock_topic: 'clock'
     # our ExecuteTrajectory action
     execute_action: 'execute_trajectory'
     # our ResetScene service
