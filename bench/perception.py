@@ -1,7 +1,7 @@
 """Benchmark of detect_handles: time per full Kinect frame, stage by stage, and its growth
 with the number of input points. Prints markdown tables.
 
-The scene is synthetic (ar601m_grasp.perception.synthetic): a table filling the image, a
+The scene is synthetic (ar601m_grasp.experiments.synthetic): a table filling the image, a
 0.5 l bottle and a juice box on it, seen by the URDF's head Kinect (640 x 480, organised,
 NaN where there is no return, Nguyen et al. depth noise). One core: BLAS and OpenMP threads
 are limited to 1 before numpy loads. Times are wall clock (perf_counter) medians over the

@@ -77,7 +77,7 @@ def main() -> int:
         parser.error('--grasps must be >= 1')
     solvers = LocalSolvers()
     if args.robot == 'fake':
-        from ar601m_grasp.perception.synthetic import (
+        from ar601m_grasp.experiments.synthetic import (
             TabletopScene,
             render_scene,
             upright_cylinder,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ar601m_grasp.perception.synthetic import TabletopScene, render_scene, upright_cylinder
+from ar601m_grasp.experiments.synthetic import TabletopScene, render_scene, upright_cylinder
 from ar601m_grasp.testing import FakeRobot
 
 BOTTLE_XY = (0.30, -0.20)  # base_link [m]

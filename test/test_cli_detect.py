@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from ar601m_grasp.cli import main
-from ar601m_grasp.perception.frames import invert, pose_from_transform, transform_points
-from ar601m_grasp.perception.synthetic import (
+from ar601m_grasp.experiments.synthetic import (
     TabletopScene,
     head_camera_pose,
     render_scene,
     upright_box,
     upright_cylinder,
 )
+from ar601m_grasp.perception.frames import invert, pose_from_transform, transform_points
 from ar601m_grasp.robot.workspace import write_ply
 
 BOTTLE_XY, BOTTLE_RADIUS = (0.40, -0.20), 0.0325

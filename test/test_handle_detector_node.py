@@ -8,7 +8,7 @@ from conftest import spin_until
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
-from ar601m_grasp.perception.synthetic import TabletopScene, render_scene, upright_cylinder
+from ar601m_grasp.experiments.synthetic import TabletopScene, render_scene, upright_cylinder
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import cloud_to_msg
 from ar601m_grasp.ros.handle_detector_node import HandleDetectorNode

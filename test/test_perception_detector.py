@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ar601m_grasp.errors import PerceptionError
-from ar601m_grasp.perception import HandleDetectorConfig, detect_handles, synthetic
+from ar601m_grasp.experiments import synthetic
+from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
 
 XY = synthetic.DEFAULT_OBJECT_XY
 UP = np.array([0.0, 0.0, 1.0])

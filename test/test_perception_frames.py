@@ -9,6 +9,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.experiments.synthetic import (
+    DEFAULT_TABLE_Z,
+    TabletopScene,
+    head_camera_pose,
+    render_scene,
+    upright_box,
+    upright_cylinder,
+)
 from ar601m_grasp.perception import HandleDetectorConfig
 from ar601m_grasp.perception.files import load_cloud_file
 from ar601m_grasp.perception.frames import (
@@ -19,14 +27,6 @@ from ar601m_grasp.perception.frames import (
     pose_from_transform,
     transform_from_pose,
     transform_points,
-)
-from ar601m_grasp.perception.synthetic import (
-    DEFAULT_TABLE_Z,
-    TabletopScene,
-    head_camera_pose,
-    render_scene,
-    upright_box,
-    upright_cylinder,
 )
 from ar601m_grasp.scene import TABLE_TOP_Z_M
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from ar601m_grasp.perception import synthetic
+from ar601m_grasp.experiments import synthetic
 from ar601m_grasp.perception.boxes import box_surface_distance, fit_upright_box
 from ar601m_grasp.perception.cloud import voxel_downsample, workspace_mask
 from ar601m_grasp.perception.handles import align_shells, canonical_axis, fit_cylinder

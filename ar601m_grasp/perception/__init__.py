@@ -3,9 +3,9 @@
 The public API: ``detect_handles(points_base, config, *, rng=None, timings=None,
 viewpoint=None)`` returns ``Handle`` values, best first (viewpoint: the camera's position in
 base_link, for the depth noise and the silhouette; the config's head camera if None);
-``HandleDetectorConfig`` holds every threshold; ``sensor`` the Kinect's noise model. The
-synthetic Kinect in ``ar601m_grasp.perception.synthetic`` makes test clouds. No rclpy in
-here.
+``HandleDetectorConfig`` holds every threshold; ``sensor`` the Kinect's noise model. Test
+clouds come from the experiment harness's synthetic Kinect (``experiments.synthetic``). No
+rclpy in here.
 """
 
 from ar601m_grasp.perception.boxes import BoxFit, fit_upright_box

@@ -7,6 +7,16 @@ from __future__ import annotations
 
 import numpy as np
 
+# The Kinect v1 (OBJECTS.md): 640 x 480 pixels, about 57 x 43 degrees, returns from 0.5 to 4 m.
+# The one definition of these facts: the simulated Kinect (sim/kinect.py) and the synthetic
+# one (experiments/synthetic.py) take them from here.
+KINECT_WIDTH_PX = 640
+KINECT_HEIGHT_PX = 480
+KINECT_HFOV_DEG = 57.0
+KINECT_VFOV_DEG = 43.0
+KINECT_MIN_RANGE_M = 0.5
+KINECT_MAX_RANGE_M = 4.0
+
 # Axial depth noise sigma_z = SIGMA0 + QUADRATIC (z - DEPTH0)^2 [m] (Nguyen, Izadi, Lovell,
 # "Modeling Kinect sensor noise for improved 3D reconstruction and tracking", 3DIMPVT 2012).
 NOISE_SIGMA0 = 0.0012  # [m]

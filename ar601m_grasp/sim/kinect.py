@@ -27,17 +27,22 @@ import numpy as np
 
 from ar601m_grasp.config_fields import param as _param
 from ar601m_grasp.errors import InvalidInputError, SimulationError, check_finite
+from ar601m_grasp.perception.sensor import (
+    KINECT_HEIGHT_PX,
+    KINECT_HFOV_DEG,
+    KINECT_MAX_RANGE_M,
+    KINECT_MIN_RANGE_M,
+    KINECT_VFOV_DEG,
+    KINECT_WIDTH_PX,
+    NOISE_DEPTH0,
+    NOISE_QUADRATIC,
+    NOISE_SIGMA0,
+)
 
-# Kinect v1 facts (sources in the module docstring).
-KINECT_WIDTH_PX = 640
-KINECT_HEIGHT_PX = 480
-KINECT_HFOV_DEG = 57.0
-KINECT_VFOV_DEG = 43.0
-KINECT_MIN_RANGE_M = 0.5
-KINECT_MAX_RANGE_M = 4.0
-NGUYEN_AXIAL_BASE_M = 0.0012
-NGUYEN_AXIAL_QUADRATIC_PER_M = 0.0019
-NGUYEN_AXIAL_OFFSET_M = 0.4
+# Kinect v1 facts (sources in the module docstring); the sensor's own in perception.sensor.
+NGUYEN_AXIAL_BASE_M = NOISE_SIGMA0
+NGUYEN_AXIAL_QUADRATIC_PER_M = NOISE_QUADRATIC
+NGUYEN_AXIAL_OFFSET_M = NOISE_DEPTH0
 NGUYEN_LATERAL_PX = 0.8
 KINECT_DISPARITY_STEP_PX = 1.0 / 8.0
 KINECT_BASELINE_M = 0.075

@@ -21,18 +21,24 @@ from scipy.spatial.transform import Rotation
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.perception.sensor import (  # noqa: F401 (re-exported for the tests)
     HEAD_CAMERA_XYZ,
+    KINECT_HEIGHT_PX,
+    KINECT_HFOV_DEG,
+    KINECT_MAX_RANGE_M,
+    KINECT_MIN_RANGE_M,
+    KINECT_VFOV_DEG,
+    KINECT_WIDTH_PX,
     NOISE_DEPTH0,
     NOISE_QUADRATIC,
     NOISE_SIGMA0,
 )
 
-# Kinect v1 (OBJECTS.md): 640 x 480, about 57 x 43 degrees, 0.5-4 m; Nguyen et al. 2012 noise.
-KINECT_WIDTH = 640
-KINECT_HEIGHT = 480
-KINECT_FOV_X_DEG = 57.0
-KINECT_FOV_Y_DEG = 43.0
-KINECT_MIN_DEPTH = 0.5
-KINECT_MAX_DEPTH = 4.0
+# The Kinect v1's facts, from perception.sensor (their one definition).
+KINECT_WIDTH = KINECT_WIDTH_PX
+KINECT_HEIGHT = KINECT_HEIGHT_PX
+KINECT_FOV_X_DEG = KINECT_HFOV_DEG
+KINECT_FOV_Y_DEG = KINECT_VFOV_DEG
+KINECT_MIN_DEPTH = KINECT_MIN_RANGE_M
+KINECT_MAX_DEPTH = KINECT_MAX_RANGE_M
 # The noise model and the head camera's place: one definition, in sensor.py.
 HEAD_CAMERA_RPY = (0.0, math.radians(55.0), math.radians(-20.0))  # [rad], URDF fixed axes
 OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)
