@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.perception import HandleDetectorConfig, detect_handles, synthetic
+from ar601m_grasp.experiments import synthetic
+from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
 from ar601m_grasp.perception.detector import _sample_per_cluster
 from ar601m_grasp.perception.handles import SILHOUETTE_MARGIN, silhouette_radius
 from ar601m_grasp.perception.neighbourhoods import TABLE_LABEL, build_level
