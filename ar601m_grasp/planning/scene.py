@@ -211,14 +211,19 @@ class PlanningScene:
         each pair). It holds no reference to a planner, so OMPL may keep it without a cycle.
         """
         model, data = self.pin_model, self.pin_model.createData()
+        geometry_model = self.geometry_model
+        geometry_data = self._mode_data(mode, padding_scale)
         manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
-            model, self.geometry_model, self._mode_data(mode, padding_scale))
+            model, geometry_model, geometry_data)
+        # The manager points into these without holding them: the checker must, or a checker
+        # that outlives its scene reads freed memory (a segfault in the fuzz test).
+        keep_alive = (geometry_model, geometry_data)
         q = np.zeros(self.model.n_arm)
         index = range(self.model.n_arm)
         compute = pin.computeCollisions
         counter = self._check_counter
 
-        def is_valid(state: Sequence[float]) -> bool:
+        def is_valid(state: Sequence[float], _keep=keep_alive) -> bool:
             for i in index:
                 q[i] = state[i]
             counter.count += 1
