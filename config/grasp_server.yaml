@@ -78,6 +78,9 @@
       # shortfall during the hold says the object moved in the hand (the robot's own slip sense)
       # [-]; range [0.0, 1.0]
       slip_fraction: 0.5
+      # only fingers that stopped at least this short of their command after the close count for
+      # the slip sense (held firmly, not grazing) [rad]; range [0.0, 1.5]
+      slip_min_shortfall: 0.1
       # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]

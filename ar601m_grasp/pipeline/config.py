@@ -100,6 +100,10 @@ class PipelineConfig:
         'description': "a finger the object held after the close that loses more than this "
                        "fraction of its shortfall during the hold says the object moved in the "
                        "hand (the robot's own slip sense) [-]", 'range': (0.0, 1.0)})
+    slip_min_shortfall: float = field(default=0.1, metadata={
+        'description': 'only fingers that stopped at least this short of their command after '
+                       'the close count for the slip sense (held firmly, not grazing) [rad]',
+        'range': (0.0, 1.5)})
     max_attempts: int = field(default=3, metadata={
         'description': "grasps tried in motion: when the robot's own senses say the hand closed "
                        'on nothing or lost the object, it backs out, perceives again and tries '

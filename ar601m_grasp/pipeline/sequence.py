@@ -480,10 +480,13 @@ class _Run:
         """The fingers (names, '' if none) that the object held after the close and that lost
         more than ``slip_fraction`` of that shortfall by the end of the hold: the object moved
         between them (a cup turning in the pinch let the thumb close from 0.48 to 0.00 rad
-        short while the index still touched, and slipped 33 mm)."""
+        short while the index still touched, and slipped 33 mm). Only fingers held firmly
+        (slip_min_shortfall) count: on the ladle a middle finger 0.044 rad short after the
+        close reached its command in a hold that held (11 mm slip)."""
         config = self.config
+        firm = max(config.contact_margin, config.slip_min_shortfall)
         moved = [name for name, c, h in zip(self.model.finger_names, short_close, short_hold)
-                 if c >= config.contact_margin and h < (1.0 - config.slip_fraction) * c]
+                 if c >= firm and h < (1.0 - config.slip_fraction) * c]
         return ', '.join(moved)
 
     def _touching(self, short: tuple[float, ...]) -> bool:
