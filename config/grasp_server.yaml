@@ -77,7 +77,7 @@
       # a finger the object held after the close that loses more than this fraction of its
       # shortfall during the hold says the object moved in the hand (the robot's own slip sense)
       # [-]; range [0.0, 1.0]
-      slip_fraction: 0.5
+      slip_fraction: 0.8
       # only fingers that stopped at least this short of their command after the close count for
       # the slip sense (held firmly, not grazing) [rad]; range [0.0, 1.5]
       slip_min_shortfall: 0.1

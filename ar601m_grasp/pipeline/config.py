@@ -96,7 +96,7 @@ class PipelineConfig:
         'description': "a finger that stopped at least this short of its command is held by "
                        "the object (the robot's own contact and hold sense) [rad]",
         'range': (0.0, 1.5)})
-    slip_fraction: float = field(default=0.5, metadata={
+    slip_fraction: float = field(default=0.8, metadata={
         'description': "a finger the object held after the close that loses more than this "
                        "fraction of its shortfall during the hold says the object moved in the "
                        "hand (the robot's own slip sense) [-]", 'range': (0.0, 1.0)})
