@@ -480,9 +480,10 @@ class _Run:
         """The fingers (names, '' if none) that the object held after the close and that lost
         more than ``slip_fraction`` of that shortfall by the end of the hold: the object moved
         between them (a cup turning in the pinch let the thumb close from 0.48 to 0.00 rad
-        short, 99.8 % of it, while the index still touched, and slipped 33 mm). Only fingers held firmly
-        (slip_min_shortfall) count: on the ladle a middle finger 0.044 rad short after the
-        close reached its command in a hold that held (11 mm slip), and on another a ring
+        short, 99.8 % of it, while the index still touched, and slipped 33 mm). Only fingers
+        held firmly (slip_min_shortfall) count: on the ladle a middle finger 0.044 rad short
+        after the close reached its command in a hold that held (11 mm slip), and on another a
+        ring
         finger lost 51 % of its 0.16 rad in a hold that held: so more than 80 % by default."""
         config = self.config
         firm = max(config.contact_margin, config.slip_min_shortfall)
