@@ -66,7 +66,7 @@ def test_the_whole_sequence_drives_the_robot_stage_by_stage(robot_model, solvers
     stages_seen = list(dict.fromkeys(s for s, _ in feedback))
     assert stages_seen == list(STAGES)
     fractions = [f for _, f in feedback]
-    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and 0.99 < fractions[-1] < 1.0
     assert outcome.hold.holding and max(outcome.hold.short_after_hold) > 0.2
 
 

@@ -16,6 +16,7 @@ really rise, did it slip) is the experiment harness's business, outside the sequ
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -41,6 +42,9 @@ from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.scene import is_upright
 
+# A motion's progress counts up to this share of its stage, so the grasp's fraction is 1
+# only when it has ended.
+MAX_MOTION_SHARE = 0.99
 # The fingers the squeeze presses further: the pinch.
 PINCH_FINGERS = ('thumb', 'index')
 
@@ -201,6 +205,8 @@ class _Run:
         self.records: list[StageRecord] = []
         self.times: dict[str, float] = {}
         self.fraction = 0.0  # of the whole grasp, reported in the feedback
+        self.current_stage = ''
+        self.feedback_lock = threading.Lock()
         self.attempts: list[Attempt] = []  # what failed before the final try
 
     @contextmanager
@@ -213,10 +219,12 @@ class _Run:
             reason = 'the grasp ran out of time before this stage began'
             self.records.append(StageRecord(name, False, reason, 0.0))
             raise StageError(name, reason)
-        if name in STAGES:  # a retreat keeps the fraction where the failure left it
-            self.fraction = max(self.fraction, STAGES.index(name) / len(STAGES))
-        if self.on_stage is not None:
-            self.on_stage(name, detail, self.fraction)
+        with self.feedback_lock:
+            self.current_stage = name
+            if name in STAGES:  # a retreat keeps the fraction where the failure left it
+                self.fraction = max(self.fraction, STAGES.index(name) / len(STAGES))
+            if self.on_stage is not None:
+                self.on_stage(name, detail, self.fraction)
         note = {'message': ''}
         begin = time.perf_counter()
 
@@ -452,16 +460,19 @@ class _Run:
         on_stage = self.on_stage
 
         def progress(fraction: float) -> None:
+            # Called from the robot's threads (a ROS action's feedback): under the lock, and
+            # only while this motion's stage is the current one, so the feedback keeps its
+            # order; the grasp's fraction never goes back and reaches 1 only at the end.
             if on_stage is None:
                 return
-            if stage not in STAGES:
+            with self.feedback_lock:
+                if stage != self.current_stage:
+                    return
+                if stage in STAGES:
+                    done = (STAGES.index(stage) + float(np.clip(fraction, 0.0, MAX_MOTION_SHARE))
+                            ) / len(STAGES)
+                    self.fraction = max(self.fraction, done)
                 on_stage(stage, f'{fraction:.0%} of the motion done', self.fraction)
-                return
-            done = (STAGES.index(stage) + float(np.clip(fraction, 0.0, 1.0))) / len(STAGES)
-            # A stage of two motions (the hand, then the arm) reports its progress once more
-            # from the start of the second: the grasp's fraction never goes back.
-            self.fraction = max(self.fraction, done)
-            on_stage(stage, f'{fraction:.0%} of the motion done', self.fraction)
 
         result: MotionResult = self.robot.execute(trajectory, progress=progress,
                                                   should_cancel=self.should_cancel)
