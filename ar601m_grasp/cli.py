@@ -170,6 +170,17 @@ def _detect(args: argparse.Namespace) -> int:
     return 0 if rows else 1
 
 
+def _open_trial_recording(args: argparse.Namespace):
+    """The MCAP recording of ``trial --record`` (ros.recording), created now so that a bad
+    path fails before the grasp; None without --record."""
+    if args.record is None:
+        return None
+    from ar601m_grasp.ros.recording import GraspRecording
+
+    return GraspRecording(Path(args.record), metadata={
+        'command': 'trial', 'object': str(args.object), 'clock': 'simulated time'})
+
+
 def _trial(args: argparse.Namespace) -> int:
     import json
 
@@ -183,11 +194,22 @@ def _trial(args: argparse.Namespace) -> int:
     if given and (args.x is None or args.y is None):
         raise InvalidInputError('a pose needs both --x and --y [m] (--yaw is optional, 0 rad)')
     pose = TablePose(args.x, args.y, args.yaw or 0.0) if given else None
+    recording = _open_trial_recording(args)
     try:
+        recorder = None
+        if recording is not None:
+            from ar601m_grasp.experiments.trial_recording import TrialRecorder
+
+            recorder = TrialRecorder(recording)
         result = run_trial(args.object, pose=pose, seed=args.seed, noise_seed=args.noise_seed,
-                           graspable=args.graspable_poses)
+                           graspable=args.graspable_poses, recorder=recorder)
     except ObjectUrdfError as exc:
         raise InvalidInputError(str(exc)) from exc
+    finally:
+        if recording is not None:
+            recording.close()
+    if recording is not None:  # stderr with --json: stdout holds the JSON alone
+        print(f'  {recording.summary()}', file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
@@ -232,7 +254,8 @@ def _bench(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from ar601m_grasp.demo import run_demo
 
-    return run_demo(object_name=args.object, out=Path(args.out), gui=args.gui)
+    return run_demo(object_name=args.object, out=Path(args.out), gui=args.gui,
+                    record=None if args.record is None else Path(args.record))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -245,6 +268,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help='one of the five objects, or an object URDF [bottle]')
     demo.add_argument('--gui', action='store_true',
                       help='open the PyBullet window and run in real time (needs a display)')
+    demo.add_argument('--record', default=None, metavar='FILE.mcap',
+                      help="record the graph's cloud, handles, markers, joint_states, tf, "
+                           'tf_static, robot_description and the planned trajectory into an '
+                           'MCAP file (Foxglove plays it back)')
     demo.set_defaults(run=_demo)
 
     detect = sub.add_parser('detect', help='find handles in a point cloud file [m]')
@@ -285,6 +312,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help='draw again where our own grasp search finds no grasp (the figure '
                             'is then conditional on it; default: the raw draw, and no grasp '
                             'found is a failure)')
+    trial.add_argument('--record', default=None, metavar='FILE.mcap',
+                       help='record the trial as the ROS graph would publish it (cloud, '
+                            'handles, markers, joint_states and tf through the motions, '
+                            'tf_static, robot_description, planned trajectory; simulated time) '
+                            'into an MCAP file')
     trial.set_defaults(run=_trial)
 
     bench = sub.add_parser('bench', help='seeded grasp trials of each object, in parallel: '

@@ -39,12 +39,17 @@ GUI_LINGER = 3.0  # wall time the GUI stays open after the grasp, for the person
 EXIT_LIFTED, EXIT_FAILED, EXIT_ERROR = 0, 1, 2
 
 
-def run_demo(*, object_name: str, out: Path, gui: bool = False) -> int:
+def run_demo(*, object_name: str, out: Path, gui: bool = False,
+             record: Path | None = None) -> int:
     """Grasp ``object_name`` at its default pose through the nodes; report; write pictures.
 
+    Args:
+        record: an MCAP file to record the graph's topics and the planned trajectory into
+            (ros.recording; created before the nodes start, so a bad path fails first).
     Returns:
         0 when the object was lifted and held, 1 when the grasp failed, 2 when the demo could
-        not run (a bad object name, no display for the GUI, a node that did not answer).
+        not run (a bad object name, no display for the GUI, a node that did not answer, a
+        recording that cannot be created).
     """
     import rclpy
     from ar601m_grasp_interfaces.action import Grasp
@@ -54,13 +59,24 @@ def run_demo(*, object_name: str, out: Path, gui: bool = False) -> int:
     from ar601m_grasp.ros.grasp_client import GraspClient
 
     parameters = {'sim': {'gui': True}} if gui else UNWATCHED_PARAMETERS
-    print(f'ar601m_grasp demo: grasping the {object_name} in simulation, every node in this '
-          f'process{" (PyBullet window, real time)" if gui else ""}...', flush=True)
-    started = time.monotonic()
+    recording = None
     try:
+        if record is not None:
+            from ar601m_grasp.ros.recording import GraspRecording
+
+            recording = GraspRecording(record, metadata={'command': 'demo',
+                                                         'object': object_name,
+                                                         'clock': 'ROS time'})
+        print(f'ar601m_grasp demo: grasping the {object_name} in simulation, every node in '
+              f'this process{" (PyBullet window, real time)" if gui else ""}...', flush=True)
+        started = time.monotonic()
         with start_in_process(parameters=parameters) as graph:
             node = rclpy.create_node('demo', context=graph.context)
             views = _Views(node)
+            if recording is not None:
+                from ar601m_grasp.ros.recording import record_graph
+
+                record_graph(node, recording)
             graph.add_node(node)
             client = GraspClient(node)
             client.wait_for_servers(STARTUP)
@@ -68,7 +84,7 @@ def run_demo(*, object_name: str, out: Path, gui: bool = False) -> int:
             reset = client.reset(ResetScene.Request(object=object_name), timeout=VIEW_TIMEOUT)
             handles = client.wait_for_view(reset, timeout=VIEW_TIMEOUT)
             before = views.after(_stamp(reset.object_pose.header.stamp), VIEW_TIMEOUT)
-            progress = _Progress(node.get_clock)
+            progress = _Progress(node.get_clock, recording)
             outcome = client.grasp(Grasp.Goal(mode=Grasp.Goal.MODE_BEST, lift=True),
                                    timeout=GOAL_TIMEOUT, on_feedback=progress.feedback)
             progress.finish(outcome.result)
@@ -79,12 +95,18 @@ def run_demo(*, object_name: str, out: Path, gui: bool = False) -> int:
     except GraspError as exc:
         print(f'error: {type(exc).__name__}: {exc}')
         return EXIT_ERROR
+    finally:
+        # After the graph has stopped: no callback writes into a closed file.
+        if recording is not None:
+            recording.close()
     result = outcome.result
     for line in report_lines(object_name, reset, result, outcome.seconds, truth):
         print(f'  {line}')
-    record = {'cloud_before': before, 'cloud_after': after, 'handles': handles,
-              'result': result}
-    for path in write_pictures(out / 'demo', record):
+    if recording is not None:
+        print(f'  {recording.summary()}')
+    shown = {'cloud_before': before, 'cloud_after': after, 'handles': handles,
+             'result': result}
+    for path in write_pictures(out / 'demo', shown):
         print(f'  wrote {path}')
     return EXIT_LIFTED if result.success else EXIT_FAILED
 
@@ -132,30 +154,50 @@ class _Views:
 
 
 class _Progress:
-    """A line as each stage of the goal starts and ends (from the action's feedback)."""
+    """A line as each stage of the goal starts and ends (from the action's feedback); with a
+    recording, each stage as it begins and, at the end, the planned arm trajectory (at the
+    ROS time 'plan' ended)."""
 
-    def __init__(self, clock: Callable) -> None:
-        self._clock = clock
+    def __init__(self, clock: Callable, recording=None) -> None:
+        self._clock, self._recording = clock, recording
         self._stage, self._began = '', 0.0
         self.hold_began: float | None = None  # ROS time the 'hold' stage began [s]
+        self._plan_ended: int | None = None  # ROS time 'plan' last ended [ns]
 
     def feedback(self, seconds: float, feedback) -> None:
         if feedback.stage == self._stage:
             return
+        now_ns = self._clock().now().nanoseconds
         if self._stage:
             print(f'  [{seconds:5.1f} s]   {self._stage} done ({seconds - self._began:.2f} s)',
                   flush=True)
+        if self._stage == 'plan':
+            self._plan_ended = now_ns
         self._stage, self._began = feedback.stage, seconds
         if feedback.stage == 'hold':
-            self.hold_began = self._clock().now().nanoseconds * 1e-9
+            self.hold_began = now_ns * 1e-9
         print(f'  [{seconds:5.1f} s] {feedback.stage}: {feedback.detail}', flush=True)
+        if self._recording is not None:
+            from std_msgs.msg import String
+
+            from ar601m_grasp.ros.recording import GRASP_STAGE_TOPIC
+
+            self._recording.write(GRASP_STAGE_TOPIC,
+                                  String(data=f'{feedback.stage}: {feedback.detail}'),
+                                  time_ns=now_ns)
 
     def finish(self, result) -> None:
-        """The last stage's end, from the result."""
+        """The last stage's end, from the result (and its planned trajectory, recorded)."""
         last = result.timings[-1] if result.timings else None
         if last is not None:
             verdict = 'done' if last.success else 'FAILED'
             print(f'  {"":9} {last.stage} {verdict} ({last.seconds:.2f} s)', flush=True)
+        if self._recording is not None and self._plan_ended is not None \
+                and result.arm_trajectory.points:
+            from ar601m_grasp.ros.recording import PLANNED_TRAJECTORY_TOPIC
+
+            self._recording.write(PLANNED_TRAJECTORY_TOPIC, result.arm_trajectory,
+                                  time_ns=self._plan_ended)
 
 
 # --- the report ------------------------------------------------------------------------------

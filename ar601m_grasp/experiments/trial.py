@@ -13,6 +13,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,13 +22,16 @@ from ar601m_grasp.experiments.poses import GraspableCheck
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PipelineConfig
 from ar601m_grasp.pipeline.selection import HandleSelection
-from ar601m_grasp.pipeline.sequence import GraspOutcome, GraspSequence
+from ar601m_grasp.pipeline.sequence import GraspOutcome, GraspSequence, StageCallback
 from ar601m_grasp.pipeline.solvers import LocalSolvers
 from ar601m_grasp.sim.config import LiftCriterion
 from ar601m_grasp.sim.lift import ground_truth
 from ar601m_grasp.sim.placement import TablePose
 from ar601m_grasp.sim.robot import SimRobot
 from ar601m_grasp.sim.world import SimWorld
+
+if TYPE_CHECKING:  # the recorder pulls in the ROS messages: only a recorded trial needs them
+    from ar601m_grasp.experiments.trial_recording import TrialRecorder
 
 # A failed grasp whose object had moved more than this when the hand arrived is blamed on
 # the approach [m].
@@ -197,7 +201,8 @@ def score(outcome: GraspOutcome, watch: _GroundTruthWatch, push_tolerance: float
 def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = None,
               solvers: LocalSolvers | None = None, config: PipelineConfig | None = None,
               selection: HandleSelection | None = None, noise_seed: int = 0,
-              record: dict | None = None, graspable: bool = False) -> TrialResult:
+              record: dict | None = None, graspable: bool = False,
+              recorder: TrialRecorder | None = None) -> TrialResult:
     """One grasp in simulation of ``source`` (a shipped name or an object URDF).
 
     Args:
@@ -209,6 +214,8 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
         noise_seed: seed of the Kinect's noise.
         record: if given, filled for pictures: 'depth_before' and 'depth_after' (H, W) [m],
             'points_base' (N, 3) [m], and 'outcome' (the GraspOutcome).
+        recorder: if given, the grasp is written into its MCAP recording as the ROS graph
+            would publish it (experiments.trial_recording), from the placed scene on.
     Raises:
         InvalidInputError / ObjectUrdfError: a bad object or pose (nothing was tried).
     """
@@ -232,10 +239,17 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
             record['points_base'] = robot.latest_cloud().points
             record['depth_before'] = _depth(world)
         watch = _GroundTruthWatch(world, criterion)
+        on_stage: StageCallback = watch.on_stage
+        if recorder is not None:
+            robot = recorder.start(world, robot)
+            on_stage = _both(watch.on_stage, recorder.on_stage)
+        outcome = None
         try:
-            outcome = sequence.run(robot, selection, on_stage=watch.on_stage)
+            outcome = sequence.run(robot, selection, on_stage=on_stage)
         finally:
             watch.stop()
+            if recorder is not None:
+                recorder.finish(outcome)
         times.update(outcome.stage_times)
         if record is not None:
             record['outcome'] = outcome
@@ -250,6 +264,14 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
         epsilon=None if fingers is None else float(fingers.epsilon),
         stage_times=MappingProxyType(times), object_source=source, pose=placed.pose,
         rejected_draws=rejected, robot_verdict=outcome.success)
+
+
+def _both(first: StageCallback, second: StageCallback) -> StageCallback:
+    """A stage callback that calls ``first``, then ``second``."""
+    def on_stage(stage: str, detail: str, fraction: float) -> None:
+        first(stage, detail, fraction)
+        second(stage, detail, fraction)
+    return on_stage
 
 
 def _depth(world: SimWorld) -> np.ndarray:
