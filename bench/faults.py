@@ -17,13 +17,13 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rclpy  # noqa: E402
 from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
+from process_graph import ProcessGraph, wait_for_graph  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from test_kill_restart import Graph, _wait_for_graph  # noqa: E402
 
 from ar601m_grasp.ros.graph import spinning  # noqa: E402
 from ar601m_grasp.ros.grasp_client import GraspClient  # noqa: E402
@@ -32,6 +32,7 @@ from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
 # The stage during which each node is at work.
 STAGE_OF = {'handle_detector': 'perceive', 'hand_target': 'target', 'finger_solver': 'fingers',
             'arm_planner': 'plan', 'sim': 'approach'}
+STARTUP = 90.0  # every node up, at the start and after a restart [s]
 VIEW_TIMEOUT = 60.0  # [s]
 GOAL_TIMEOUT = 120.0  # [s]
 RECOVERY_TRIES = 3  # goals after the restart until one succeeds
@@ -52,7 +53,7 @@ def main() -> int:
     unknown = sorted(set(names) - set(STAGE_OF))
     if unknown:
         parser.error(f'unknown nodes {unknown}; valid: {", ".join(STAGE_OF)}')
-    nodes = Graph(Path(tempfile.mkdtemp(prefix='faults_')))
+    nodes = ProcessGraph(Path(tempfile.mkdtemp(prefix='faults_')))
     context = Context()
     rclpy.init(context=context)
     executor = MultiThreadedExecutor(num_threads=4, context=context)
@@ -62,7 +63,7 @@ def main() -> int:
     rows = []
     try:
         with spinning(executor):
-            _wait_for_graph(client)
+            wait_for_graph(client, STARTUP)
             for name in names:
                 stage, killed = STAGE_OF[name], {}
 
@@ -77,7 +78,7 @@ def main() -> int:
                 result = outcome.result
                 restarted = time.monotonic()
                 nodes.start(name)
-                _wait_for_graph(client)
+                wait_for_graph(client, STARTUP)
                 recovered = float('nan')
                 for _ in range(RECOVERY_TRIES):
                     if _goal(client).result.success:

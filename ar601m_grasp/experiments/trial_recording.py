@@ -55,6 +55,7 @@ class TrialRecorder:
         self.recording, self.period = recording, 1.0 / rate
         self._world: SimWorld | None = None
         self._base_frame = ''
+        self._cloud_topic = self._joint_states_topic = ''
         self._next_sample = 0.0
         self._stage = ''
         self._plan_ended: float | None = None  # simulated time [s] 'plan' last ended
@@ -74,7 +75,11 @@ class TrialRecorder:
             transforms_to_msg,
         )
         from ar601m_grasp.ros.tf_buffer import TF_STATIC_TOPIC
+        from ar601m_grasp.sim.config import SimNodeConfig
 
+        sim = SimNodeConfig()  # the sim node's default topics (the graph's), absolute
+        self._cloud_topic = '/' + sim.cloud_topic
+        self._joint_states_topic = '/' + sim.joint_states_topic
         self._world, self._base_frame = world, robot.base_frame
         self._transforms = JointTransforms(world.model)
         self._independent = set(self._transforms.independent_joint_names)
@@ -144,7 +149,7 @@ class TrialRecorder:
         if cloud.stamp == self._last_cloud:
             return
         self._last_cloud = cloud.stamp
-        self.recording.write('/' + _sim_topics().cloud_topic,
+        self.recording.write(self._cloud_topic,
                              cloud_to_msg(cloud.points, frame_id=cloud.frame_id,
                                           stamp=cloud.stamp),
                              time_ns=seconds_to_ns(cloud.stamp))
@@ -166,7 +171,7 @@ class TrialRecorder:
         now = world.time
         names, positions, velocities, efforts = world.joint_state()
         time_ns = seconds_to_ns(now)
-        self.recording.write('/' + _sim_topics().joint_states_topic, arrays_to_joint_state(
+        self.recording.write(self._joint_states_topic, arrays_to_joint_state(
             names, positions, velocities=velocities, efforts=efforts, stamp=now),
             time_ns=time_ns)
         # As the state_publisher does: the URDF's independent joints; mimic ones follow.
@@ -205,10 +210,3 @@ def _stamp(seconds: float):
     from ar601m_grasp.ros.conversions import seconds_to_time
 
     return seconds_to_time(seconds)
-
-
-def _sim_topics():
-    """The sim node's default topic names (the graph's), which the trial's file uses too."""
-    from ar601m_grasp.sim.config import SimNodeConfig
-
-    return SimNodeConfig()
