@@ -9,7 +9,8 @@ closure, lift, time per stage). Pictures (``<out>/demo/*.png``), all from what t
 publish: the camera's view before and after (the depth channel of the sim's organised
 PointCloud2), the cloud in base_link with the detected handles (the detector's answer; the
 chosen one from the result), and the planned arm path (the result's trajectory, the palm
-through forward kinematics).
+through forward kinematics). With ``record``, the demo node also records the graph's topics
+and the planned trajectory into an MCAP file (ros.recording, docs/recording.md).
 
 Headless, nobody watches the simulation, so it runs as fast as the CPU allows
 (``graph.UNWATCHED_PARAMETERS``); with ``gui`` it opens PyBullet's window and runs in real
