@@ -215,13 +215,14 @@ def record_graph(node, recording: GraspRecording) -> list:
     every message into ``recording`` at the node clock's time of receipt (rosbag2's log
     time). Returns the subscriptions."""
     from ar601m_grasp_interfaces.msg import HandleArray
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState, PointCloud2
     from std_msgs.msg import String
     from tf2_msgs.msg import TFMessage
     from visualization_msgs.msg import MarkerArray
 
     from ar601m_grasp.ros.handle_detector_node import HandleDetectorNodeConfig
-    from ar601m_grasp.ros.sim_node import CLOUD_QOS
     from ar601m_grasp.ros.state_publisher_node import StatePublisherNodeConfig
     from ar601m_grasp.ros.tf_buffer import LATCHED_QOS, TF_QOS, TF_STATIC_TOPIC, TF_TOPIC
     from ar601m_grasp.sim.config import SimNodeConfig
@@ -229,7 +230,8 @@ def record_graph(node, recording: GraspRecording) -> list:
     sim, detector = SimNodeConfig(), HandleDetectorNodeConfig()
     publisher = StatePublisherNodeConfig()
     queued = RECORD_QUEUE_DEPTH
-    wanted = ((sim.cloud_topic, PointCloud2, CLOUD_QOS),
+    # The cloud best effort: that matches a reliable publisher and a sensor-data one alike.
+    wanted = ((sim.cloud_topic, PointCloud2, qos_profile_sensor_data),
               (sim.joint_states_topic, JointState, queued),
               (detector.handles_topic, HandleArray, queued),
               (detector.markers_topic, MarkerArray, queued),
@@ -238,6 +240,9 @@ def record_graph(node, recording: GraspRecording) -> list:
               (publisher.robot_description_topic, String, LATCHED_QOS))
     clock = node.get_clock()
     subscriptions: list = []
+    # A group of their own: a cloud being written must not hold up the node's other
+    # callbacks (the demo's action client).
+    group = MutuallyExclusiveCallbackGroup()
 
     def writer(index: int):
         def write(message) -> None:
@@ -248,6 +253,7 @@ def record_graph(node, recording: GraspRecording) -> list:
         return write
 
     for index, (topic, message_type, qos) in enumerate(wanted):
-        subscriptions.append(node.create_subscription(message_type, topic, writer(index), qos))
+        subscriptions.append(node.create_subscription(message_type, topic, writer(index), qos,
+                                                      callback_group=group))
     return subscriptions
 
