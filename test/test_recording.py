@@ -172,6 +172,23 @@ def test_a_recording_path_that_cannot_be_written_is_refused_with_the_reason(tmp_
         GraspRecording('/proc/grasp.mcap')
 
 
+def test_a_recording_that_cannot_be_written_out_says_why(tmp_path):
+    """/dev/full takes the file but no byte of it: the error comes (from a write or from
+    close) as a RecordingError with the system's reason, and the file counts as closed."""
+    from std_msgs.msg import String
+
+    recording = GraspRecording('/dev/full')
+    with pytest.raises(RecordingError, match='No space left on device'):
+        for index in range(3):
+            recording.write('/text', String(data='x' * 100_000), time_ns=index)
+        recording.close()
+    if not recording.closed:  # a write failed first: finishing fails the same way
+        with pytest.raises(RecordingError, match='No space left on device'):
+            recording.close()
+    recording.close()  # a second close does nothing, and raises nothing
+    assert recording.closed
+
+
 @pytest.mark.parametrize('command', ['trial', 'demo'])
 def test_a_bad_record_path_fails_before_the_grasp(tmp_path, capsys, command):
     import time

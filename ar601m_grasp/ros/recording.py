@@ -181,8 +181,12 @@ class GraspRecording:
             if schema is None:
                 schema = self._writer.register_msgdef(type_name, message_definition(type_name))
                 self._schemas[type_name] = schema
-            self._writer.write_message(topic, schema, message, log_time=time_ns,
-                                       publish_time=time_ns, sequence=self.counts[topic])
+            try:
+                self._writer.write_message(topic, schema, message, log_time=time_ns,
+                                           publish_time=time_ns, sequence=self.counts[topic])
+            except OSError as exc:  # a full disk, a file system gone away
+                raise RecordingError(f'writing {topic} to {self.path} failed: '
+                                     f'{exc.strerror or exc}') from exc
             self.counts[topic] += 1
 
     def close(self) -> None:
@@ -191,10 +195,18 @@ class GraspRecording:
             if self._closed:
                 return
             self._closed = True
+            error: OSError | None = None
             try:
                 self._writer.finish()
-            finally:
+            except OSError as exc:
+                error = exc
+            try:  # closed also when finishing failed; a second error says the same
                 self._stream.close()
+            except OSError as exc:
+                error = error or exc
+            if error is not None:
+                raise RecordingError(f'finishing {self.path} failed: '
+                                     f'{error.strerror or error}') from error
 
     def summary(self) -> str:
         """One line: how many messages on which topics went where."""
@@ -244,12 +256,18 @@ def record_graph(node, recording: GraspRecording) -> list:
     # callbacks (the demo's action client).
     group = MutuallyExclusiveCallbackGroup()
 
+    failed: list[str] = []  # the first write error: logged once, then nothing is recorded
+
     def writer(index: int):
         def write(message) -> None:
-            if recording.closed:  # a message still in flight as the demo ends
+            if recording.closed or failed:  # a message in flight as the demo ends
                 return
-            recording.write(subscriptions[index].topic_name, message,
-                            time_ns=clock.now().nanoseconds)
+            try:
+                recording.write(subscriptions[index].topic_name, message,
+                                time_ns=clock.now().nanoseconds)
+            except RecordingError as exc:  # the grasp goes on without its recording
+                failed.append(str(exc))
+                node.get_logger().error(f'recording stopped: {exc}')
         return write
 
     for index, (topic, message_type, qos) in enumerate(wanted):
