@@ -32,7 +32,8 @@
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>ompl</exec_depend>
   <!-- No rosdep keys exist for these; install them with pip (see requirements.txt). -->
-  <!-- open3d, pybullet, yourdfpy, toppra, python-lzf (PCD binary_compressed) -->
+  <!-- open3d, pybullet, yourdfpy, toppra, python-lzf (PCD binary_compressed), mcap and
+       mcap-ros2-support (--record) -->
 
   <test_depend>python3-pytest</test_depend>
 
