@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # Build the interface packages with the venv's cmake and install them into the venv prefix,
 # where rclpy (from the PyPI ROS wheels) and ament_index find them with no environment
-# variables at run time: tf2_msgs (upstream's TFMessage, under upstream/: the wheels have no
-# tf2_msgs) and ar601m_grasp_interfaces.
+# variables at run time: tf2_msgs (upstream's TFMessage) and control_msgs (upstream's
+# FollowJointTrajectory), both under upstream/ (the wheels have neither), and
+# ar601m_grasp_interfaces.
 #   usage: bash interfaces/build.sh <venv_prefix>
 # Build folders: <repo>/build/interfaces/<package>. Quiet on success; on failure prints the log and
 # exits non-zero. Safe to run again: an unchanged package rebuilds and reinstalls nothing.
 # (In a ROS 2 workspace, build ours with colcon instead: colcon build --paths <repo>/interfaces;
-# there tf2_msgs comes with ROS, e.g. apt's ros-<distro>-tf2-msgs.)
+# there tf2_msgs and control_msgs come with ROS, e.g. apt's ros-<distro>-tf2-msgs and
+# ros-<distro>-control-msgs.)
 set -euo pipefail
 
 if [ $# -ne 1 ]; then
@@ -56,4 +58,5 @@ run() {
   fi
 }
 build "$SRC_DIR/upstream/tf2_msgs" tf2_msgs
+build "$SRC_DIR/upstream/control_msgs" control_msgs
 build "$SRC_DIR" ar601m_grasp_interfaces

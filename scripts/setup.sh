@@ -45,7 +45,7 @@ fi
 # 3. The interface package (rosidl, ament_cmake), built and installed into the venv prefix.
 key=$(digest $(find interfaces -type f -not -path '*/__pycache__/*' | sort) requirements.txt)
 if ! stamp_ok interfaces "$key"; then
-  say 'building the interface packages tf2_msgs and ar601m_grasp_interfaces'
+  say 'building the interface packages tf2_msgs, control_msgs and ar601m_grasp_interfaces'
   bash interfaces/build.sh "$VENV"
   stamp_set interfaces "$key"
 fi
