@@ -13,8 +13,12 @@
     fingers_service: 'solve_fingers'
     # PlanArm service; read-only
     plan_service: 'plan_arm'
-    # ExecuteTrajectory action; read-only
-    execute_action: 'execute_trajectory'
+    # the arm joints' control_msgs/FollowJointTrajectory action (a joint_trajectory_controller of
+    # the 7 arm joints); read-only
+    arm_controller_action: 'arm_controller/follow_joint_trajectory'
+    # the hand's FollowJointTrajectory action (a joint_trajectory_controller of the 5 active finger
+    # joints); read-only
+    hand_controller_action: 'hand_controller/follow_joint_trajectory'
     # JointState topic of the current joints; read-only
     joint_states_topic: 'joint_states'
     # the robot's base frame; read-only

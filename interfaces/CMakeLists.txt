@@ -44,7 +44,6 @@ set(srv_files
   srv/GetGroundTruth.srv
 )
 set(action_files
-  action/ExecuteTrajectory.action
   action/Grasp.action
 )
 

@@ -11,7 +11,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from ar601m_grasp_interfaces.action import ExecuteTrajectory
 from ar601m_grasp_interfaces.msg import Cylinder, HandleArray, ObjectPart
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg
 from ar601m_grasp_interfaces.srv import (
@@ -23,6 +22,8 @@ from ar601m_grasp_interfaces.srv import (
     SolveFingers,
 )
 from builtin_interfaces.msg import Duration
+from control_msgs.action import FollowJointTrajectory
+from control_msgs.msg import JointTolerance
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, Vector3
 from hypothesis import strategies as st
 from sensor_msgs.msg import JointState, PointCloud2
@@ -282,9 +283,20 @@ def trajectories(draw, templates: Templates) -> JointTrajectory:
     return JointTrajectory(joint_names=names, points=points)
 
 
+def joint_tolerances(templates: Templates):
+    """control_msgs/JointTolerance lists: known and unknown joints, valid (> 0, 0, -1) and
+    invalid (other negatives, NaN) values."""
+    values = st.sampled_from((0.0, -1.0, 0.1, -0.5, math.nan, math.inf))
+    tolerance = st.builds(JointTolerance,
+                          name=st.sampled_from((*templates.arm_joints[:2], 'elbow', '')),
+                          position=values, velocity=values, acceleration=values)
+    return st.lists(tolerance, max_size=2)
+
+
 def execute_goals(templates: Templates):
-    return st.builds(lambda trajectory: ExecuteTrajectory.Goal(trajectory=trajectory),
-                     trajectories(templates))
+    return st.builds(lambda trajectory, path, goal: FollowJointTrajectory.Goal(
+        trajectory=trajectory, path_tolerance=path, goal_tolerance=goal),
+        trajectories(templates), joint_tolerances(templates), joint_tolerances(templates))
 
 
 def handle_arrays(_templates: Templates):
@@ -305,7 +317,7 @@ SERVICE_INPUTS: dict[str, tuple[str, type, Callable]] = {
     'detect_handles': ('service', DetectHandles, detect_requests),
     'reset_scene': ('service', ResetScene, reset_requests),
     'get_ground_truth': ('service', GetGroundTruth, ground_truth_requests),
-    'execute_trajectory': ('action', ExecuteTrajectory, execute_goals),
+    'arm_controller/follow_joint_trajectory': ('action', FollowJointTrajectory, execute_goals),
     'camera/depth/points': ('topic', PointCloud2, lambda _t: clouds()),
     'joint_states': ('topic', JointState, joint_states),
     'handles': ('topic', HandleArray, handle_arrays),

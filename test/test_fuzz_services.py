@@ -8,7 +8,6 @@ from collections import Counter
 
 import pytest
 import rclpy
-from ar601m_grasp_interfaces.action import ExecuteTrajectory
 from ar601m_grasp_interfaces.srv import (
     ComputeHandTarget,
     DetectHandles,
@@ -16,6 +15,7 @@ from ar601m_grasp_interfaces.srv import (
     PlanArm,
     SolveFingers,
 )
+from control_msgs.action import FollowJointTrajectory
 from fuzz_requests import SERVICE_INPUTS, Templates, bottle_handle, inputs
 from hypothesis import HealthCheck, Phase, given, seed, settings
 from hypothesis import strategies as st
@@ -30,6 +30,8 @@ from ar601m_grasp.ros.graph import UNWATCHED_PARAMETERS, start_in_process
 from ar601m_grasp.ros.safe_callbacks import INTERNAL_ERROR
 from ar601m_grasp.ros.service_calls import call_service
 
+# The sim's arm controller (control_msgs/FollowJointTrajectory).
+ARM_CONTROLLER = 'arm_controller/follow_joint_trajectory'
 FUZZ_INPUTS = 2000  # requests, goals and messages in all
 BATCH = 10  # sent at once, then all answers awaited
 ANSWER_TIMEOUT = 60.0  # [s] for a batch's answers: a hang shows as a missing answer
@@ -71,7 +73,7 @@ def fuzzed():
             while ready is not None and not ready() and time.monotonic() < deadline:
                 time.sleep(0.05)
         yield node, ends, templates
-        ends['execute_trajectory'].destroy()
+        ends[ARM_CONTROLLER].destroy()
 
 
 class Tally:
@@ -124,8 +126,10 @@ def _await_batch(pending, ends, tally: Tally) -> None:
             tally.failures.append(f'{name}: the goal got no result within {ANSWER_TIMEOUT} s')
             continue
         tally.answered[name] += 1
-        if INTERNAL_ERROR in future.result().result.message:
-            tally.failures.append(f'{name}: {future.result().result.message}')
+        result = future.result().result
+        message = getattr(result, 'message', None) or getattr(result, 'error_string', '')
+        if INTERNAL_ERROR in message:
+            tally.failures.append(f'{name}: {message}')
 
 
 def test_every_fuzzed_request_is_answered_and_every_node_keeps_serving(fuzzed):
@@ -171,7 +175,7 @@ def test_every_fuzzed_request_is_answered_and_every_node_keeps_serving(fuzzed):
         assert response.success or name in ('detect_handles', 'get_ground_truth'), (
             name, response.message)
         assert INTERNAL_ERROR not in response.message
-    handle = ends['execute_trajectory'].send_goal_async(ExecuteTrajectory.Goal())
+    handle = ends[ARM_CONTROLLER].send_goal_async(FollowJointTrajectory.Goal())
     done = threading.Event()
     handle.add_done_callback(lambda _f: done.set())
     assert done.wait(ANSWER_TIMEOUT), 'the sim no longer answers goals'

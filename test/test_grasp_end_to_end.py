@@ -8,7 +8,9 @@ with this process as the client. One graph per mode serves all five objects, so 
 paid once per mode. For each object: ResetScene puts it at its default pose, the client waits
 until the detector has seen a cloud of the new scene, and a Grasp goal (best handle, lift)
 must succeed by the robot's own verdict, and the sim's ground truth afterwards must agree:
-OBJECTS.md's lift (>= 0.10 m) and slip (< 0.02 m).
+OBJECTS.md's lift (>= 0.10 m) and slip (< 0.02 m). The motions go through the sim's
+control_msgs/FollowJointTrajectory controllers (arm_controller, hand_controller), and the
+Grasp feedback during the approach and the lift must come at >= 5 Hz.
 
 Each object gets at most GOALS_PER_OBJECT goals: the physics lets a held object slip past
 0.02 m now and then (the bench: 6 % of grasps over 200 seeded trials), and a second goal
@@ -63,6 +65,8 @@ VIEW_TIMEOUT = 30.0  # a reset, and the detector seeing its cloud [s]
 GOAL_TIMEOUT = 120.0  # one whole goal: a bound on hanging, not an expectation [s]
 STOP_WAIT = 20.0  # a node process ending after SIGINT [s]
 CLIENT_THREADS = 4
+# Grasp feedback during the approach and the lift: at least this often [Hz] (issue 14, item 7).
+MIN_MOTION_FEEDBACK_RATE = 5.0
 
 
 def check_ended_cleanly(outcome: GraspOutcome) -> None:
@@ -123,6 +127,17 @@ def check_lifted(name: str, outcome: GraspOutcome) -> None:
     assert list(dict.fromkeys(stages)) == list(STAGES)
     progress = [f.progress for _, f in outcome.feedback]
     assert progress == sorted(progress) and 0.0 <= progress[0] and progress[-1] < 1.0
+    # During the motions the feedback reports the fraction of the motion done, often: the
+    # approach's messages (received, wall time) come at MIN_MOTION_FEEDBACK_RATE or more.
+    for stage in ('approach', 'lift'):
+        stamps = [t for t, f in outcome.feedback if f.stage == stage]
+        assert len(stamps) >= 3, (stage, len(stamps))
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        print(f'{name}: {stage} feedback {rate:.1f} Hz ({len(stamps)} messages in '
+              f'{stamps[-1] - stamps[0]:.2f} s)')
+        assert rate >= MIN_MOTION_FEEDBACK_RATE, (stage, rate)
+    assert any('of the motion done' in f.detail for _, f in outcome.feedback
+               if f.stage == 'approach')
 
 
 # --- (a) every node in this process ------------------------------------------------------------

@@ -34,7 +34,7 @@ SRV_NAMES = (
     'ResetScene',
     'GetGroundTruth',
 )
-ACTION_NAMES = ('ExecuteTrajectory', 'Grasp')
+ACTION_NAMES = ('Grasp',)
 
 SERVICE_TIMEOUT_S = 5.0  # discovery and one call on localhost take well under a second
 SUBPROCESS_TIMEOUT_S = 60.0
@@ -117,9 +117,6 @@ EXPECTED_PARTS: dict[str, tuple[str, ...]] = {
         'slip',
         'lifted',
     ),
-    'ExecuteTrajectory.Goal': ('trajectory',),
-    'ExecuteTrajectory.Result': ('success', 'message', 'duration', 'max_tracking_error'),
-    'ExecuteTrajectory.Feedback': ('time_from_start', 'progress'),
     'Grasp.Goal': (
         'mode',
         'handle_index',

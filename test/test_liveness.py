@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from ar601m_grasp_interfaces.action import ExecuteTrajectory
+from control_msgs.action import FollowJointTrajectory
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from std_srvs.srv import Trigger
@@ -37,11 +37,11 @@ from ar601m_grasp.ros.spin import (
 
 REPO = Path(__file__).resolve().parent.parent
 # A toy node in its own process, run as every node's main() runs (run_node: the DDS profile
-# with the short lease): service 'toy' (Trigger) and action 'toy_motion' (ExecuteTrajectory)
-# answer after argv[1] seconds.
+# with the short lease): service 'toy' (Trigger) and action 'toy_motion'
+# (control_msgs/FollowJointTrajectory) answer after argv[1] seconds.
 TOY_SERVER = """
 import sys, time
-from ar601m_grasp_interfaces.action import ExecuteTrajectory
+from control_msgs.action import FollowJointTrajectory
 from rclpy.action import ActionServer
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -53,7 +53,7 @@ class Toy(Node):
     def __init__(self):
         super().__init__('toy_server')
         self.create_service(Trigger, 'toy', self.on_request)
-        ActionServer(self, ExecuteTrajectory, 'toy_motion', self.on_goal)
+        ActionServer(self, FollowJointTrajectory, 'toy_motion', self.on_goal)
         print('ready', flush=True)
 
     def on_request(self, request, response):
@@ -64,7 +64,7 @@ class Toy(Node):
     def on_goal(self, goal_handle):
         time.sleep(DELAY)
         goal_handle.succeed()
-        return ExecuteTrajectory.Result(success=True, message='done')
+        return FollowJointTrajectory.Result(error_string='done')
 
 raise SystemExit(run_node(Toy, []))
 """
@@ -91,12 +91,12 @@ def kill(process: subprocess.Popen) -> None:
 
 @pytest.fixture
 def caller(ros_context):
-    """A client node spun in the background; its Trigger client and ExecuteTrajectory client."""
+    """A client node spun in the background; its Trigger and FollowJointTrajectory clients."""
     executor = MultiThreadedExecutor(num_threads=4, context=ros_context)
     node = rclpy.create_node('liveness_caller', context=ros_context)
     group = ReentrantCallbackGroup()
     client = node.create_client(Trigger, 'toy', callback_group=group)
-    action = ActionClient(node, ExecuteTrajectory, 'toy_motion', callback_group=group)
+    action = ActionClient(node, FollowJointTrajectory, 'toy_motion', callback_group=group)
     executor.add_node(node)
     with spinning(executor):
         yield node, client, action
@@ -180,7 +180,7 @@ def test_an_action_server_killed_mid_goal_is_named_within_2_s(caller):
     node, _, action = caller
     toy = start_toy(SLOW)
     try:
-        handle = send_goal(node, action, 'toy_motion', ExecuteTrajectory.Goal(),
+        handle = send_goal(node, action, 'toy_motion', FollowJointTrajectory.Goal(),
                            timeout=TIMEOUT)
         assert handle.accepted
         error, seconds = kill_during(toy, lambda: goal_result(node, handle, 'toy_motion',

@@ -16,8 +16,8 @@ from conftest import spin_until
 pytest.importorskip('ar601m_grasp_interfaces')
 
 import rclpy  # noqa: E402
-from ar601m_grasp_interfaces.action import ExecuteTrajectory  # noqa: E402
 from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene  # noqa: E402
+from control_msgs.action import FollowJointTrajectory  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
@@ -66,9 +66,10 @@ def _call(executor, client_node, service_type, name, request):
 
 
 def _execute(executor, client_node, trajectory: JointTrajectory):
-    action = ActionClient(client_node, ExecuteTrajectory, 'execute_trajectory')
+    action = ActionClient(client_node, FollowJointTrajectory,
+                          'arm_controller/follow_joint_trajectory')
     assert spin_until(executor, action.server_is_ready, TIMEOUT)
-    sent = action.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory))
+    sent = action.send_goal_async(FollowJointTrajectory.Goal(trajectory=trajectory))
     assert spin_until(executor, sent.done, TIMEOUT)
     goal_handle = sent.result()
     assert goal_handle.accepted
@@ -153,8 +154,7 @@ def test_arm_trajectory_through_the_action_moves_the_joint_states(graph):
     middle = (start + goal) / 2
     result = _execute(executor, client, _trajectory(model.arm_joint_names, [0.5, 1.0],
                                                     [middle, goal]))
-    assert result.success, result.message
-    assert result.max_tracking_error < 0.05
+    assert result.error_code == FollowJointTrajectory.Result.SUCCESSFUL, result.error_string
     assert spin_until(executor, lambda: np.allclose(
         pick_joint_positions(states[-1], model.arm_joint_names), goal, atol=0.02), TIMEOUT)
     # The states passed through the middle on the way.
@@ -182,14 +182,17 @@ def test_bad_input_fails_with_a_message_and_the_node_keeps_running(graph, tmp_pa
         assert reason in response.message, response.message
     model = RobotModel()
     arm = list(model.arm_joint_names)
+    codes = FollowJointTrajectory.Result
     bad = {
-        'unknown joint name': _trajectory(['elbow', *arm[1:]], [1.0], [np.zeros(7)]),
-        'increase strictly': _trajectory(arm, [1.0, 0.5], [np.zeros(7), np.zeros(7)]),
+        "not arm_controller's": (_trajectory(['elbow', *arm[1:]], [1.0], [np.zeros(7)]),
+                                 codes.INVALID_JOINTS),
+        'increase strictly': (_trajectory(arm, [1.0, 0.5], [np.zeros(7), np.zeros(7)]),
+                              codes.INVALID_GOAL),
     }
-    for reason, trajectory in bad.items():
+    for reason, (trajectory, code) in bad.items():
         result = _execute(executor, client, trajectory)
-        assert not result.success
-        assert reason in result.message, result.message
+        assert result.error_code == code, result.error_string
+        assert reason in result.error_string, result.error_string
     # Still alive, and the scene is the start-up bottle.
     truth = _call(executor, client, GetGroundTruth, 'get_ground_truth', GetGroundTruth.Request())
     assert truth.success and truth.object == 'bottle'

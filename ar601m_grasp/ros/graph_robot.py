@@ -1,9 +1,19 @@
 """The grasp sequence's two ports on a ROS 2 graph: the robot (RosGraphRobot) and the
 computing stages (RemoteSolvers), each a client of other nodes.
 
-RosGraphRobot: the joints and the fingers from ``joint_states``; motions through the
-``execute_trajectory`` action (the sim node, or a driver of a real arm that serves it); the
-camera's frames stay with the handle_detector node, which subscribes to them, so
+RosGraphRobot: the joints and the fingers from ``joint_states``; motions through
+control_msgs/FollowJointTrajectory, as ros2_control's joint_trajectory_controllers serve it:
+``arm_controller/follow_joint_trajectory`` for the arm joints and
+``hand_controller/follow_joint_trajectory`` for the active finger joints (the sim node, or a
+real arm's controllers; the names are parameters). A trajectory of both is split and sent to
+both at once (each stamped 0: start on receipt; both end at its end), a failure of one cancels
+the other; the result codes become MotionResult outcomes (PATH_TOLERANCE_VIOLATED 'blocked',
+GOAL_TOLERANCE_VIOLATED 'goal', INVALID_* 'rejected', canceled 'cancelled'), the feedback the
+motion's progress (the least advanced controller's time from start over its duration). Hand
+goals erase the fingers' goal position tolerance (-1): a finger stopped short by the object is
+the expected end of a close, the sequence judges the hold from the finger state; the goal
+velocity tolerance stays the controller's (stopped), so a hand goal ends when the fingers have
+stopped. The camera's frames stay with the handle_detector node, which subscribes to them, so
 ``latest_cloud`` hands the sequence a reference to "the detector's latest frame" and no
 cloud is copied through this node. RemoteSolvers: the handle_detector's ``detect_handles``,
 hand_target's ``compute_hand_target``, finger_solver's ``solve_fingers`` and arm_planner's
@@ -20,9 +30,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from ar601m_grasp_interfaces.action import ExecuteTrajectory
+from action_msgs.msg import GoalStatus
 from ar601m_grasp_interfaces.msg import FingerSolution as FingerSolutionMsg
 from ar601m_grasp_interfaces.srv import ComputeHandTarget, DetectHandles, PlanArm, SolveFingers
+from control_msgs.action import FollowJointTrajectory
+from control_msgs.msg import JointTolerance
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.client import Client
@@ -46,6 +58,7 @@ from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.ros.conversions import (
     arrays_to_joint_state,
     cloud_to_msg,
+    duration_to_seconds,
     matrix_to_pose_stamped,
     msg_to_trajectory,
     pick_joint_positions,
@@ -67,6 +80,15 @@ from ar601m_grasp.ros.service_calls import (
 POLL_PERIOD = 0.05
 # A sample of the plan equal to PlanArm's goal_state within this is the grasp [rad].
 GOAL_MATCH_TOLERANCE = 1e-6
+# control_msgs/JointTolerance's "erased": the tolerance is not checked.
+ERASED_TOLERANCE = -1.0
+_RESULT = FollowJointTrajectory.Result
+# A FollowJointTrajectory error code -> the MotionResult outcome (and the code's name).
+OUTCOMES = {_RESULT.PATH_TOLERANCE_VIOLATED: ('blocked', 'PATH_TOLERANCE_VIOLATED'),
+            _RESULT.GOAL_TOLERANCE_VIOLATED: ('goal', 'GOAL_TOLERANCE_VIOLATED'),
+            _RESULT.INVALID_GOAL: ('rejected', 'INVALID_GOAL'),
+            _RESULT.INVALID_JOINTS: ('rejected', 'INVALID_JOINTS'),
+            _RESULT.OLD_HEADER_TIMESTAMP: ('rejected', 'OLD_HEADER_TIMESTAMP')}
 
 
 class RemoteCallError(GraspError):
@@ -85,7 +107,8 @@ class GraphNames:
     target_service: str = 'compute_hand_target'
     fingers_service: str = 'solve_fingers'
     plan_service: str = 'plan_arm'
-    execute_action: str = 'execute_trajectory'
+    arm_controller_action: str = 'arm_controller/follow_joint_trajectory'
+    hand_controller_action: str = 'hand_controller/follow_joint_trajectory'
     joint_states_topic: str = 'joint_states'
     base_frame: str = 'base_link'
     server_wait: float = 2.0
@@ -142,11 +165,16 @@ class Waiter:
         except ServiceCallError as exc:
             raise RemoteCallError(self._why(exc, f"action '{name}'")) from exc
 
-    def result(self, goal_handle, name: str, timeout: float, *, cancellable: bool = True):
+    def result(self, goal_handle, name: str, timeout: float, *, cancellable: bool = True,
+               stop_when: Callable[[], bool] = lambda: False):
+        """The goal's result; also ends (RemoteCallError) as soon as ``stop_when()``."""
+        def stop() -> bool:
+            return self._stop() or stop_when()
+
         try:
             return goal_result(self.node, goal_handle, name, timeout=self._bounded(timeout)
                                if cancellable else timeout,
-                               should_stop=self._stop if cancellable else (lambda: False))
+                               should_stop=stop if cancellable else stop_when)
         except ServiceCallError as exc:
             raise RemoteCallError(self._why(exc, f"action '{name}'")) from exc
 
@@ -185,14 +213,52 @@ class LatestJointState:
 DETECTOR_LATEST = "the handle_detector node's latest cloud"
 
 
+@dataclass(frozen=True)
+class _Part:
+    """One controller's share of a motion: its action, client, goal and duration [s]."""
+
+    action: str
+    client: ActionClient
+    goal: FollowJointTrajectory.Goal
+    duration: float
+
+
+def split_by_controller(trajectory: Trajectory, controllers: dict[str, tuple[str, ...]]
+                        ) -> dict[str, Trajectory]:
+    """The trajectory's part for each controller (action name -> its joints) that it names;
+    InvalidInputError for a joint that no controller moves."""
+    names = trajectory.joint_names
+    unknown = [n for n in names if not any(n in joints for joints in controllers.values())]
+    if unknown:
+        raise InvalidInputError(
+            f'joint(s) {unknown} belong to no controller; valid: '
+            + '; '.join(f'{action}: {list(joints)}' for action, joints in controllers.items()))
+    parts = {}
+    for action, joints in controllers.items():
+        columns = [k for k, n in enumerate(names) if n in joints]
+        if not columns:
+            continue
+        parts[action] = Trajectory(
+            tuple(names[k] for k in columns), trajectory.times,
+            trajectory.positions[:, columns],
+            None if trajectory.velocities is None else trajectory.velocities[:, columns],
+            None if trajectory.accelerations is None else trajectory.accelerations[:, columns])
+    return parts
+
+
 class RosGraphRobot:
     """GraspRobot on a ROS 2 graph (see the module docstring)."""
 
     def __init__(self, node: Node, model: RobotModel, names: GraphNames, waiter: Waiter,
-                 joints: LatestJointState, execute: ActionClient) -> None:
+                 joints: LatestJointState, controllers: dict[str, ActionClient]) -> None:
+        """``controllers``: a FollowJointTrajectory client by action name, for
+        names.arm_controller_action and names.hand_controller_action."""
         self.node, self.model, self.names, self.waiter = node, model, names, waiter
-        self.joints, self._execute = joints, execute
+        self.joints, self._clients = joints, controllers
         self.base_frame = names.base_frame
+        self._hand_joints = tuple(model.finger_active_names)
+        self._controller_joints = {names.arm_controller_action: tuple(model.arm_joint_names),
+                                   names.hand_controller_action: self._hand_joints}
 
     def latest_cloud(self) -> Cloud:
         return Cloud(points=np.empty((0, 3)), frame_id='', source=DETECTOR_LATEST)
@@ -213,32 +279,102 @@ class RosGraphRobot:
         positions, efforts = self._positions(self.model.finger_active_names)
         return FingerState(positions=positions, efforts=efforts)
 
+    def _goal(self, action: str, part: Trajectory) -> FollowJointTrajectory.Goal:
+        goal = FollowJointTrajectory.Goal(trajectory=trajectory_to_msg(part, stamp=0.0))
+        if action == self.names.hand_controller_action:
+            goal.goal_tolerance = [JointTolerance(name=n, position=ERASED_TOLERANCE)
+                                   for n in part.joint_names]
+        return goal
+
     def execute(self, trajectory: Trajectory, *, progress: ProgressCallback | None = None,
                 should_cancel: CancelCheck | None = None) -> MotionResult:
-        names, waiter, client = self.names, self.waiter, self._execute
-        action = names.execute_action
-        msg = trajectory_to_msg(trajectory, stamp=0.0)
-
-        def on_feedback(feedback_msg) -> None:
-            if progress is not None:
-                progress(float(feedback_msg.feedback.progress))
-
-        handle = waiter.send_goal(client, action, ExecuteTrajectory.Goal(trajectory=msg),
-                                  timeout=names.server_wait + names.execute_margin,
-                                  wait=names.server_wait, feedback_callback=on_feedback)
-        if not handle.accepted:
-            return MotionResult(False, 'rejected', f"action '{action}' rejected the trajectory")
-        timeout = trajectory.duration * names.execute_slowdown + names.execute_margin
+        names, waiter = self.names, self.waiter
+        began = time.monotonic()
         try:
-            answer = waiter.result(handle, action, timeout)
-        except RemoteCallError as exc:
-            if action_server_count(self.node, action) > 0:  # a dead server needs no cancel
-                self._stop(handle, action)
-            outcome = 'cancelled' if waiter.should_cancel() else 'failed'
-            return MotionResult(False, outcome, str(exc))
+            split = split_by_controller(trajectory, self._controller_joints)
+        except InvalidInputError as exc:
+            return MotionResult(False, 'rejected', str(exc))
+        parts = [_Part(action, self._clients[action], self._goal(action, part), part.duration)
+                 for action, part in split.items()]
+        done = {part.action: 0.0 for part in parts}  # fraction of each part executed
+        lock = threading.Lock()
+
+        def on_feedback(part: _Part, feedback_msg) -> None:
+            elapsed = duration_to_seconds(feedback_msg.feedback.desired.time_from_start)
+            with lock:
+                done[part.action] = 1.0 if part.duration <= 0.0 else min(
+                    1.0, elapsed / part.duration)
+                fraction = min(done.values())
+            if progress is not None:
+                progress(fraction)
+
+        handles = []
+        for part in parts:
+            try:
+                handle = waiter.send_goal(
+                    part.client, part.action, part.goal,
+                    timeout=names.server_wait + names.execute_margin, wait=names.server_wait,
+                    feedback_callback=lambda msg, part=part: on_feedback(part, msg))
+            except RemoteCallError as exc:
+                self._stop_all(handles)
+                return MotionResult(False, 'cancelled' if waiter.should_cancel() else 'failed',
+                                    str(exc), time.monotonic() - began)
+            if not handle.accepted:
+                self._stop_all(handles)
+                return MotionResult(False, 'rejected', f"action '{part.action}' rejected the "
+                                                       'goal', time.monotonic() - began)
+            handles.append((part, handle, handle.get_result_async()))
+        timeout = trajectory.duration * names.execute_slowdown + names.execute_margin
+
+        def failed(future) -> bool:
+            if not future.done() or future.result() is None:
+                return False
+            answer = future.result()
+            return answer.status != GoalStatus.STATUS_SUCCEEDED or \
+                answer.result.error_code != _RESULT.SUCCESSFUL
+
+        outcomes = []
+        for part, handle, _future in handles:
+            others = [f for p, _h, f in handles if p is not part]
+            try:
+                answer = waiter.result(handle, part.action, timeout,
+                                       stop_when=lambda others=others: any(map(failed, others)))
+            except RemoteCallError as exc:
+                self._stop_all(handles)
+                if any(map(failed, others)):
+                    continue  # the other controller failed first: its result says why
+                outcome = 'cancelled' if waiter.should_cancel() else 'failed'
+                return MotionResult(False, outcome, str(exc), time.monotonic() - began)
+            outcomes.append(self._motion_result(part.action, answer))
+            if not outcomes[-1].success:
+                self._stop_all(handles)
+                break
+        for part, _handle, future in handles:
+            if failed(future) and not any(o.message.startswith(part.action) for o in outcomes):
+                outcomes.append(self._motion_result(part.action, future.result()))
+        seconds = time.monotonic() - began
+        failure = next((o for o in outcomes if not o.success), None)
+        if failure is not None:
+            return MotionResult(False, failure.outcome, failure.message, seconds)
+        return MotionResult(True, 'done', '; '.join(o.message for o in outcomes), seconds)
+
+    @staticmethod
+    def _motion_result(action: str, answer) -> MotionResult:
         result = answer.result
-        return MotionResult(bool(result.success), 'done' if result.success else 'failed',
-                            result.message, float(result.duration))
+        if answer.status == GoalStatus.STATUS_CANCELED:
+            return MotionResult(False, 'cancelled', f'{action}: canceled ({result.error_string})')
+        if answer.status == GoalStatus.STATUS_SUCCEEDED and \
+                result.error_code == _RESULT.SUCCESSFUL:
+            return MotionResult(True, 'done', f'{action}: {result.error_string}')
+        outcome, code = OUTCOMES.get(result.error_code, ('failed', f'error {result.error_code}'))
+        return MotionResult(False, outcome, f'{action}: {code}: {result.error_string}')
+
+    def _stop_all(self, handles) -> None:
+        """Cancel every running part of a motion and wait (bounded) until each has stopped."""
+        for part, handle, future in handles:
+            if future.done() or action_server_count(self.node, part.action) == 0:
+                continue  # ended, or its server is gone (a dead server needs no cancel)
+            self._stop(handle, part.action)
 
     def _stop(self, handle, action: str) -> None:
         """Cancel a running motion and wait (bounded) until it has stopped."""

@@ -3,7 +3,9 @@
 It runs the package's one grasp sequence (ar601m_grasp.pipeline.sequence) with both of its
 ports on the graph (ros.graph_robot): the computing stages are the handle_detector,
 hand_target, finger_solver and arm_planner nodes' services, the robot is ``joint_states``
-and the ``execute_trajectory`` action (the sim node, or a real arm's driver). So the action
+and two control_msgs/FollowJointTrajectory actions, ``arm_controller/follow_joint_trajectory``
+and ``hand_controller/follow_joint_trajectory`` (the sim node, or a real arm's ros2_control
+joint_trajectory_controllers: the names are parameters). So the action
 chooses, plans and judges exactly as ``ar601m-grasp trial`` does in one process. The verdict
 is the robot's own (the fingers still held by the object after the hold); a simulator's ground
 truth is not asked.
@@ -21,10 +23,11 @@ import threading
 import time
 from dataclasses import dataclass, field, fields
 
-from ar601m_grasp_interfaces.action import ExecuteTrajectory, Grasp
+from ar601m_grasp_interfaces.action import Grasp
 from ar601m_grasp_interfaces.msg import HandTarget as HandTargetMsg
 from ar601m_grasp_interfaces.msg import StageTiming
 from ar601m_grasp_interfaces.srv import ComputeHandTarget, DetectHandles, PlanArm, SolveFingers
+from control_msgs.action import FollowJointTrajectory
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.client import Client
@@ -73,8 +76,13 @@ class GraspServerConfig:
                                  read_only=True)
     fingers_service: str = _param('solve_fingers', 'SolveFingers service', read_only=True)
     plan_service: str = _param('plan_arm', 'PlanArm service', read_only=True)
-    execute_action: str = _param('execute_trajectory', 'ExecuteTrajectory action',
-                                 read_only=True)
+    arm_controller_action: str = _param(
+        'arm_controller/follow_joint_trajectory', "the arm joints' control_msgs/"
+        'FollowJointTrajectory action (a joint_trajectory_controller of the 7 arm joints)',
+        read_only=True)
+    hand_controller_action: str = _param(
+        'hand_controller/follow_joint_trajectory', "the hand's FollowJointTrajectory action (a "
+        'joint_trajectory_controller of the 5 active finger joints)', read_only=True)
     joint_states_topic: str = _param('joint_states', 'JointState topic of the current joints',
                                      read_only=True)
     base_frame: str = _param('base_link', "the robot's base frame", read_only=True)
@@ -143,8 +151,9 @@ class GraspServerNode(Node):
             'fingers': self.create_client(SolveFingers, config.fingers_service,
                                           callback_group=group),
             'plan': self.create_client(PlanArm, config.plan_service, callback_group=group)}
-        self._execute: ActionClient = ActionClient(self, ExecuteTrajectory, config.execute_action,
-                                     callback_group=group)
+        self._controllers: dict[str, ActionClient] = {
+            name: ActionClient(self, FollowJointTrajectory, name, callback_group=group)
+            for name in (config.arm_controller_action, config.hand_controller_action)}
         self._action = ActionServer(
             self, Grasp, config.action_name, execute_callback=self._on_goal,
             goal_callback=self._on_goal_request,
@@ -155,7 +164,8 @@ class GraspServerNode(Node):
         self.shutting_down = True  # a running goal ends (aborted) at its next wait slice
         self._idle.wait(timeout=self.config.cancel_timeout + 1.0)
         self._action.destroy()
-        self._execute.destroy()
+        for client in self._controllers.values():
+            client.destroy()
         super().destroy_node()
 
     @goal_request_callback  # a failure here rejects the goal, with the reason logged
@@ -190,7 +200,7 @@ class GraspServerNode(Node):
             return bool(goal_handle.is_cancel_requested)
 
         waiter.begin_goal(should_cancel, deadline)
-        robot = RosGraphRobot(self, self.model, names, waiter, self._joints, self._execute)
+        robot = RosGraphRobot(self, self.model, names, waiter, self._joints, self._controllers)
         solvers = RemoteSolvers(self, self.model, names, waiter, self._clients_by_stage)
         sequence = GraspSequence(self.model, solvers, config.sequence)
 

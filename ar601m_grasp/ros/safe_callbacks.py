@@ -63,6 +63,12 @@ def _log_failure(node, what: str, exc: Exception) -> str:
 
 def _failed(result_type: type, message: str):
     result = result_type()
+    if hasattr(result, 'error_string'):
+        # control_msgs' results (FollowJointTrajectory): an error code and error_string; a
+        # goal the server could not run is an invalid goal to the client.
+        result.error_code = getattr(result_type, 'INVALID_GOAL', -1)
+        result.error_string = message
+        return result
     result.success = False
     result.message = message
     return result

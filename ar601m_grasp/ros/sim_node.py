@@ -4,19 +4,24 @@ Publishes the Kinect's organised PointCloud2 and its CameraInfo (``cloud_rate``,
 right after every scene reset, so that a client need not wait a period for a view of the new
 scene), joint_states and the simulated time on ``clock`` (rosgraph_msgs/Clock, both at
 ``joint_state_rate``; relative, so /robot1/clock under /robot1: two sims keep two clocks;
-``publish_clock`` false: none); executes arm and hand trajectories through our ExecuteTrajectory
-action; resets the scene (ResetScene) and reports ground truth (GetGroundTruth). All numbers
-are parameters (SimNodeConfig, config/sim.yaml); ``gui`` opens PyBullet's window.
+``publish_clock`` false: none); executes arm and hand trajectories as ros2_control does, through
+control_msgs/FollowJointTrajectory on ``arm_controller/follow_joint_trajectory`` and
+``hand_controller/follow_joint_trajectory`` (ros.trajectory_controller: the goal checks,
+tolerances, error codes and feedback of joint_trajectory_controller; a new goal on a
+controller preempts its running one, which ends aborted, INVALID_GOAL); resets the scene
+(ResetScene) and reports ground truth (GetGroundTruth). All numbers are parameters
+(SimNodeConfig, config/sim.yaml); ``gui`` opens PyBullet's window.
 
 Threads: a stepping thread advances the simulation at ``real_time_factor`` times wall time
 while a trajectory runs, and at most at real time in between (nothing is commanded to move
 then; a faster pace would only take the CPU from the nodes that perceive and plan), as far
 as the CPU allows (a backlog beyond ``max_steps_per_cycle`` is dropped); timers publish;
-the action's execute callback only starts a follower and waits for it (Reentrant group, so
-an arm and a hand trajectory can run together). One lock guards every PyBullet call. Stamps
-are wall time, or the simulated time when this node runs with use_sim_time (its timers run
-on the wall clock either way: on the clock they drive they would never fire). Nodes run with
-``use_sim_time`` follow the absolute /clock: under a namespace, give them -r /clock:=clock.
+an action's execute callback only starts a follower and waits for it, publishing feedback
+every ``feedback_period`` (Reentrant group, so an arm and a hand trajectory run together).
+One lock guards every PyBullet call. Stamps are wall time, or the simulated time when this
+node runs with use_sim_time (its timers run on the wall clock either way: on the clock they
+drive they would never fire). Nodes run with ``use_sim_time`` follow the absolute /clock:
+under a namespace, give them -r /clock:=clock.
 """
 
 from __future__ import annotations
@@ -25,8 +30,8 @@ import threading
 import time
 
 import numpy as np
-from ar601m_grasp_interfaces.action import ExecuteTrajectory
 from ar601m_grasp_interfaces.srv import GetGroundTruth, ResetScene
+from control_msgs.action import FollowJointTrajectory
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock as RosClock
@@ -41,12 +46,21 @@ from ar601m_grasp.ros.conversions import (
     arrays_to_joint_state,
     cloud_to_msg,
     matrix_to_pose_stamped,
-    msg_to_trajectory,
     seconds_to_time,
 )
 from ar601m_grasp.ros.parameters import declare_from_dataclass
 from ar601m_grasp.ros.safe_callbacks import goal_callback, service_callback
 from ar601m_grasp.ros.spin import run_node
+from ar601m_grasp.ros.trajectory_controller import (
+    ERROR_NAMES,
+    OUTCOME_CODES,
+    ControllerSpec,
+    GoalError,
+    controller_specs,
+    feedback_of,
+    goal_to_follow,
+    result_of,
+)
 from ar601m_grasp.sim.config import SimNodeConfig
 from ar601m_grasp.sim.execution import TrajectoryFollower, start_following
 from ar601m_grasp.sim.kinect import SimulatedKinect
@@ -59,8 +73,9 @@ NODE_NAME = 'sim'
 # CameraInfo's rectified projection has no distortion: the render is an ideal pinhole.
 PLUMB_BOB_COEFFICIENTS = 5
 # Executor threads of main(): two trajectories (arm, hand) may each hold one while they run,
-# and the timers and services need theirs.
-EXECUTOR_THREADS = 6
+# a preempting goal one more while the goal it replaces ends, and the timers and services need
+# theirs.
+EXECUTOR_THREADS = 8
 # The cloud: reliable, the newest only. A best-effort cloud (the sensor QoS) of 3.7 MB in
 # fragments between processes arrived 8 times in 31 here (2 Hz, 2 busy cores): a lost fragment
 # loses the whole cloud, while a reliable writer repeats it. Best-effort readers (RViz's
@@ -70,6 +85,9 @@ CLOUD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        durability=qos_profile_sensor_data.durability)
 # Simulated seconds per wall second at most while no trajectory runs.
 IDLE_REAL_TIME_FACTOR = 1.0
+# Why a goal ended early when another goal to its controller replaced it (as
+# joint_trajectory_controller says it).
+PREEMPTED = 'Current goal preempted by new incoming action.'
 # Linux's limits.h: a path's longest component (NAME_MAX) and longest path (PATH_MAX)
 # [bytes]. A longer object "path" made the file check raise OSError (found by the fuzz).
 NAME_MAX, PATH_MAX = 255, 4096
@@ -138,17 +156,28 @@ class SimNode(Node):
                             callback_group=services)
         self.create_service(GetGroundTruth, config.ground_truth_service, self._on_ground_truth,
                             callback_group=services)
-        self._action = ActionServer(
-            self, ExecuteTrajectory, config.execute_action, execute_callback=self._on_execute,
-            goal_callback=lambda _goal: GoalResponse.ACCEPT,
-            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup())
+        model = self._world.model
+        arm, hand = controller_specs(config.execution, model.arm_joint_names,
+                                     model.finger_active_names,
+                                     allow_partial=config.allow_partial_joints_goal)
+        # The running follower of each controller, which a new goal preempts.
+        self._active: dict[str, TrajectoryFollower] = {}
+        group = ReentrantCallbackGroup()
+        self._arm_spec, self._hand_spec = arm, hand
+        self._actions = [
+            ActionServer(self, FollowJointTrajectory, name, execute_callback=callback,
+                         goal_callback=lambda _goal: GoalResponse.ACCEPT,
+                         cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+                         callback_group=group)
+            for callback, name in ((self._on_arm_goal, config.arm_controller_action),
+                                   (self._on_hand_goal, config.hand_controller_action))]
         self._stepper = threading.Thread(target=self._step_loop, name='sim-stepping',
                                          daemon=True)
         self._stepper.start()
         self._started = True
         self.get_logger().info(f'ready: {config.cloud_topic}, {config.joint_states_topic}, '
-                               f'action {config.execute_action}')
+                               f'actions {config.arm_controller_action}, '
+                               f'{config.hand_controller_action}')
 
     # --- lifetime -------------------------------------------------------------------------
     def destroy_node(self) -> None:
@@ -162,7 +191,8 @@ class SimNode(Node):
         self.destroy_timer(self._joint_timer)
         if self._stepper.is_alive():
             self._stepper.join(timeout=2.0)
-        self._action.destroy()
+        for action in self._actions:
+            action.destroy()
         with self._lock:
             self._world.close()
         super().destroy_node()
@@ -303,46 +333,88 @@ class SimNode(Node):
         response.success = True
         return response
 
-    # --- action ---------------------------------------------------------------------------
-    @goal_callback(ExecuteTrajectory)  # any other failure aborts the goal with the reason
-    def _on_execute(self, goal_handle) -> ExecuteTrajectory.Result:
-        result = ExecuteTrajectory.Result()
-        wall_start = time.monotonic()
+    # --- actions --------------------------------------------------------------------------
+    @goal_callback(FollowJointTrajectory)  # any other failure aborts the goal with the reason
+    def _on_arm_goal(self, goal_handle) -> FollowJointTrajectory.Result:
+        return self._follow(self._arm_spec, goal_handle)
+
+    @goal_callback(FollowJointTrajectory)
+    def _on_hand_goal(self, goal_handle) -> FollowJointTrajectory.Result:
+        return self._follow(self._hand_spec, goal_handle)
+
+    def _follow(self, spec: ControllerSpec, goal_handle) -> FollowJointTrajectory.Result:
+        """One FollowJointTrajectory goal of controller ``spec``: checked, followed to its end
+        with feedback, and answered as joint_trajectory_controller does."""
         try:
-            trajectory = msg_to_trajectory(goal_handle.request.trajectory)
+            trajectory, tolerances, delay = goal_to_follow(
+                goal_handle.request, spec, now=self.get_clock().now().nanoseconds * 1e-9)
+        except GoalError as exc:
+            return self._abort(goal_handle, spec, exc.code, str(exc))
+        if delay > 0.0 and not self._wait_start(goal_handle, delay):
+            return self._end_unstarted(goal_handle, spec)
+        try:
             with self._lock:
-                follower = TrajectoryFollower(self._world, trajectory, self.config.execution)
+                previous = self._active.get(spec.name)
+                if previous is not None and previous.result is None:
+                    # A new goal replaces the running one (its callback ends it aborted).
+                    previous.stop(self._world, PREEMPTED)
+                follower = TrajectoryFollower(self._world, trajectory, self.config.execution,
+                                              tolerances=tolerances)
                 start_following(self._world, follower)
+                self._active[spec.name] = follower
         except GraspError as exc:
-            result.success, result.message = False, f'trajectory rejected: {exc}'
-            goal_handle.abort()
-            return result
-        feedback = ExecuteTrajectory.Feedback()
+            return self._abort(goal_handle, spec, FollowJointTrajectory.Result.INVALID_GOAL,
+                               f'trajectory rejected: {exc}')
         while follower.result is None:
             if goal_handle.is_cancel_requested:
                 follower.cancel('cancelled by the client')
             if not self._running:
                 follower.cancel('the node is shutting down')
                 break
-            feedback.time_from_start, feedback.progress = follower.elapsed, follower.progress
+            with self._lock:
+                feedback = feedback_of(follower)
+            feedback.header.stamp = self._stamp(self._world.time)
             goal_handle.publish_feedback(feedback)
             time.sleep(self.config.feedback_period)
         outcome = follower.result
-        result.duration = time.monotonic() - wall_start
-        if outcome is None:
-            result.success, result.message = False, 'the node shut down during execution'
-            goal_handle.abort()
-            return result
-        result.success = outcome.success
-        result.message = f'{outcome.message} (outcome {outcome.outcome!r})'
-        result.max_tracking_error = outcome.max_tracking_error
+        with self._lock:
+            if self._active.get(spec.name) is follower:
+                del self._active[spec.name]
+        if outcome is None or outcome.outcome == 'cancelled':
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+                return result_of(FollowJointTrajectory.Result.SUCCESSFUL,
+                                 'cancelled by the client: holding where the joints are')
+            why = outcome.message if outcome is not None else \
+                'the node shut down during execution'
+            return self._abort(goal_handle, spec, FollowJointTrajectory.Result.INVALID_GOAL, why)
         if outcome.success:
             goal_handle.succeed()
-        elif outcome.outcome == 'cancelled' and goal_handle.is_cancel_requested:
+            return result_of(FollowJointTrajectory.Result.SUCCESSFUL, outcome.message)
+        return self._abort(goal_handle, spec, OUTCOME_CODES[outcome.outcome], outcome.message)
+
+    def _abort(self, goal_handle, spec: ControllerSpec, code: int,
+               message: str) -> FollowJointTrajectory.Result:
+        goal_handle.abort()
+        self.get_logger().warning(f'{spec.name}: goal aborted, {ERROR_NAMES[code]}: {message}')
+        return result_of(code, message)
+
+    def _wait_start(self, goal_handle, delay: float) -> bool:
+        """Wait ``delay`` [s] for a stamped start; False if cancelled or shut down meanwhile."""
+        end = time.monotonic() + delay
+        while time.monotonic() < end:
+            if goal_handle.is_cancel_requested or not self._running:
+                return False
+            time.sleep(min(self.config.feedback_period, end - time.monotonic()))
+        return True
+
+    def _end_unstarted(self, goal_handle, spec: ControllerSpec) -> FollowJointTrajectory.Result:
+        if goal_handle.is_cancel_requested:
             goal_handle.canceled()
-        else:
-            goal_handle.abort()
-        return result
+            return result_of(FollowJointTrajectory.Result.SUCCESSFUL, 'cancelled before its '
+                                                                      'start time')
+        return self._abort(goal_handle, spec, FollowJointTrajectory.Result.INVALID_GOAL,
+                           'the node shut down before the start time')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -118,6 +118,10 @@ class ExecutionConfig:
     collision_force: float = _param(
         5.0, 'normal force of a robot-table, robot-floor or arm-object contact that aborts '
         '[N]', 0.0, 1000.0)
+    finger_stopped_speed: float = _param(
+        0.05, 'a finger slower than this has stopped, on the object or at its target: the '
+        "hand's goal velocity tolerance (joint_trajectory_controller's "
+        'stopped_velocity_tolerance) [rad/s]', 1e-4, 10.0)
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -197,7 +201,15 @@ class SimNodeConfig:
         'clock', "the simulated time's topic; relative: /clock at the root, /robot1/clock under "
         "/robot1, where nodes with use_sim_time need -r /clock:=clock (rclpy's clock follows "
         'the absolute /clock)')
-    execute_action: str = _param('execute_trajectory', 'our ExecuteTrajectory action')
+    arm_controller_action: str = _param(
+        'arm_controller/follow_joint_trajectory', "the arm's control_msgs/FollowJointTrajectory "
+        'action (the 7 arm joints), named as a ros2_control joint_trajectory_controller serves it')
+    hand_controller_action: str = _param(
+        'hand_controller/follow_joint_trajectory', "the hand's FollowJointTrajectory action (the "
+        '5 active finger joints; their mimic joints follow)')
+    allow_partial_joints_goal: bool = _param(
+        False, "accept goals that name only some of a controller's joints (the others hold), "
+        "as joint_trajectory_controller's parameter of that name")
     reset_service: str = _param('reset_scene', 'our ResetScene service')
     ground_truth_service: str = _param('get_ground_truth', 'our GetGroundTruth service')
     home_arm_positions: tuple[float, ...] = _param(

@@ -9,18 +9,23 @@ current state (a later first point is approached from the current state, as ROS 
 do).
 
 While it runs, the servos get the trajectory's state at the simulated time: cubic Hermite
-between points when velocities are given, else linear. It stops early, holding where the arm
-is, when an arm joint lags its target by more than ``path_tolerance`` (blocked), or when the
-robot presses on the table or the floor, or an arm link (not the hand) on the object, harder
-than ``collision_force``. The fingers have no path tolerance: a finger stopped by the object
-is what a grasp is. After the last point the arm gets ``goal_time`` to arrive within
-``goal_tolerance``; fingers count as arrived at their target or when they stop moving.
+between points when velocities are given, else linear. Tolerances are those of
+control_msgs/FollowJointTrajectory as ros2_control's joint_trajectory_controller applies them
+(Tolerances: per joint, position and velocity, 0 = not checked): until the last point's time a
+joint outside its path tolerance stops the motion (outcome 'blocked', holding where the arm
+is); after it every joint must come within its goal tolerance within ``goal_time`` (else
+'goal'). It also stops when the robot presses on the table or the floor, or an arm link (not
+the hand) on the object, harder than ``collision_force`` ('collision'). Without tolerances
+given (default_tolerances): the arm has ExecutionConfig's path_tolerance and goal_tolerance;
+the fingers have no path tolerance and arrive when they stop (finger_stopped_speed) wherever
+they are: a finger stopped by the object is what a grasp is.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -29,11 +34,8 @@ from ar601m_grasp.robot.trajectory import Trajectory
 from ar601m_grasp.sim.config import ExecutionConfig
 from ar601m_grasp.sim.world import SimWorld
 
-__all__ = ['ExecutionResult', 'Trajectory', 'TrajectoryFollower', 'cancel_all', 'execute',
-           'start_following']
-
-# A finger moving slower than this has stopped (on the object or at its target) [rad/s].
-FINGER_STOPPED_SPEED = 0.05
+__all__ = ['ExecutionResult', 'JointTolerance', 'Tolerances', 'Trajectory', 'TrajectoryFollower',
+           'cancel_all', 'default_tolerances', 'execute', 'start_following']
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,64 @@ class ExecutionResult:
     message: str
     duration: float
     max_tracking_error: float
+
+
+@dataclass(frozen=True)
+class JointTolerance:
+    """One joint's tolerance on its error from the trajectory: position [rad] and velocity
+    [rad/s]; 0 is not checked (control_msgs/JointTolerance once its 0 = default and -1 = erased
+    are resolved)."""
+
+    position: float = 0.0
+    velocity: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ('position', 'velocity'):
+            value = getattr(self, name)
+            if not (value >= 0.0):  # NaN too
+                raise InvalidInputError(f'a resolved {name} tolerance must be >= 0 (0: not '
+                                        f'checked), got {value}')
+
+    def violation(self, position_error: float, velocity_error: float) -> str:
+        """What is outside the tolerance ('' if nothing): 'position error 0.200 rad > 0.150'."""
+        if self.position > 0.0 and abs(position_error) > self.position:
+            return f'position error {position_error:+.3f} rad (tolerance {self.position} rad)'
+        if self.velocity > 0.0 and abs(velocity_error) > self.velocity:
+            return (f'velocity error {velocity_error:+.3f} rad/s (tolerance {self.velocity} '
+                    'rad/s)')
+        return ''
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """The tolerances of one trajectory, by joint name (a joint not named: not checked).
+
+    path: while the trajectory runs; goal: after its last point, to be met within goal_time
+    [s] (math.inf: no limit, as joint_trajectory_controller does with a goal_time of 0).
+    """
+
+    path: Mapping[str, JointTolerance] = field(default_factory=dict)
+    goal: Mapping[str, JointTolerance] = field(default_factory=dict)
+    goal_time: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (self.goal_time >= 0.0):
+            raise InvalidInputError(f'goal_time must be >= 0 s (inf: no limit), got '
+                                    f'{self.goal_time}')
+        object.__setattr__(self, 'path', MappingProxyType(dict(self.path)))
+        object.__setattr__(self, 'goal', MappingProxyType(dict(self.goal)))
+
+
+def default_tolerances(config: ExecutionConfig, arm_joints: Sequence[str],
+                       finger_joints: Sequence[str]) -> Tolerances:
+    """The tolerances of a trajectory given none (see the module docstring)."""
+    arm_path = JointTolerance(position=config.path_tolerance)
+    arm_goal = JointTolerance(position=config.goal_tolerance)
+    finger_goal = JointTolerance(velocity=config.finger_stopped_speed)
+    return Tolerances(path={name: arm_path for name in arm_joints},
+                      goal={**{name: arm_goal for name in arm_joints},
+                            **{name: finger_goal for name in finger_joints}},
+                      goal_time=config.goal_time)
 
 
 def _hermite(t: float, times: np.ndarray, positions: np.ndarray,
@@ -81,16 +141,25 @@ class TrajectoryFollower:
     """
 
     def __init__(self, world: SimWorld, trajectory: Trajectory,
-                 config: ExecutionConfig | None = None) -> None:
+                 config: ExecutionConfig | None = None, *,
+                 tolerances: Tolerances | None = None) -> None:
         self.config = config or ExecutionConfig()
         model = world.model
         self.trajectory = trajectory
         arm, fingers = _split_joints(world, trajectory, self.config)
         self.arm_columns, self.arm_slots = arm
         self.finger_columns, self.finger_slots = fingers
-        self.joint_names = frozenset(
-            [model.arm_joint_names[i] for i in self.arm_slots]
-            + [model.finger_active_names[i] for i in self.finger_slots])
+        # The followed joints in model order: the arm's, then the active fingers'.
+        self.names: tuple[str, ...] = (
+            *(model.arm_joint_names[i] for i in self.arm_slots),
+            *(model.finger_active_names[i] for i in self.finger_slots))
+        self.joint_names = frozenset(self.names)
+        self.tolerances = tolerances if tolerances is not None else default_tolerances(
+            self.config, model.arm_joint_names, model.finger_active_names)
+        none = JointTolerance()
+        self._path = [self.tolerances.path.get(n, none) for n in self.names]
+        self._goal = [self.tolerances.goal.get(n, none) for n in self.names]
+        self._state_index = [world.joint_names.index(n) for n in self.names]
         current = np.concatenate([world.arm_positions()[self.arm_slots],
                                   world.finger_active_positions()[self.finger_slots]])
         columns = [*self.arm_columns, *self.finger_columns]
@@ -105,6 +174,7 @@ class TrajectoryFollower:
         velocities = None if trajectory.velocities is None else \
             trajectory.velocities[:, columns]
         _check_limits(names, positions, lower, upper, self.config.limit_tolerance)
+        shift = 0.0
         if times[0] == 0.0:
             jump = np.abs(positions[0] - current)
             if jump.max(initial=0.0) > self.config.start_tolerance:
@@ -121,7 +191,8 @@ class TrajectoryFollower:
                 np.abs(positions[1] - current) / (times[1] - times[0])
                 > limit * (1.0 + self.config.limit_tolerance)))
             if too_fast:
-                times = np.concatenate([[0.0], times + float(np.max(jump / limit))])
+                shift = float(np.max(jump / limit))
+                times = np.concatenate([[0.0], times + shift])
                 positions = np.vstack([current, positions])
                 if velocities is not None:
                     velocities = np.vstack([np.zeros(len(columns)), velocities])
@@ -134,6 +205,9 @@ class TrajectoryFollower:
             if velocities is not None:
                 velocities = np.vstack([np.zeros(len(columns)), velocities])
         _check_speeds(names, times, positions, velocities, limit, self.config.limit_tolerance)
+        # The trajectory's own time = the follower's time - this [s] (the first point is
+        # reached first when it starts too far from the current state for its timing).
+        self._time_shift = shift
         self._times, self._positions, self._velocities = times, positions, velocities
         self._n_arm = len(self.arm_slots)
         self._steps = 0
@@ -141,7 +215,11 @@ class TrajectoryFollower:
         self.max_tracking_error = 0.0
         self.result: ExecutionResult | None = None
         self._cancel_reason: str | None = None
-        self._desired = positions[0]
+        # The latest sample [rad, rad/s], in ``names`` order (the action's feedback reads them).
+        self.desired = positions[0]
+        self.desired_velocity = np.zeros(len(columns))
+        self.actual = current
+        self.actual_velocity = np.zeros(len(columns))
 
     @property
     def duration(self) -> float:
@@ -155,9 +233,23 @@ class TrajectoryFollower:
             return 1.0
         return self.elapsed / self.duration
 
+    @property
+    def point_index(self) -> int:
+        """The index of the next point of the trajectory as given (its first point: 0)."""
+        given = self.trajectory.times
+        return int(min(np.searchsorted(given, self.elapsed - self._time_shift, side='right'),
+                       len(given) - 1))
+
     def cancel(self, reason: str = 'cancelled') -> None:
         """Stop at the next step, holding the current position."""
         self._cancel_reason = reason
+
+    def stop(self, world: SimWorld, reason: str) -> None:
+        """End now (outcome 'cancelled'), holding the current position: its joints are free for
+        another trajectory at once (a preempting goal). Call it between steps."""
+        if self.result is None:
+            self._cancel_reason = reason
+            self._finish(world, False, 'cancelled', reason)
 
     # --- StepHook -------------------------------------------------------------------------
     def before_step(self, world: SimWorld) -> None:
@@ -165,7 +257,7 @@ class TrajectoryFollower:
             return
         position, velocity = _hermite(self.elapsed + world.time_step, self._times,
                                       self._positions, self._velocities)
-        self._desired = position
+        self.desired, self.desired_velocity = position, velocity
         n = self._n_arm
         if n:
             arm, arm_speed = world.arm_target.copy(), np.zeros(world.model.n_arm)
@@ -183,49 +275,43 @@ class TrajectoryFollower:
         self._steps += 1
         self.elapsed = self._steps * world.time_step  # no drift from summing steps
         n = self._n_arm
-        arm_now = world.arm_positions()[self.arm_slots]
-        error = np.abs(arm_now - self._desired[:n])
+        _, positions, velocities, _ = world.joint_state()  # one query for all joints
+        self.actual = positions[self._state_index]
+        self.actual_velocity = velocities[self._state_index]
+        error = self.desired - self.actual
+        velocity_error = self.desired_velocity - self.actual_velocity
         if n:
-            self.max_tracking_error = max(self.max_tracking_error, float(error.max()))
+            self.max_tracking_error = max(self.max_tracking_error,
+                                          float(np.abs(error[:n]).max()))
         if self._cancel_reason is not None:
             return self._finish(world, False, 'cancelled', self._cancel_reason)
         collision = _collision(world, self.config.collision_force)
         if collision:
             return self._finish(world, False, 'collision', collision)
-        if n and error.max() > self.config.path_tolerance:
-            j = int(np.argmax(error))
-            name = world.model.arm_joint_names[self.arm_slots[j]]
-            return self._finish(world, False, 'blocked',
-                                f'could not follow: {name} lags its target by {error[j]:.3f} rad '
-                                f'(path_tolerance {self.config.path_tolerance} rad) at '
-                                f't = {self.elapsed:.2f} s')
-        if self.elapsed + 1e-9 < self.duration:
+        moving = self.elapsed + 1e-9 < self.duration
+        if moving:
+            for name, tolerance, e, v in zip(self.names, self._path, error, velocity_error):
+                violation = tolerance.violation(e, v)
+                if violation:
+                    return self._finish(world, False, 'blocked',
+                                        f'path tolerance violated: {name} {violation} at '
+                                        f't = {self.elapsed:.2f} s')
             return False
-        arrived = error.max(initial=0.0) <= self.config.goal_tolerance
-        fingers_settled = self._fingers_settled(world)
-        if arrived and fingers_settled:
+        outside = [(name, violation) for name, tolerance, e, v
+                   in zip(self.names, self._goal, error, velocity_error)
+                   if (violation := tolerance.violation(e, v))]
+        if not outside:
             return self._finish(world, True, 'done',
                                 f'trajectory done in {self.elapsed:.2f} s (simulated)')
-        if self.elapsed > self.duration + self.config.goal_time:
-            if not arrived:
-                j = int(np.argmax(error))
-                name = world.model.arm_joint_names[self.arm_slots[j]]
-                return self._finish(world, False, 'goal',
-                                    f'did not arrive: {name} is {error[j]:.3f} rad from the '
-                                    f'goal {self.config.goal_time} s after the last point '
-                                    f'(goal_tolerance {self.config.goal_tolerance} rad)')
-            return self._finish(world, True, 'done', 'trajectory done; fingers still moving')
+        goal_time = self.tolerances.goal_time
+        if self.elapsed > self.duration + goal_time:
+            name, violation = outside[0]
+            return self._finish(world, False, 'goal',
+                                f'goal tolerance violated: {name} {violation} {goal_time} s '
+                                f'after the last point (goal_time)')
         return False
 
     # --- internals ------------------------------------------------------------------------
-    def _fingers_settled(self, world: SimWorld) -> bool:
-        if not len(self.finger_slots):
-            return True
-        position, speed = (v[self.finger_slots] for v in world.finger_active_states())
-        at_target = np.abs(position - self._positions[-1, self._n_arm:]) \
-            <= self.config.goal_tolerance
-        return bool(np.all(at_target | (np.abs(speed) < FINGER_STOPPED_SPEED)))
-
     def _finish(self, world: SimWorld, success: bool, outcome: str, message: str) -> bool:
         if not success and self._n_arm:
             # Hold where the arm is instead of pressing on towards a target it cannot reach.
