@@ -37,8 +37,16 @@ export CMAKE_PREFIX_PATH=$PREFIX
 unset PYTHONPATH
 
 build() {  # build <source folder> <package name>
-  local src=$1 build_dir=$BUILD_ROOT/$2
+  local src=$1 build_dir=$BUILD_ROOT/$2 listing
   LOG=$build_dir/build.log
+  # A removed interface leaves its generated sources behind in an incremental build (the type
+  # support library then needs symbols of a type that is gone): build anew when the set of
+  # interface files changed (or is not known: a build folder from before this check).
+  listing=$(cd "$src" && find . -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
+  if [ -d "$build_dir" ] && [ "$(cat "$build_dir/interfaces.list" 2>/dev/null)" != "$listing" ]
+  then
+    rm -rf "$build_dir"
+  fi
   mkdir -p "$build_dir"
   : > "$LOG"
   run "$CMAKE" -S "$src" -B "$build_dir" \
@@ -48,6 +56,7 @@ build() {  # build <source folder> <package name>
     -DBUILD_TESTING=OFF
   run "$CMAKE" --build "$build_dir" -j "$JOBS"
   run "$CMAKE" --install "$build_dir"
+  echo "$listing" > "$build_dir/interfaces.list"
 }
 run() {
   echo "+ $*" >> "$LOG"

@@ -28,6 +28,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from action_msgs.msg import GoalStatus
@@ -308,7 +309,7 @@ class RosGraphRobot:
             if progress is not None:
                 progress(fraction)
 
-        handles = []
+        handles: list[tuple[_Part, Any, Any]] = []  # part, goal handle, result future
         for part in parts:
             try:
                 handle = waiter.send_goal(
@@ -333,12 +334,15 @@ class RosGraphRobot:
             return answer.status != GoalStatus.STATUS_SUCCEEDED or \
                 answer.result.error_code != _RESULT.SUCCESSFUL
 
-        outcomes = []
+        outcomes: list[MotionResult] = []
         for part, handle, _future in handles:
             others = [f for p, _h, f in handles if p is not part]
+
+            def other_failed(others: list = others) -> bool:
+                return any(map(failed, others))
+
             try:
-                answer = waiter.result(handle, part.action, timeout,
-                                       stop_when=lambda others=others: any(map(failed, others)))
+                answer = waiter.result(handle, part.action, timeout, stop_when=other_failed)
             except RemoteCallError as exc:
                 self._stop_all(handles)
                 if any(map(failed, others)):

@@ -405,7 +405,7 @@ class SimNode(Node):
         while time.monotonic() < end:
             if goal_handle.is_cancel_requested or not self._running:
                 return False
-            time.sleep(min(self.config.feedback_period, end - time.monotonic()))
+            time.sleep(max(0.0, min(self.config.feedback_period, end - time.monotonic())))
         return True
 
     def _end_unstarted(self, goal_handle, spec: ControllerSpec) -> FollowJointTrajectory.Result:

@@ -70,11 +70,11 @@ class JointTolerance:
                                         f'checked), got {value}')
 
     def violation(self, position_error: float, velocity_error: float) -> str:
-        """What is outside the tolerance ('' if nothing): 'position error 0.200 rad > 0.150'."""
+        """What is outside the tolerance ('' if nothing), with the error and the tolerance."""
         if self.position > 0.0 and abs(position_error) > self.position:
-            return f'position error {position_error:+.3f} rad (tolerance {self.position} rad)'
+            return f'position error {position_error:+.4g} rad (tolerance {self.position} rad)'
         if self.velocity > 0.0 and abs(velocity_error) > self.velocity:
-            return (f'velocity error {velocity_error:+.3f} rad/s (tolerance {self.velocity} '
+            return (f'velocity error {velocity_error:+.4g} rad/s (tolerance {self.velocity} '
                     'rad/s)')
         return ''
 
@@ -237,8 +237,8 @@ class TrajectoryFollower:
     def point_index(self) -> int:
         """The index of the next point of the trajectory as given (its first point: 0)."""
         given = self.trajectory.times
-        return int(min(np.searchsorted(given, self.elapsed - self._time_shift, side='right'),
-                       len(given) - 1))
+        following = int(np.searchsorted(given, self.elapsed - self._time_shift, side='right'))
+        return min(following, len(given) - 1)
 
     def cancel(self, reason: str = 'cancelled') -> None:
         """Stop at the next step, holding the current position."""
