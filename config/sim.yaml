@@ -125,6 +125,10 @@
       # velocity tolerance (joint_trajectory_controller's stopped_velocity_tolerance) [rad/s];
       # range [0.0001, 10.0]
       finger_stopped_speed: 0.05
+      # a joint's measured velocity is its displacement over this time: Bullet's joint velocity of
+      # a finger pressed on an object chatters at +-1.5 rad/s from step to step while the finger
+      # stays [s]; range [0.0, 1.0]
+      velocity_window: 0.1
     lift:
       # rise of the object above its resting height [m]; range [0.0, 2.0]
       min_lift: 0.1

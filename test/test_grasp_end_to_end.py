@@ -28,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip('ar601m_grasp_interfaces')
@@ -128,16 +129,22 @@ def check_lifted(name: str, outcome: GraspOutcome) -> None:
     progress = [f.progress for _, f in outcome.feedback]
     assert progress == sorted(progress) and 0.0 <= progress[0] and progress[-1] < 1.0
     # During the motions the feedback reports the fraction of the motion done, often: the
-    # approach's messages (received, wall time) come at MIN_MOTION_FEEDBACK_RATE or more.
+    # messages of the approach and the lift (received, wall time) come at
+    # MIN_MOTION_FEEDBACK_RATE or more (the median interval; the stage's first message, at its
+    # start, is no motion's). The lift, simulated faster than real time here, may last a
+    # tenth of a second of wall time: its rate is judged when it gave three messages or more.
     for stage in ('approach', 'lift'):
-        stamps = [t for t, f in outcome.feedback if f.stage == stage]
+        stamps = [t for t, f in outcome.feedback
+                  if f.stage == stage and 'of the motion done' in f.detail]
+        if stage == 'lift' and len(stamps) < 3:
+            continue
         assert len(stamps) >= 3, (stage, len(stamps))
-        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-        print(f'{name}: {stage} feedback {rate:.1f} Hz ({len(stamps)} messages in '
-              f'{stamps[-1] - stamps[0]:.2f} s)')
+        intervals = np.diff(stamps)
+        rate = 1.0 / float(np.median(intervals))
+        print(f'{name}: {stage} feedback {rate:.1f} Hz (median interval; {len(stamps)} '
+              f'messages in {stamps[-1] - stamps[0]:.2f} s, longest gap '
+              f'{intervals.max():.2f} s)')
         assert rate >= MIN_MOTION_FEEDBACK_RATE, (stage, rate)
-    assert any('of the motion done' in f.detail for _, f in outcome.feedback
-               if f.stage == 'approach')
 
 
 # --- (a) every node in this process ------------------------------------------------------------

@@ -371,8 +371,10 @@ class SimNode(Node):
             if not self._running:
                 follower.cancel('the node is shutting down')
                 break
-            with self._lock:
-                feedback = feedback_of(follower)
+            # Not under the lock: the follower's state arrays are replaced whole each step, and
+            # waiting for the stepping thread's lock (up to max_steps_per_cycle steps) delayed
+            # the feedback (in one process at load 20: 4 Hz instead of 20).
+            feedback = feedback_of(follower)
             feedback.header.stamp = self._stamp(self._world.time)
             goal_handle.publish_feedback(feedback)
             time.sleep(self.config.feedback_period)

@@ -122,6 +122,10 @@ class ExecutionConfig:
         0.05, 'a finger slower than this has stopped, on the object or at its target: the '
         "hand's goal velocity tolerance (joint_trajectory_controller's "
         'stopped_velocity_tolerance) [rad/s]', 1e-4, 10.0)
+    velocity_window: float = _param(
+        0.1, "a joint's measured velocity is its displacement over this time: Bullet's joint "
+        'velocity of a finger pressed on an object chatters at +-1.5 rad/s from step to step '
+        'while the finger stays [s]', 0.0, 1.0)
 
     def __post_init__(self) -> None:
         check_ranges(self)

@@ -23,6 +23,7 @@ they are: a finger stopped by the object is what a grasp is.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -220,6 +221,9 @@ class TrajectoryFollower:
         self.desired_velocity = np.zeros(len(columns))
         self.actual = current
         self.actual_velocity = np.zeros(len(columns))
+        # The last positions measured, for the velocity over velocity_window.
+        self._history: deque[np.ndarray] = deque(
+            maxlen=max(1, round(self.config.velocity_window / world.time_step)) + 1)
 
     @property
     def duration(self) -> float:
@@ -277,7 +281,14 @@ class TrajectoryFollower:
         n = self._n_arm
         _, positions, velocities, _ = world.joint_state()  # one query for all joints
         self.actual = positions[self._state_index]
-        self.actual_velocity = velocities[self._state_index]
+        self._history.append(self.actual)
+        if len(self._history) > 1:
+            # Over a window: Bullet's joint velocity of a finger pressed on an object chatters
+            # at +-1.5 rad/s from step to step while the finger stays where it is.
+            self.actual_velocity = (self.actual - self._history[0]) / (
+                (len(self._history) - 1) * world.time_step)
+        else:
+            self.actual_velocity = velocities[self._state_index]
         error = self.desired - self.actual
         velocity_error = self.desired_velocity - self.actual_velocity
         if n:
