@@ -337,3 +337,47 @@ def test_a_new_goal_preempts_the_running_one(sim_client):
     assert answer.status == GoalStatus.STATUS_ABORTED
     assert answer.result.error_code == Result.INVALID_GOAL
     assert 'preempted' in answer.result.error_string
+
+
+# --- the robot interface's ROS side (RosGraphRobot) on these controllers -----------------------
+
+def _robot(sim_client):
+    from ar601m_grasp.ros.graph_robot import GraphNames, LatestJointState, RosGraphRobot, Waiter
+
+    node = sim_client.node
+    joints = LatestJointState()
+    node.create_subscription(JointState, 'joint_states', joints, 10)
+    waiter = Waiter(node, lambda: False)
+    return RosGraphRobot(node, MODEL, GraphNames(), waiter, joints,
+                         {ARM_ACTION: sim_client.arm, HAND_ACTION: sim_client.hand})
+
+
+def test_the_robot_drives_arm_and_hand_at_once(sim_client):
+    from ar601m_grasp.robot.trajectory import Trajectory
+
+    robot = _robot(sim_client)
+    arm, hand = sim_client.positions(ARM), sim_client.positions(HAND)
+    names = (*ARM, *HAND)
+    target = np.concatenate([arm + AWAY, hand + 0.3])
+    both = Trajectory(names, np.array([0.5, 1.0]),
+                      np.vstack([(np.concatenate([arm, hand]) + target) / 2, target]))
+    fractions: list[float] = []
+    result = robot.execute(both, progress=fractions.append)
+    assert result.success, result.message
+    assert ARM_ACTION in result.message and HAND_ACTION in result.message
+    assert len(fractions) >= 5 and max(fractions) > 0.8
+    time.sleep(0.1)
+    np.testing.assert_allclose(sim_client.positions(ARM), target[:7], atol=0.02)
+    np.testing.assert_allclose(sim_client.positions(HAND), target[7:], atol=0.05)
+    # A part its controller refuses (a finger past its limit) stops the other part too.
+    start = sim_client.positions(ARM)
+    bad = np.concatenate([start - AWAY, [10.0, *hand[1:]]])
+    result = robot.execute(Trajectory(names, np.array([2.0]), bad[None, :]))
+    assert not result.success and result.outcome == 'rejected', result.message
+    assert HAND_ACTION in result.message and 'INVALID_GOAL' in result.message
+    time.sleep(0.3)
+    assert np.abs(sim_client.positions(ARM) - start).max() < 0.3  # the arm was stopped
+    back = Trajectory(ARM, np.array([1.5]), (start - AWAY)[None, :])
+    assert robot.execute(back).success
+    unknown = robot.execute(Trajectory(('elbow',), np.array([1.0]), np.zeros((1, 1))))
+    assert unknown.outcome == 'rejected' and 'no controller' in unknown.message
