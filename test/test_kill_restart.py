@@ -129,7 +129,8 @@ def test_the_sim_killed_during_the_approach_is_named_fast_and_a_restart_serves(g
     result = outcome.result
     named_after = ended - killed['at']
     assert not result.success and result.failed_stage == 'approach', result.message
-    assert 'arm_controller/follow_joint_trajectory' in result.message, result.message
+    # The approach's first motion is the hand's preshape, then the arm's: either controller.
+    assert '_controller/follow_joint_trajectory' in result.message, result.message
     assert named_after < NAMED_WITHIN, (named_after, result.message)
     # Restarted, the sim serves at once, and the next goal succeeds.
     nodes.start('sim')
