@@ -18,7 +18,8 @@ is); after it every joint must come within its goal tolerance within ``goal_time
 the hand) on the object, harder than ``collision_force`` ('collision'). Without tolerances
 given (default_tolerances): the arm has ExecutionConfig's path_tolerance and goal_tolerance;
 the fingers have no path tolerance and arrive when they stop (finger_stopped_speed) wherever
-they are: a finger stopped by the object is what a grasp is.
+they are: a finger stopped by the object is what a grasp is. Velocities are displacements over
+``velocity_window`` (Bullet's joint velocity chatters on a finger pressed on an object).
 """
 
 from __future__ import annotations
