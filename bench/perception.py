@@ -24,11 +24,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from ar601m_grasp.perception import (  # noqa: E402
-    HandleDetectorConfig,
-    detect_handles,
-    synthetic,  # noqa: E402
-)
+from ar601m_grasp.experiments import synthetic  # noqa: E402
+from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
 
 STAGES = ('crop', 'table', 'voxel', 'cluster', 'quadric1', 'quadric2', 'clearance', 'align',
           'refine', 'box', 'retry')

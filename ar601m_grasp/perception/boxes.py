@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ar601m_grasp.perception.table import TablePlane
+from ar601m_grasp.perception.vectors import cross
 
 _MIN_FACE_POINTS = 10  # fewer points on a face: it is not seen
 _MIN_SIDE_NORMALS = 5  # fewer side-face normals: the yaw comes from the footprint
@@ -44,7 +45,7 @@ class BoxFit:
 def _horizontal_basis(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x = np.array([1.0, 0.0, 0.0]) - up[0] * up
     x /= np.linalg.norm(x)
-    return x, np.cross(up, x)
+    return x, cross(up, x)
 
 
 def _yaw_from_normals(normals: np.ndarray, b1: np.ndarray, b2: np.ndarray) -> float:
@@ -126,7 +127,7 @@ def fit_upright_box(points: np.ndarray, sample_normals: np.ndarray, table: Table
     yaw = (_yaw_from_normals(side, b1, b2) if len(side) >= _MIN_SIDE_NORMALS
            else _yaw_from_footprint(xy))
     ex = math.cos(yaw) * b1 + math.sin(yaw) * b2
-    ey = np.cross(up, ex)
+    ey = cross(up, ex)
     X, Y = (points - origin) @ ex, (points - origin) @ ey
     top = float(np.percentile(height, _TOP_PERCENTILE))
     box = (*np.percentile(X, [2, 98]), *np.percentile(Y, [2, 98]), top)

@@ -40,15 +40,25 @@ from ar601m_grasp.perception.handles import (
 )
 from ar601m_grasp.perception.neighbourhoods import (
     TABLE_LABEL,
-    ScaleLevel,
     build_level,
     gather,
     level_radii,
 )
 from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
 from ar601m_grasp.perception.sensor import depth_sigma
-from ar601m_grasp.perception.shells import ShellArray, clearance, fit_shells
+from ar601m_grasp.perception.shells import (
+    ShellArray,
+    clearance,
+    clearance_with_exemption,
+    fit_shells,
+)
 from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
+
+# A cylinder and a box on one object agree when both box sides are within this fraction of
+# the cylinder's diameter. Measured: the real mOSD mugs' boxes are 0-20 % narrower than the
+# mugs (a Kinect flattens curved surfaces; the handle loop widens the long side by 9-14 %);
+# a simulated vitamin box (62 x 35 mm) got a cylinder 63 mm across at its foot: 45 % off.
+FOOTPRINT_TOLERANCE = 0.3
 
 
 class _Clock:
@@ -181,12 +191,14 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         strict_parts, exempt_parts = [], []
         upright_cos = math.cos(math.radians(config.clearance_upright_deg))
         for level_l, shells_l in zip(levels, shells_by_level, strict=True):
-            clear, _, _ = _clearance(shells_l, level_l, config, None)
-            strict_parts.append(shells_l.take(clear))
-            if table is not None:
+            if table is None:
+                clear, _, _ = clearance(shells_l, level_l, **_clearance_rule(config))
+            else:
                 upright = np.abs(shells_l.axis @ table.normal) >= upright_cos
-                exempt, _, _ = _clearance(shells_l, level_l, config, upright)
+                clear, exempt = clearance_with_exemption(
+                    shells_l, level_l, table_exempt=upright, **_clearance_rule(config))
                 exempt_parts.append(shells_l.take(exempt & ~clear))
+            strict_parts.append(shells_l.take(clear))
         shells = ShellArray.concatenate(strict_parts)
         exempt_shells = ShellArray.concatenate(exempt_parts)
     clock.count('clear', len(shells))
@@ -209,30 +221,50 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                 if box is not None:
                     handles.append(box)
     with clock('retry'):
-        # Objects with no handle at all try again with their upright shells ignoring the
-        # table: it lies across such a shell's end, not around it (on a real scan the table
-        # at a mug's foot blocked every upright shell reaching down to it). Only then: a
-        # cylinder or box found with the table counted (the fingers need room above it)
-        # is kept as it was; a retry on a box found a cylinder at its foot.
-        found = np.array(sorted({h.cluster_id for h in handles}), dtype=np.int64)
-        retry = exempt_shells.take(~np.isin(exempt_shells.cluster, found))
+        # Objects without a cylinder handle try again with their upright shells ignoring
+        # the table: it lies across such a shell's end, not around it (on a real scan the
+        # table at a mug's foot blocked every upright shell reaching down to it). A
+        # cylinder found with the table counted (the fingers need room above it) is kept
+        # as it was. On an object that got a box, a retry's cylinder replaces the box only
+        # if its diameter fits the box's footprint (_fits_footprint): on a simulated
+        # vitamin box the retry found a cylinder at its foot, twice as wide as the box.
+        with_cylinder = np.array(sorted({h.cluster_id for h in handles
+                                         if h.kind == 'cylinder'}), dtype=np.int64)
+        retry = exempt_shells.take(~np.isin(exempt_shells.cluster, with_cylinder))
         if len(retry):
-            own = shells.take(~np.isin(shells.cluster, found))
-            handles += suppress_duplicates(
+            own = shells.take(~np.isin(shells.cluster, with_cylinder))
+            found = suppress_duplicates(
                 _cylinder_handles(ShellArray.concatenate([own, retry]), object_points,
                                   object_labels, config, camera, rng),
                 distance=config.alignment_distance, orientation=config.alignment_orientation,
                 radius_tolerance=config.alignment_radius)
+            boxes = {h.cluster_id: h for h in handles if h.kind == 'box'}
+            for handle in found:
+                box = boxes.get(handle.cluster_id)
+                if box is not None:
+                    if not _fits_footprint(handle, box):
+                        continue
+                    if box in handles:  # the cylinder describes the object: not the box
+                        handles.remove(box)
+                handles.append(handle)
     handles.sort(key=lambda h: (-h.score, h.cluster_id))
     return clock.finish(handles)
 
 
-def _clearance(shells: ShellArray, level: ScaleLevel, config: HandleDetectorConfig,
-               table_exempt: np.ndarray | None):
-    return clearance(shells, level, gap=config.affordance_gap, step=config.clearance_step,
-                     max_growth=config.clearance_max_growth,
-                     max_gap_points=config.gap_max_points,
-                     min_inner_points=config.shell_min_points, table_exempt=table_exempt)
+def _fits_footprint(cylinder: Handle, box: Handle) -> bool:
+    """An upright cylinder's footprint is a circle: both horizontal sides of the box fitted
+    to the same object are about its diameter (within FOOTPRINT_TOLERANCE of it)."""
+    assert box.box_size is not None
+    diameter = cylinder.diameter
+    return all(abs(float(side) - diameter) <= FOOTPRINT_TOLERANCE * diameter
+               for side in box.box_size[:2])
+
+
+def _clearance_rule(config: HandleDetectorConfig) -> dict:
+    """The clearance test's thresholds from the config, as keyword arguments."""
+    return {'gap': config.affordance_gap, 'step': config.clearance_step,
+            'max_growth': config.clearance_max_growth, 'max_gap_points': config.gap_max_points,
+            'min_inner_points': config.shell_min_points}
 
 
 def _cylinder_handles(shells: ShellArray, object_points: np.ndarray,

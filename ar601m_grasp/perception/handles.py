@@ -20,6 +20,7 @@ from typing import Literal
 import numpy as np
 
 from ar601m_grasp.perception.shells import ShellArray
+from ar601m_grasp.perception.vectors import cross
 
 HandleKind = Literal['cylinder', 'box']
 _STEEP = 0.5  # |axis . z| from which an axis is signed to point up (within 60 deg of z)
@@ -163,17 +164,11 @@ def _regather(shells: ShellArray, members: np.ndarray, alive: np.ndarray, *, dis
     return np.flatnonzero(aligned) if aligned.sum() >= len(members) else members
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors (np.cross's generality costs 20 us a call, here per step)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
 def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
-    e1 = _cross(axis, helper)
+    e1 = cross(axis, helper)
     e1 /= np.linalg.norm(e1)
-    return e1, _cross(axis, e1)
+    return e1, cross(axis, e1)
 
 
 @dataclass(frozen=True)
@@ -341,7 +336,7 @@ def silhouette_radius(points: np.ndarray, center: np.ndarray, axis: np.ndarray,
     if norm < _MIN_VIEW_ACROSS * float(np.linalg.norm(center - viewpoint)):
         return center, radius  # looking along the axis: no silhouette across it
     view /= norm
-    side = np.cross(axis, view)
+    side = cross(axis, view)
     lateral = (points - center) @ side
     if len(lateral) < _FIT_MIN_POINTS:
         return center, radius
@@ -372,9 +367,9 @@ def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius:
     across = np.linalg.norm(offsets - along[:, None] * axis, axis=1)
     up = np.array([0.0, 0.0, 1.0]) - axis[2] * axis
     if np.linalg.norm(up) < 0.3:  # a nearly upright axis: any direction across it
-        up = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        up = cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
     up /= np.linalg.norm(up)
-    rotation = np.column_stack([axis, np.cross(up, axis), up])
+    rotation = np.column_stack([axis, cross(up, axis), up])
     parts = []
     for side in (-1.0, 1.0):
         wide = (side * along > half) & (across > radius + taper * along + _PART_WIDER_BY)

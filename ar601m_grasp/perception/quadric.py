@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ar601m_grasp.perception.vectors import cross
+
 NUM_MONOMIALS = 10
 _REGULARISATION = 1e-10  # relative ridge on N: planar patches make it nearly singular
 _NEWTON_STEPS = 3  # projection of the sample onto its quadric
@@ -190,7 +192,7 @@ def surface_patches(coeffs: np.ndarray) -> SurfacePatches:
     helper = np.eye(3)[np.argmin(np.abs(normal), axis=1)]
     t1 = helper - np.einsum('si,si->s', helper, normal)[:, None] * normal
     t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(normal, t1)
+    t2 = cross(normal, t1)
     H = hessians(coeffs) / np.maximum(g_norm, 1e-300)[:, None, None]
     a = np.einsum('si,sij,sj->s', t1, H, t1)
     b = np.einsum('si,sij,sj->s', t1, H, t2)
@@ -201,7 +203,7 @@ def surface_patches(coeffs: np.ndarray) -> SurfacePatches:
     theta = 0.5 * np.arctan2(2 * b, a - c)
     upper, lower = mean + half, mean - half
     dir_upper = np.cos(theta)[:, None] * t1 + np.sin(theta)[:, None] * t2
-    dir_lower = np.cross(normal, dir_upper)
+    dir_lower = cross(normal, dir_upper)
     upper_is_max = np.abs(upper) >= np.abs(lower)
     k_max = np.where(upper_is_max, upper, lower)
     k_min = np.where(upper_is_max, lower, upper)

@@ -16,6 +16,7 @@ from scipy.spatial import cKDTree
 
 from ar601m_grasp.perception.neighbourhoods import TABLE_LABEL, Neighbourhoods, ScaleLevel
 from ar601m_grasp.perception.quadric import SurfacePatches
+from ar601m_grasp.perception.vectors import cross
 
 _NEWTON_ITERATIONS = 20
 _MIN_DETERMINANT = 1e-14
@@ -127,7 +128,7 @@ def fit_shells(neighbourhoods: Neighbourhoods, patches: SurfacePatches, centres:
     axis, normal = patches.axis, patches.normal
     e1 = normal - np.einsum('si,si->s', normal, axis)[:, None] * axis
     e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
-    e2 = np.cross(axis, e1)
+    e2 = cross(axis, e1)
     q, w = neighbourhoods.local, neighbourhoods.weights
     u = np.einsum('ski,si->sk', q, e1)
     v = np.einsum('ski,si->sk', q, e2)
@@ -151,33 +152,84 @@ def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
     min_inner_points inside. The counts returned are those of the first clear r_k (else r).
     Shells marked in table_exempt (S,) do not count the table's points (TABLE_LABEL).
     """
-    S = len(shells)
-    steps = int(np.floor(max_growth / step + 1e-9)) + 1
-    empty = np.zeros(S, dtype=np.int64)
-    if S == 0:
-        return np.zeros(0, dtype=bool), empty, empty
-    reach = np.hypot(shells.radius + (steps - 1) * step + gap, shells.half_length)
+    rule = _ClearanceRule(gap, step, max_growth, max_gap_points, min_inner_points)
+    shell, excess, on_table = _shell_points(shells, level, rule)
+    if table_exempt is not None:
+        keep = ~(table_exempt[shell] & on_table)
+        shell, excess = shell[keep], excess[keep]
+    return rule.apply(shell, excess, len(shells))
+
+
+def clearance_with_exemption(shells: ShellArray, level: ScaleLevel, *, gap: float,
+                             step: float, max_growth: float, max_gap_points: int,
+                             min_inner_points: int, table_exempt: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """clearance() twice from one search of the level: (clear (S,) counting every point,
+    clear (S,) with the shells marked in table_exempt (S,) ignoring the table's points)."""
+    rule = _ClearanceRule(gap, step, max_growth, max_gap_points, min_inner_points)
+    shell, excess, on_table = _shell_points(shells, level, rule)
+    clear, _, _ = rule.apply(shell, excess, len(shells))
+    exempt = clear.copy()
+    if table_exempt.any():
+        mine = table_exempt[shell] & ~on_table
+        exempt_clear, _, _ = rule.apply(shell[mine], excess[mine], len(shells))
+        exempt[table_exempt] = exempt_clear[table_exempt]
+    return clear, exempt
+
+
+@dataclass(frozen=True)
+class _ClearanceRule:
+    """clearance()'s thresholds: ring width [m], growth step and maximum [m], counts."""
+
+    gap: float
+    step: float
+    max_growth: float
+    max_gap_points: int
+    min_inner_points: int
+
+    @property
+    def steps(self) -> int:
+        return int(np.floor(self.max_growth / self.step + 1e-9)) + 1
+
+    @property
+    def reach(self) -> float:
+        """[m] beyond the shell's radius: farther points are in no ring."""
+        return (self.steps - 1) * self.step + self.gap
+
+    def apply(self, shell: np.ndarray, excess: np.ndarray, S: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(clear, inner, in_gap) of S shells from their points' radial excess [m] over
+        the shell radius (shell (P,) indices, excess (P,))."""
+        clear = np.zeros(S, dtype=bool)
+        inner_out, gap_out = np.zeros(S, dtype=np.int64), np.zeros(S, dtype=np.int64)
+        for k in range(self.steps):
+            growth = k * self.step
+            inside = excess <= growth
+            inner = np.bincount(shell[inside], minlength=S)
+            ring = np.bincount(shell[~inside & (excess <= growth + self.gap)], minlength=S)
+            ok = (ring <= self.max_gap_points) & (inner >= self.min_inner_points) & ~clear
+            first = ok | ((k == 0) & ~clear)
+            inner_out[first], gap_out[first] = inner[first], ring[first]
+            clear |= ok
+        return clear, inner_out, gap_out
+
+
+def _shell_points(shells: ShellArray, level: ScaleLevel, rule: _ClearanceRule
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The level's points over each shell's length and within its radius plus rule.reach:
+    shell index (P,), radial excess over the shell's radius [m] (P,), on the table (P,)."""
+    if len(shells) == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, np.zeros(0), np.zeros(0, dtype=bool)
+    reach = np.hypot(shells.radius + rule.reach, shells.half_length)
     pairs = cKDTree(shells.center).sparse_distance_matrix(
         level.tree, float(reach.max()), output_type='ndarray')
     pairs = pairs[pairs['v'] <= reach[pairs['i']]]
-    if len(pairs) == 0:
-        return np.zeros(S, dtype=bool), empty, empty
     shell, index = pairs['i'].astype(np.int64), pairs['j'].astype(np.int64)
     d = level.points[index] - shells.center[shell]
     axial = np.einsum('ij,ij->i', d, shells.axis[shell])
     radial = np.sqrt(np.maximum(pairs['v'] ** 2 - axial**2, 0.0))
-    keep = np.abs(axial) <= shells.half_length[shell]
-    if table_exempt is not None:
-        keep &= ~(table_exempt[shell] & (level.labels[index] == TABLE_LABEL))
-    shell, excess = shell[keep], radial[keep] - shells.radius[shell[keep]]
-    clear = np.zeros(S, dtype=bool)
-    inner_out, gap_out = empty.copy(), empty.copy()
-    for k in range(steps):
-        growth = k * step
-        inner = np.bincount(shell[excess <= growth], minlength=S)
-        ring = np.bincount(shell[(excess > growth) & (excess <= growth + gap)], minlength=S)
-        ok = (ring <= max_gap_points) & (inner >= min_inner_points) & ~clear
-        first = ok | ((k == 0) & ~clear)
-        inner_out[first], gap_out[first] = inner[first], ring[first]
-        clear |= ok
-    return clear, inner_out, gap_out
+    excess = radial - shells.radius[shell]
+    # Points beyond the widest ring never count: dropped once, not at every growth step.
+    keep = (np.abs(axial) <= shells.half_length[shell]) & (excess <= rule.reach)
+    return shell[keep], excess[keep], level.labels[index[keep]] == TABLE_LABEL

@@ -17,6 +17,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ar601m_grasp.perception.cloud import voxel_downsample
 from ar601m_grasp.perception.neighbourhoods import build_tree
+from ar601m_grasp.perception.vectors import cross
 
 _UP = np.array([0.0, 0.0, 1.0])
 _PLANE_REFITS = 2  # least-squares refits on the inliers after the RANSAC winner
@@ -67,7 +68,7 @@ def fit_table_plane(points: np.ndarray, *, distance: float, iterations: int,
     subset = points if len(points) <= sample_points else points[
         rng.choice(len(points), sample_points, replace=False)]
     triples = subset[rng.integers(0, len(subset), size=(iterations, 3))]
-    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    normals = cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     norms = np.linalg.norm(normals, axis=1)
     normals = normals / np.where(norms > 0, norms, 1.0)[:, None]
     normals *= np.where(normals @ _UP < 0, -1.0, 1.0)[:, None]
