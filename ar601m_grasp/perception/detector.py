@@ -139,14 +139,17 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             iterations=config.table_ransac_iterations, sample_points=config.table_ransac_points,
             max_tilt_deg=config.table_max_tilt_deg, min_fraction=config.table_min_fraction,
             rng=rng)
+        # Only the workspace's points from here on: on a real frame half of them.
+        kept = columns[:, cropped]
         if table is None:
-            objects, table_points = _points(columns, inside), np.empty((0, 3))
+            objects, table_points = np.ascontiguousarray(kept.T, dtype=np.float64), np.empty(
+                (0, 3))
         else:
-            height = table.height_of_columns(columns)
-            objects = _points(columns, inside & (height >= config.object_min_height)
+            height = table.height_of_columns(kept)
+            objects = _points(kept, (height >= config.object_min_height)
                               & (height <= config.object_max_height))
-            table_points = _table_near(columns, inside & (np.abs(height) <= config.table_distance),
-                                       objects, config.table_margin)
+            table_points = _table_near(kept, np.abs(height) <= config.table_distance, objects,
+                                       config.table_margin)
     clock.count('table_near', len(table_points))
     clock.count('objects', len(objects))
     with clock('voxel'):
