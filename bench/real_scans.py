@@ -55,8 +55,8 @@ if __package__ in (None, ''):  # run as a script: the repository on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
+from ar601m_grasp.perception.files import load_pcd_fields  # noqa: E402
 from ar601m_grasp.scene import TABLE_TOP_Z_M  # noqa: E402
-from bench.pcd import read_pcd  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DATA_DIR = REPO.parent / 'shared' / 'data'
@@ -87,10 +87,9 @@ MUG_RADIUS = 0.0396354
 MUG_PLANE_BAND = 0.01  # [m] points this near the published plane are the table
 MUG_SELECT_RADIUS = 0.1  # [m] from the published axis: the mug's points
 MUG_MIN_HEIGHT = 0.01  # [m] above the table
-# test/fixtures/learn33_mugs.npz: the two mugs of learn33 (a tuning scan) and the table round
-# them, image rows 220-390 and columns 345-500.
-FIXTURE_SCAN = 'learn33'
-FIXTURE_WINDOW = ((220, 390), (345, 500))
+# Test fixtures (test/fixtures/<name>.npz): windows (image rows, columns) of tuning scans with
+# the table round their objects. learn33_mugs: the two mugs of learn33 and an edge of a pot.
+FIXTURES = {'learn33_mugs': ('learn33', ((220, 390), (345, 500)))}
 
 
 # --- ground truth -------------------------------------------------------------------------
@@ -317,7 +316,7 @@ def _organised(fields: dict[str, np.ndarray]) -> np.ndarray:
 
 def load_mosd(path: Path, config: HandleDetectorConfig) -> Scan:
     """A labelled mOSD scan, levelled on its table labels."""
-    return labelled_scan(path.stem, read_pcd(path), config)
+    return labelled_scan(path.stem, load_pcd_fields(path, ('label',)), config)
 
 
 def labelled_scan(name: str, fields: dict[str, np.ndarray], config: HandleDetectorConfig
@@ -346,7 +345,7 @@ def labelled_scan(name: str, fields: dict[str, np.ndarray], config: HandleDetect
 
 def load_mug(path: Path, config: HandleDetectorConfig) -> Scan:
     """PCL's mug scan, levelled on its published plane; the published cylinder as truth."""
-    cloud = _organised(read_pcd(path))
+    cloud = _organised(load_pcd_fields(path, ()))
     finite = np.isfinite(cloud).all(axis=-1)
     plane_normal, plane_offset = MUG_PLANE
     height = np.where(finite, cloud @ plane_normal + plane_offset, np.nan)
@@ -455,11 +454,16 @@ def load(name: str, data: Path, config: HandleDetectorConfig) -> Scan:
 
 
 def write_fixture(data: Path, path: Path) -> None:
-    """Write the test fixture: FIXTURE_WINDOW (rows, columns) of FIXTURE_SCAN's fields."""
-    fields = read_pcd(data / MOSD_DIR / f'{FIXTURE_SCAN}.pcd')
-    rows, columns = (slice(*FIXTURE_WINDOW[0]), slice(*FIXTURE_WINDOW[1]))
-    np.savez_compressed(path, **{name: fields[name][rows, columns]
-                                 for name in ('x', 'y', 'z', 'label')})
+    """Write the test fixture named by path's stem (FIXTURES): its window of its scan's
+    fields."""
+    if path.stem not in FIXTURES:
+        raise SystemExit(f'no fixture {path.stem!r}; valid: {", ".join(FIXTURES)}')
+    scan, (rows, columns) = FIXTURES[path.stem]
+    fields = load_pcd_fields(data / MOSD_DIR / f'{scan}.pcd', ('label',))
+    window = (slice(*rows), slice(*columns))
+    # x, y, z as the scan stores them (float32: the reader's float64 holds the same values)
+    np.savez_compressed(path, label=fields['label'][window],
+                        **{name: fields[name][window].astype(np.float32) for name in 'xyz'})
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -471,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--runs', type=int, default=3, help='timed runs per scan')
     parser.add_argument('--objects', action='store_true', help='print every object too')
     parser.add_argument('--json', type=Path, help='write every figure to this file')
-    parser.add_argument('--write-fixture', type=Path, help='write the test fixture and stop')
+    parser.add_argument('--write-fixture', type=Path,
+                        help='write the test fixture named by the file (FIXTURES) and stop')
     args = parser.parse_args(argv)
     if not (args.data / MOSD_DIR).is_dir():
         print(f'no scans in {args.data / MOSD_DIR}: pass --data', file=sys.stderr)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ar601m_grasp.cli import main
-from ar601m_grasp.perception.files import CloudFileError, load_cloud_file
+from ar601m_grasp.perception.files import CloudFileError, load_cloud_file, load_pcd_fields
 
 DATA = Path(__file__).resolve().parents[1].parent / 'shared' / 'data'
 REAL_SCAN = DATA / 'mosd_learn_cylinders' / 'learn33.pcd'
@@ -96,6 +96,29 @@ def test_pcd_keeps_the_organised_shape_and_nan(tmp_path, mode):
     read = load_cloud_file(_write(tmp_path, 'a.pcd', pcd_bytes(points, mode)))
     assert read.dtype == np.float64
     assert _same(read, points.astype(np.float64))
+
+
+@pytest.mark.parametrize('mode', ['ascii', 'binary', 'binary_compressed'])
+def test_pcd_fields_come_back_beside_the_points_in_their_own_type(tmp_path, mode):
+    # The benches read the mOSD scans' labels this way: one PCD parser for the product
+    # and the benches.
+    points = _grid()
+    fields = load_pcd_fields(_write(tmp_path, 'a.pcd', pcd_bytes(points, mode)),
+                             ('label', 'rgba'))
+    assert sorted(fields) == ['label', 'rgba', 'x', 'y', 'z']
+    assert fields['label'].dtype == np.uint32 and fields['label'].shape == (HEIGHT, WIDTH)
+    assert fields['label'].ravel().tolist() == list(range(HEIGHT * WIDTH))
+    assert (fields['rgba'] == 0xFF00FF00).all()
+    xyz = np.stack([fields[name] for name in 'xyz'], axis=-1)
+    assert _same(xyz, points.astype(np.float64))
+
+
+def test_a_missing_pcd_field_is_named(tmp_path):
+    path = _write(tmp_path, 'a.pcd', pcd_bytes(_grid(), 'binary'))
+    with pytest.raises(CloudFileError, match=r"without field\(s\) \['normal_x'\]"):
+        load_pcd_fields(path, ('normal_x',))
+    with pytest.raises(CloudFileError, match='.pcd files only'):
+        load_pcd_fields(tmp_path / 'a.ply', ('label',))
 
 
 def test_an_unorganised_pcd_is_n_by_3(tmp_path):

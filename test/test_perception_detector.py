@@ -4,6 +4,7 @@ the cup, the boxes, empty scenes, determinism, and bad input."""
 import dataclasses
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from ar601m_grasp.errors import PerceptionError
 from ar601m_grasp.experiments import synthetic
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
+from ar601m_grasp.perception import detector as detector_module
 
 XY = synthetic.DEFAULT_OBJECT_XY
 UP = np.array([0.0, 0.0, 1.0])
@@ -186,6 +188,26 @@ def test_objects_are_found_from_0_6_to_1_m_with_lateral_noise_too(kind, distance
         assert abs(best.radius - radius) <= RADIUS_TOL
         assert _off_axis(best.center, obj.center, axis) <= CENTER_TOL
         assert _angle_deg(best.axis, axis) <= AXIS_TOL_DEG
+
+
+SIM_VITAMIN_BOX = Path(__file__).parent / 'fixtures' / 'sim_vitamin_box_seed10.npz'
+
+
+def test_a_retry_cylinder_at_a_box_foot_does_not_replace_the_box(monkeypatch):
+    # The simulated Kinect's frame of the vitamin box (62 x 35 x 110 mm) in the grasp
+    # bench's trial of seed 10, a window round the box (test/fixtures): its upright shells
+    # at the foot, ignoring the table, align into a cylinder 64 mm across, wider than the
+    # box by 45 %: the box must stay its handle (the retry's cylinder failed a bench trial).
+    with np.load(SIM_VITAMIN_BOX) as data:
+        cloud = data['points_base']
+    handles = detect_handles(cloud, HandleDetectorConfig())
+    assert [h.kind for h in handles] == ['box']
+    assert handles[0].radius == pytest.approx(0.035 / 2, abs=0.002)
+    # The fixture does reach the footprint test: without it the cylinder replaces the box.
+    monkeypatch.setattr(detector_module, 'FOOTPRINT_TOLERANCE', 10.0)
+    unchecked = detect_handles(cloud, HandleDetectorConfig())
+    assert [h.kind for h in unchecked] == ['cylinder']
+    assert unchecked[0].diameter > 1.4 * 0.035
 
 
 def test_a_table_alone_gives_no_handle():

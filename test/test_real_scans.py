@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
+from ar601m_grasp.perception.files import load_pcd_fields
 from bench import real_scans
-from bench.pcd import lzf_decompress, read_pcd
 
 FIXTURE = Path(__file__).parent / 'fixtures' / 'learn33_mugs.npz'
 CONFIG = HandleDetectorConfig()
@@ -63,6 +62,23 @@ def test_without_the_viewpoint_the_fixture_is_still_found():
         near = [h for h in cylinders
                 if real_scans.off_axis(h.center, truth.point, truth.axis) <= 0.01]
         assert near, f'object {truth.object_id} found'
+
+
+@pytest.mark.skipif(not SCAN_LEARN33.exists(),
+                    reason=f'the real scans are not at {SCAN_LEARN33.parent} (CI has them)')
+@pytest.mark.parametrize(('name', 'object_id'), [('learn40', 3)])
+def test_mugs_that_a_box_described_are_found_as_cylinders(name, object_id):
+    # The table at their foot blocked every upright shell, so they got a box (4-9 mm too
+    # narrow); objects with a box retry with the table ignored, and the cylinder that fits
+    # the box's footprint replaces it.
+    scan = real_scans.load(name, real_scans.DATA_DIR, CONFIG)
+    scores, _, _ = real_scans.evaluate(scan, CONFIG, runs=1)
+    score = next(s for s in scores if s.object_id == object_id)
+    assert score.verdict == 'cylinder', score
+    assert not any(h.startswith('box') for h in score.handles), score.handles
+    assert score.radius_error_mm <= 1e3 * RADIUS_TOL
+    assert score.axis_error_deg <= AXIS_TOL_DEG
+    assert score.centre_error_mm <= 1e3 * CENTRE_TOL
 
 
 def test_levelling_puts_the_table_at_the_base_link_height_and_up():
@@ -129,37 +145,10 @@ def test_scoring_tells_found_other_missed_and_false_cylinders():
     assert real_scans.score_object('s', bowl, []).verdict == 'ok'
 
 
-def test_lzf_decompresses_literals_and_overlapping_back_references():
-    # 'abc' as a literal run, then a copy of 6 bytes from 3 back (overlapping itself).
-    data = bytes([2]) + b'abc' + bytes([(6 - 2) << 5, 3 - 1])
-    assert lzf_decompress(data, 9) == b'abcabcabc'
-    with pytest.raises(InvalidInputError, match='expected'):
-        lzf_decompress(data, 10)
-    with pytest.raises(InvalidInputError, match='back-reference'):
-        lzf_decompress(bytes([(3 - 2) << 5, 5]), 3)
-
-
-def test_a_binary_pcd_is_read_by_field(tmp_path):
-    header = ('# .PCD v0.7\nVERSION 0.7\nFIELDS x y z label\nSIZE 4 4 4 4\nTYPE F F F U\n'
-              'COUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\n'
-              'DATA binary\n')
-    record = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('label', '<u4')])
-    body = np.array([(1.0, 2.0, 3.0, 7), (4.0, 5.0, np.nan, 20)], dtype=record).tobytes()
-    path = tmp_path / 'two.pcd'
-    path.write_bytes(header.encode() + body)
-    fields = read_pcd(path)
-    assert fields['x'].shape == (1, 2)
-    assert fields['label'].tolist() == [[7, 20]]
-    assert np.isnan(fields['z'][0, 1])
-    path.write_bytes(header.replace('binary', 'ascii').encode())
-    with pytest.raises(InvalidInputError, match='not supported'):
-        read_pcd(path)
-
-
 @pytest.mark.skipif(not SCAN_LEARN33.exists(),
                     reason=f'the real scans are not at {SCAN_LEARN33.parent} (CI has them)')
 def test_a_full_compressed_scan_reads_as_640_by_480_with_its_labels():
-    fields = read_pcd(SCAN_LEARN33)
+    fields = load_pcd_fields(SCAN_LEARN33, ('label',))
     assert fields['x'].shape == (480, 640)
     labels = set(np.unique(fields['label']).tolist())
     assert {1, 20, 30, 40, 50, 60} <= labels

@@ -94,6 +94,30 @@ def load_cloud_file(path: Path | str, *, max_points: int = MAX_FILE_POINTS) -> n
     return points
 
 
+def load_pcd_fields(path: Path | str, names: tuple[str, ...], *,
+                    max_points: int = MAX_FILE_POINTS) -> dict[str, np.ndarray]:
+    """x, y, z [m] (float64) and the named scalar fields (their own dtype) of a .pcd file,
+    each (H, W) if organised, else (N,), with every header claim checked as in
+    load_cloud_file (e.g. an mOSD scan's 'label' beside its points).
+
+    Raises:
+        CloudFileError: as load_cloud_file, or a named field is missing or not scalar.
+    """
+    path = Path(path)
+    if path.suffix.lower() != '.pcd':
+        raise CloudFileError(f'{path}: fields are read from .pcd files only')
+    if not path.is_file():
+        raise CloudFileError(f'cloud file not found: {path}')
+    try:
+        with open(path, 'rb') as handle:
+            xyz, extra = _read_pcd_fields(handle, path.stat().st_size, max_points, names)
+    except CloudFileError as exc:
+        raise CloudFileError(f'{path}: {exc}') from None
+    except OSError as exc:
+        raise CloudFileError(f'{path}: cannot be read ({exc.strerror or exc})') from None
+    return {'x': xyz[..., 0], 'y': xyz[..., 1], 'z': xyz[..., 2], **extra}
+
+
 def _check_count(count: int, max_points: int, what: str) -> None:
     if count <= 0:
         raise CloudFileError(f'{what} declares {count} points; a cloud needs at least one')
@@ -237,6 +261,13 @@ def _whole(text: str, key: str, what: str) -> int:
 
 
 def _read_pcd(handle, file_size: int, max_points: int) -> np.ndarray:
+    xyz, _ = _read_pcd_fields(handle, file_size, max_points, ())
+    return xyz
+
+
+def _read_pcd_fields(handle, file_size: int, max_points: int, extra: tuple[str, ...]
+                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """x, y, z ((H, W, 3) if organised, else (N, 3)) and the fields named in extra."""
     lines, data_line = _header_lines(handle, re.compile(r'^DATA\b'), 'DATA', 'PCD')
     header: dict[str, list[str]] = {}
     for line in lines:
@@ -263,26 +294,31 @@ def _read_pcd(handle, file_size: int, max_points: int) -> np.ndarray:
     if width * height != points:
         raise CloudFileError(f'PCD header: WIDTH x HEIGHT = {width} x {height} = '
                              f'{width * height:,} but POINTS {points:,}')
-    fields, record = _pcd_fields(names, sizes, types, counts)
+    fields, record = _pcd_fields(names, sizes, types, counts, extra)
     mode = data_line.split()[1].lower() if len(data_line.split()) == 2 else ''
     if mode not in _PCD_DATA:
         raise CloudFileError(f'PCD {data_line!r}: valid DATA kinds: ' + ', '.join(_PCD_DATA))
     available = file_size - handle.tell()
+    wanted = (*_XYZ, *extra)
     if mode == 'ascii':
         per_point = sum(_whole(c, 'COUNT', 'PCD') for c in counts)
-        xyz = _read_ascii_table(handle, available, points, per_point,
-                                [sum(_whole(c, 'COUNT', 'PCD') for c in counts[:i])
-                                 for i in (names.index(n) for n in _XYZ)], 'PCD')
+        table = _read_ascii_table(handle, available, points, per_point,
+                                  [sum(_whole(c, 'COUNT', 'PCD') for c in counts[:i])
+                                   for i in (names.index(n) for n in wanted)], 'PCD')
+        values = {name: table[:, k].astype(fields[name].dtype) if name in extra
+                  else table[:, k] for k, name in enumerate(wanted)}
     elif mode == 'binary':
         if points * record > available:
             raise CloudFileError(f'truncated: {points:,} points of {record} bytes need '
                                  f'{points * record:,} bytes of data, the file holds '
                                  f'{available:,}')
         data = _read_exact(handle, points * record, f'{points:,} points')
-        xyz = _gather(data, fields, points, record, interleaved=True)
+        values = _gather(data, fields, points, record, interleaved=True)
     else:
-        xyz = _read_pcd_compressed(handle, available, fields, points, record)
-    return xyz.reshape(height, width, 3) if height > 1 else xyz
+        values = _read_pcd_compressed(handle, available, fields, points, record)
+    shape = (height, width) if height > 1 else (points,)
+    xyz = np.stack([np.asarray(values[name], dtype=np.float64) for name in _XYZ], axis=-1)
+    return xyz.reshape(*shape, 3), {name: values[name].reshape(shape) for name in extra}
 
 
 def _single(header: dict[str, list[str]], key: str) -> str:
@@ -292,8 +328,10 @@ def _single(header: dict[str, list[str]], key: str) -> str:
     return values[0]
 
 
-def _pcd_fields(names, sizes, types, counts) -> tuple[dict[str, _Field], int]:
-    """The x, y, z fields (name -> _Field) and the record size [bytes] of a PCD header."""
+def _pcd_fields(names, sizes, types, counts, extra: tuple[str, ...] = ()
+                ) -> tuple[dict[str, _Field], int]:
+    """The x, y, z fields and those named in extra (name -> _Field), and the record size
+    [bytes], of a PCD header."""
     fields: dict[str, _Field] = {}
     offset = 0
     for name, size_text, kind, count_text in zip(names, sizes, types, counts, strict=True):
@@ -303,15 +341,16 @@ def _pcd_fields(names, sizes, types, counts) -> tuple[dict[str, _Field], int]:
             raise CloudFileError(f'PCD field {name!r}: TYPE {kind} SIZE {size} COUNT {count}; '
                                  'valid: TYPE F, I or U, SIZE 1, 2, 4 or 8, COUNT >= 1')
         dtype = np.dtype(f'<{_PCD_TYPES[kind.upper()]}{size}')
-        if name in _XYZ:
+        if name in _XYZ or name in extra:
             if name in fields:
                 raise CloudFileError(f'PCD field {name!r} appears twice')
             if count != 1:
                 raise CloudFileError(f'PCD field {name!r} has COUNT {count}; valid: 1')
-            _check_float(name, dtype, 'PCD')
+            if name in _XYZ:
+                _check_float(name, dtype, 'PCD')
             fields[name] = _Field(name, dtype, offset)
         offset += size * count
-    missing = [name for name in _XYZ if name not in fields]
+    missing = [name for name in (*_XYZ, *extra) if name not in fields]
     if missing:
         raise CloudFileError(f'PCD without field(s) {missing}; it has {names} (x, y, z are '
                              'needed)')
@@ -319,7 +358,7 @@ def _pcd_fields(names, sizes, types, counts) -> tuple[dict[str, _Field], int]:
 
 
 def _read_pcd_compressed(handle, available: int, fields: dict[str, _Field], points: int,
-                         record: int) -> np.ndarray:
+                         record: int) -> dict[str, np.ndarray]:
     sizes = handle.read(8)
     if len(sizes) < 8:
         raise CloudFileError('truncated: binary_compressed data without their two sizes')
@@ -346,20 +385,20 @@ def _read_pcd_compressed(handle, available: int, fields: dict[str, _Field], poin
 
 
 def _gather(data: bytes, fields: dict[str, _Field], points: int, record: int, *,
-            interleaved: bool) -> np.ndarray:
-    """x, y, z (points, 3) float64 from records (interleaved) or PCD's compressed layout,
-    where each field's values for all points come one after the other (offset x points)."""
-    xyz = np.empty((points, len(_XYZ)), dtype=np.float64)
-    for column, name in enumerate(_XYZ):
-        field = fields[name]
+            interleaved: bool) -> dict[str, np.ndarray]:
+    """Each field's values (points,) (a copy, in its dtype) from records (interleaved) or
+    PCD's compressed layout, where each field's values for all points come one after the
+    other (offset x points)."""
+    values = {}
+    for name, field in fields.items():
         if interleaved:
-            values = np.ndarray((points,), dtype=field.dtype, buffer=data, offset=field.offset,
+            column = np.ndarray((points,), dtype=field.dtype, buffer=data, offset=field.offset,
                                 strides=(record,))
         else:
-            values = np.frombuffer(data, dtype=field.dtype, count=points,
+            column = np.frombuffer(data, dtype=field.dtype, count=points,
                                    offset=field.offset * points)
-        xyz[:, column] = values
-    return xyz
+        values[name] = column.copy()
+    return values
 
 
 def _read_ascii_table(handle, available: int, rows: int, values: int, columns: list[int],
@@ -465,7 +504,8 @@ def _read_ply(handle, file_size: int, max_points: int) -> np.ndarray:
                              f'{need:,} bytes of data, the file holds {available:,}')
     handle.seek(skip, 1)
     data = _read_exact(handle, vertex.count * offset, f'{vertex.count:,} vertices')
-    return _gather(data, fields, vertex.count, offset, interleaved=True)
+    values = _gather(data, fields, vertex.count, offset, interleaved=True)
+    return np.stack([np.asarray(values[name], dtype=np.float64) for name in _XYZ], axis=1)
 
 
 def _parse_ply_header(lines: list[str]) -> tuple[str, list[_PlyElement]]:
