@@ -45,6 +45,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -377,8 +378,11 @@ def evaluate(scan: Scan, config: HandleDetectorConfig, runs: int
     records, handles = [], []
     for _ in range(runs):
         timings: dict = {}
+        start = time.process_time()
         handles = detect_handles(scan.cloud_base, config, timings=timings,
                                  viewpoint=scan.camera_base)
+        # CPU time beside the wall clock: other jobs on a shared machine stretch the latter
+        timings['cpu_s'] = time.process_time() - start
         records.append(timings)
     timing = {key: float(np.median([r[key] for r in records])) for key in records[0]}
     if scan.name == 'mug':  # one object, scored against the published cylinder
@@ -393,8 +397,9 @@ def evaluate(scan: Scan, config: HandleDetectorConfig, runs: int
 
 # --- report -------------------------------------------------------------------------------
 
-def summary(scores: list[ObjectScore], times: list[float]) -> dict:
-    """Totals over scores: counts, error medians and maxima, median time [ms]."""
+def summary(scores: list[ObjectScore], times: list[float],
+            cpu_times: list[float] | None = None) -> dict:
+    """Totals over scores: counts, error medians and maxima, median wall and CPU time [ms]."""
     cylinders = [s for s in scores if s.kind == 'cylinder']
     found = [s for s in cylinders if s.verdict == 'cylinder']
 
@@ -416,6 +421,7 @@ def summary(scores: list[ObjectScore], times: list[float]) -> dict:
         'axis_error_deg_median': axis[0], 'axis_error_deg_max': axis[1],
         'centre_error_mm_median': centre[0], 'centre_error_mm_max': centre[1],
         'time_ms_median': float(np.median(times)) * 1e3 if times else None,
+        'cpu_ms_median': float(np.median(cpu_times)) * 1e3 if cpu_times else None,
     }
 
 
@@ -428,8 +434,8 @@ def print_table(rows: list[tuple[str, dict]]) -> None:
     print('| scan | cyl-like | as cylinder | only other | missed | wide (cyl on) | not cyl-like '
           '| false cyl | '
           'radius err med/max [mm] | axis err med/max [deg] | centre err med/max [mm] | '
-          'time [ms] |')
-    print('|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|')
+          'time [ms] | CPU [ms] |')
+    print('|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|')
     for name, s in rows:
         print(f'| {name} | {s["cylinder_like"]} | {s["found_as_cylinder"]} | '
               f'{s["found_only_other"]} | {s["missed"]} | {s["wide"]} '
@@ -437,7 +443,8 @@ def print_table(rows: list[tuple[str, dict]]) -> None:
               f'{s["false_cylinders"]} | {_fmt(s["radius_error_mm_median"])} / '
               f'{_fmt(s["radius_error_mm_max"])} | {_fmt(s["axis_error_deg_median"])} / '
               f'{_fmt(s["axis_error_deg_max"])} | {_fmt(s["centre_error_mm_median"])} / '
-              f'{_fmt(s["centre_error_mm_max"])} | {_fmt(s["time_ms_median"])} |')
+              f'{_fmt(s["centre_error_mm_max"])} | {_fmt(s["time_ms_median"])} | '
+              f'{_fmt(s["cpu_ms_median"])} |')
 
 
 def scan_names(which: str) -> tuple[str, ...]:
@@ -486,11 +493,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     config = HandleDetectorConfig()
     names = tuple(args.scans) if args.scans else scan_names(args.set)
-    rows, all_scores, all_times, per_scan = [], [], [], {}
+    rows, all_scores, all_times, all_cpu, per_scan = [], [], [], [], {}
     for name in names:
         scan = load(name, args.data, config)
         scores, timing, handles = evaluate(scan, config, args.runs)
-        rows.append((name, summary(scores, [timing['total_s']])))
+        rows.append((name, summary(scores, [timing['total_s']], [timing['cpu_s']])))
         per_scan[name] = {'summary': rows[-1][1], 'timings': timing,
                           'objects': [asdict(s) for s in scores],
                           'handles': [{'kind': h.kind, 'center': h.center.tolist(),
@@ -504,13 +511,14 @@ def main(argv: list[str] | None = None) -> int:
         else:
             all_scores += scores
             all_times.append(timing['total_s'])
+            all_cpu.append(timing['cpu_s'])
         if args.objects:
             for s in scores:
                 print(f'  {name} obj {s.object_id}: {s.kind} r={s.truth_radius_mm:.1f} '
                       f'fit={s.inlier_fraction:.2f} z={s.depth_m:.2f} -> {s.verdict} '
                       f'{_fmt(s.radius_error_mm)} mm {_fmt(s.axis_error_deg)} deg '
                       f'{_fmt(s.centre_error_mm)} mm {s.handles}', file=sys.stderr)
-    total = summary(all_scores, all_times)
+    total = summary(all_scores, all_times, all_cpu)
     print_table([*rows, ('**total (learn scans)**', total)])
     print(f'\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; time: median of '
           f'{args.runs} runs per scan, one thread')
