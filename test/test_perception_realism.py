@@ -15,7 +15,7 @@ from ar601m_grasp.perception.detector import _sample_per_cluster
 from ar601m_grasp.perception.handles import SILHOUETTE_MARGIN, silhouette_radius
 from ar601m_grasp.perception.neighbourhoods import TABLE_LABEL, build_level
 from ar601m_grasp.perception.sensor import depth_sigma
-from ar601m_grasp.perception.shells import ShellArray, clearance
+from ar601m_grasp.perception.shells import ShellArray, clearance, clearance_with_exemption
 
 UP = np.array([0.0, 0.0, 1.0])
 CAMERA = np.array([-0.5, 0.0, 0.4])
@@ -115,6 +115,27 @@ def test_an_upright_shell_ignores_the_table_across_its_end_when_exempt():
     assert not blocked[0] and gap[0] > 4  # the table fills the ring
     clear, _, gap = clearance(shells, level, table_exempt=np.array([True]), **kwargs)
     assert clear[0] and gap[0] == 0
+
+
+def test_one_search_gives_both_clearance_tests_as_two_calls_do():
+    # The detector takes the strict and the table-exempt test from one search of the level:
+    # it must agree with clearance() called twice, shell by shell, on a scene where they
+    # differ (the ring scene's shell, copied upright and tilted, at several radii).
+    shells, level = _ring_scene()
+    tilt = np.array([math.sin(0.9), 0.0, math.cos(0.9)])
+    many = ShellArray(np.repeat(shells.center, 6, axis=0) + np.linspace(0, 0.01, 6)[:, None],
+                      np.array([UP, UP, UP, tilt, tilt, tilt]),
+                      np.array([0.031, 0.034, 0.028, 0.031, 0.034, 0.028]),
+                      np.full(6, 0.03), np.full(6, 0.001), np.full(6, 50),
+                      np.zeros(6, dtype=np.int64))
+    exempt = np.array([True, True, True, False, False, True])
+    kwargs = dict(gap=0.008, step=0.002, max_growth=0.004, max_gap_points=4,
+                  min_inner_points=40)
+    clear, clear_exempt = clearance_with_exemption(many, level, table_exempt=exempt, **kwargs)
+    assert np.array_equal(clear, clearance(many, level, **kwargs)[0])
+    assert np.array_equal(clear_exempt,
+                          clearance(many, level, table_exempt=exempt, **kwargs)[0])
+    assert clear_exempt[:2].all() and not clear[:2].any()  # the two tests differ here
 
 
 def test_a_lying_handle_flush_on_the_table_is_no_handle_an_upright_one_is():
