@@ -94,7 +94,7 @@
     clearance_step: 0.002
     # Largest growth of the inner radius in the clearance test [m]; range [0.0, 0.1]
     clearance_max_growth: 0.008
-    # An object without a handle tries again with its shells within this angle of the table normal ignoring the table in the clearance test [deg]; range [0.0, 90.0]
+    # An object without a cylinder handle tries again with its shells within this angle of the table normal ignoring the table in the clearance test [deg]; range [0.0, 90.0]
     clearance_upright_deg: 45.0
     # Shells whose centre lies within this of a seed shell axis align [m]; range [0.001, 0.2]
     alignment_distance: 0.02

@@ -134,8 +134,8 @@ class HandleDetectorConfig:
     clearance_max_growth: float = _param(
         0.008, 'Largest growth of the inner radius in the clearance test [m]', 0.0, 0.1)
     clearance_upright_deg: float = _param(
-        45.0, 'An object without a handle tries again with its shells within this angle of the '
-        'table normal ignoring the table in the clearance test [deg]', 0.0, 90.0)
+        45.0, 'An object without a cylinder handle tries again with its shells within this '
+        'angle of the table normal ignoring the table in the clearance test [deg]', 0.0, 90.0)
     # --- alignment into handles ---
     alignment_distance: float = _param(
         0.02, 'Shells whose centre lies within this of a seed shell axis align [m]', 0.001, 0.2)

@@ -7,7 +7,8 @@ grid) -> cluster (DBSCAN on a coarse grid) -> quadric1 (Taubin fits at the first
 seeded samples: curvature) -> quadric2 (second fits with the radius scaled to each sample's
 curvature radius, on the scale level made for it; circle fits: shells) -> clearance ->
 align (cylinder fits: handles) -> refine (duplicates dropped) -> box (objects without a
-cylinder handle) -> retry (objects with no handle: their upright shells ignoring the table).
+cylinder handle) -> retry (objects without a cylinder handle: their upright shells ignoring
+the table; a cylinder found so replaces the object's box if it fits the box's footprint).
 """
 
 from __future__ import annotations
