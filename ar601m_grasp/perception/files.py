@@ -305,20 +305,20 @@ def _read_pcd_fields(handle, file_size: int, max_points: int, extra: tuple[str, 
         table = _read_ascii_table(handle, available, points, per_point,
                                   [sum(_whole(c, 'COUNT', 'PCD') for c in counts[:i])
                                    for i in (names.index(n) for n in wanted)], 'PCD')
-        values = {name: table[:, k].astype(fields[name].dtype) if name in extra
-                  else table[:, k] for k, name in enumerate(wanted)}
+        by_name = {name: table[:, k].astype(fields[name].dtype) if name in extra
+                   else table[:, k] for k, name in enumerate(wanted)}
     elif mode == 'binary':
         if points * record > available:
             raise CloudFileError(f'truncated: {points:,} points of {record} bytes need '
                                  f'{points * record:,} bytes of data, the file holds '
                                  f'{available:,}')
         data = _read_exact(handle, points * record, f'{points:,} points')
-        values = _gather(data, fields, points, record, interleaved=True)
+        by_name = _gather(data, fields, points, record, interleaved=True)
     else:
-        values = _read_pcd_compressed(handle, available, fields, points, record)
+        by_name = _read_pcd_compressed(handle, available, fields, points, record)
     shape = (height, width) if height > 1 else (points,)
-    xyz = np.stack([np.asarray(values[name], dtype=np.float64) for name in _XYZ], axis=-1)
-    return xyz.reshape(*shape, 3), {name: values[name].reshape(shape) for name in extra}
+    xyz = np.stack([np.asarray(by_name[name], dtype=np.float64) for name in _XYZ], axis=-1)
+    return xyz.reshape(*shape, 3), {name: by_name[name].reshape(shape) for name in extra}
 
 
 def _single(header: dict[str, list[str]], key: str) -> str:
