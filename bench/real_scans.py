@@ -45,6 +45,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -55,8 +56,8 @@ if __package__ in (None, ''):  # run as a script: the repository on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
+from ar601m_grasp.perception.files import load_pcd_fields  # noqa: E402
 from ar601m_grasp.scene import TABLE_TOP_Z_M  # noqa: E402
-from bench.pcd import read_pcd  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DATA_DIR = REPO.parent / 'shared' / 'data'
@@ -87,10 +88,9 @@ MUG_RADIUS = 0.0396354
 MUG_PLANE_BAND = 0.01  # [m] points this near the published plane are the table
 MUG_SELECT_RADIUS = 0.1  # [m] from the published axis: the mug's points
 MUG_MIN_HEIGHT = 0.01  # [m] above the table
-# test/fixtures/learn33_mugs.npz: the two mugs of learn33 (a tuning scan) and the table round
-# them, image rows 220-390 and columns 345-500.
-FIXTURE_SCAN = 'learn33'
-FIXTURE_WINDOW = ((220, 390), (345, 500))
+# Test fixtures (test/fixtures/<name>.npz): windows (image rows, columns) of tuning scans with
+# the table round their objects. learn33_mugs: the two mugs of learn33 and an edge of a pot.
+FIXTURES = {'learn33_mugs': ('learn33', ((220, 390), (345, 500)))}
 
 
 # --- ground truth -------------------------------------------------------------------------
@@ -317,7 +317,7 @@ def _organised(fields: dict[str, np.ndarray]) -> np.ndarray:
 
 def load_mosd(path: Path, config: HandleDetectorConfig) -> Scan:
     """A labelled mOSD scan, levelled on its table labels."""
-    return labelled_scan(path.stem, read_pcd(path), config)
+    return labelled_scan(path.stem, load_pcd_fields(path, ('label',)), config)
 
 
 def labelled_scan(name: str, fields: dict[str, np.ndarray], config: HandleDetectorConfig
@@ -346,7 +346,7 @@ def labelled_scan(name: str, fields: dict[str, np.ndarray], config: HandleDetect
 
 def load_mug(path: Path, config: HandleDetectorConfig) -> Scan:
     """PCL's mug scan, levelled on its published plane; the published cylinder as truth."""
-    cloud = _organised(read_pcd(path))
+    cloud = _organised(load_pcd_fields(path, ()))
     finite = np.isfinite(cloud).all(axis=-1)
     plane_normal, plane_offset = MUG_PLANE
     height = np.where(finite, cloud @ plane_normal + plane_offset, np.nan)
@@ -378,8 +378,11 @@ def evaluate(scan: Scan, config: HandleDetectorConfig, runs: int
     records, handles = [], []
     for _ in range(runs):
         timings: dict = {}
+        start = time.process_time()
         handles = detect_handles(scan.cloud_base, config, timings=timings,
                                  viewpoint=scan.camera_base)
+        # CPU time beside the wall clock: other jobs on a shared machine stretch the latter
+        timings['cpu_s'] = time.process_time() - start
         records.append(timings)
     timing = {key: float(np.median([r[key] for r in records])) for key in records[0]}
     if scan.name == 'mug':  # one object, scored against the published cylinder
@@ -394,8 +397,9 @@ def evaluate(scan: Scan, config: HandleDetectorConfig, runs: int
 
 # --- report -------------------------------------------------------------------------------
 
-def summary(scores: list[ObjectScore], times: list[float]) -> dict:
-    """Totals over scores: counts, error medians and maxima, median time [ms]."""
+def summary(scores: list[ObjectScore], times: list[float],
+            cpu_times: list[float] | None = None) -> dict:
+    """Totals over scores: counts, error medians and maxima, median wall and CPU time [ms]."""
     cylinders = [s for s in scores if s.kind == 'cylinder']
     found = [s for s in cylinders if s.verdict == 'cylinder']
 
@@ -417,6 +421,7 @@ def summary(scores: list[ObjectScore], times: list[float]) -> dict:
         'axis_error_deg_median': axis[0], 'axis_error_deg_max': axis[1],
         'centre_error_mm_median': centre[0], 'centre_error_mm_max': centre[1],
         'time_ms_median': float(np.median(times)) * 1e3 if times else None,
+        'cpu_ms_median': float(np.median(cpu_times)) * 1e3 if cpu_times else None,
     }
 
 
@@ -429,8 +434,8 @@ def print_table(rows: list[tuple[str, dict]]) -> None:
     print('| scan | cyl-like | as cylinder | only other | missed | wide (cyl on) | not cyl-like '
           '| false cyl | '
           'radius err med/max [mm] | axis err med/max [deg] | centre err med/max [mm] | '
-          'time [ms] |')
-    print('|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|')
+          'time [ms] | CPU [ms] |')
+    print('|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|')
     for name, s in rows:
         print(f'| {name} | {s["cylinder_like"]} | {s["found_as_cylinder"]} | '
               f'{s["found_only_other"]} | {s["missed"]} | {s["wide"]} '
@@ -438,7 +443,8 @@ def print_table(rows: list[tuple[str, dict]]) -> None:
               f'{s["false_cylinders"]} | {_fmt(s["radius_error_mm_median"])} / '
               f'{_fmt(s["radius_error_mm_max"])} | {_fmt(s["axis_error_deg_median"])} / '
               f'{_fmt(s["axis_error_deg_max"])} | {_fmt(s["centre_error_mm_median"])} / '
-              f'{_fmt(s["centre_error_mm_max"])} | {_fmt(s["time_ms_median"])} |')
+              f'{_fmt(s["centre_error_mm_max"])} | {_fmt(s["time_ms_median"])} | '
+              f'{_fmt(s["cpu_ms_median"])} |')
 
 
 def scan_names(which: str) -> tuple[str, ...]:
@@ -455,11 +461,16 @@ def load(name: str, data: Path, config: HandleDetectorConfig) -> Scan:
 
 
 def write_fixture(data: Path, path: Path) -> None:
-    """Write the test fixture: FIXTURE_WINDOW (rows, columns) of FIXTURE_SCAN's fields."""
-    fields = read_pcd(data / MOSD_DIR / f'{FIXTURE_SCAN}.pcd')
-    rows, columns = (slice(*FIXTURE_WINDOW[0]), slice(*FIXTURE_WINDOW[1]))
-    np.savez_compressed(path, **{name: fields[name][rows, columns]
-                                 for name in ('x', 'y', 'z', 'label')})
+    """Write the test fixture named by path's stem (FIXTURES): its window of its scan's
+    fields."""
+    if path.stem not in FIXTURES:
+        raise SystemExit(f'no fixture {path.stem!r}; valid: {", ".join(FIXTURES)}')
+    scan, (rows, columns) = FIXTURES[path.stem]
+    fields = load_pcd_fields(data / MOSD_DIR / f'{scan}.pcd', ('label',))
+    window = (slice(*rows), slice(*columns))
+    # x, y, z as the scan stores them (float32: the reader's float64 holds the same values)
+    np.savez_compressed(path, label=fields['label'][window],
+                        **{name: fields[name][window].astype(np.float32) for name in 'xyz'})
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -471,7 +482,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--runs', type=int, default=3, help='timed runs per scan')
     parser.add_argument('--objects', action='store_true', help='print every object too')
     parser.add_argument('--json', type=Path, help='write every figure to this file')
-    parser.add_argument('--write-fixture', type=Path, help='write the test fixture and stop')
+    parser.add_argument('--write-fixture', type=Path,
+                        help='write the test fixture named by the file (FIXTURES) and stop')
     args = parser.parse_args(argv)
     if not (args.data / MOSD_DIR).is_dir():
         print(f'no scans in {args.data / MOSD_DIR}: pass --data', file=sys.stderr)
@@ -481,11 +493,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     config = HandleDetectorConfig()
     names = tuple(args.scans) if args.scans else scan_names(args.set)
-    rows, all_scores, all_times, per_scan = [], [], [], {}
+    rows, all_scores, all_times, all_cpu, per_scan = [], [], [], [], {}
     for name in names:
         scan = load(name, args.data, config)
         scores, timing, handles = evaluate(scan, config, args.runs)
-        rows.append((name, summary(scores, [timing['total_s']])))
+        rows.append((name, summary(scores, [timing['total_s']], [timing['cpu_s']])))
         per_scan[name] = {'summary': rows[-1][1], 'timings': timing,
                           'objects': [asdict(s) for s in scores],
                           'handles': [{'kind': h.kind, 'center': h.center.tolist(),
@@ -499,13 +511,14 @@ def main(argv: list[str] | None = None) -> int:
         else:
             all_scores += scores
             all_times.append(timing['total_s'])
+            all_cpu.append(timing['cpu_s'])
         if args.objects:
             for s in scores:
                 print(f'  {name} obj {s.object_id}: {s.kind} r={s.truth_radius_mm:.1f} '
                       f'fit={s.inlier_fraction:.2f} z={s.depth_m:.2f} -> {s.verdict} '
                       f'{_fmt(s.radius_error_mm)} mm {_fmt(s.axis_error_deg)} deg '
                       f'{_fmt(s.centre_error_mm)} mm {s.handles}', file=sys.stderr)
-    total = summary(all_scores, all_times)
+    total = summary(all_scores, all_times, all_cpu)
     print_table([*rows, ('**total (learn scans)**', total)])
     print(f'\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; time: median of '
           f'{args.runs} runs per scan, one thread')
