@@ -194,7 +194,8 @@ class ArmPlanner:
                 self.model.arm_lower, self.model.arm_upper,
                 scene.state_checker(CollisionMode.TRANSIT),
                 resolution=self.config.collision_resolution,
-                planner_range=self.config.planner_range)
+                planner_range=self.config.planner_range,
+                motion_valid=scene.batch_checker(CollisionMode.TRANSIT).all_free)
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 raise PlanningError(f'the timeout of {timeout:.3f} s passed before RRTConnect '

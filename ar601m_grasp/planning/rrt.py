@@ -2,6 +2,10 @@
 
 The state validity test is a Python callable, but the work in it is compiled (one
 ``pinocchio.computeCollisions`` call); OMPL checks each edge at a fixed joint-space step.
+Given a batch test (``motion_valid``), an edge's states go to it in one call instead
+(``_BatchMotionValidator``): the same states as OMPL's discrete motion validator tests, so
+the same answers and the same paths, at a fraction of the Python calls (most of a plan's
+collision checks are the edges' of RRTConnect and the shortcutting).
 """
 
 from __future__ import annotations
@@ -40,6 +44,55 @@ def seed_ompl(seed: int) -> None:
         ou.setLogLevel(level)
 
 
+class _BatchMotionValidator(ob.MotionValidator):
+    """OMPL's DiscreteMotionValidator with the edge's states tested in one batch.
+
+    The states are those OMPL's validator tests: ``validSegmentCount`` pieces, at fractions
+    k / count (k = 1..count, the end included; the start is valid by OMPL's contract),
+    interpolated as RealVectorStateSpace does (from + (to - from) t). It holds the batch
+    test and the state space, not the planner.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, space: ob.RealVectorStateSpace, n: int,
+                 motion_valid: Callable[[np.ndarray], bool]) -> None:
+        super().__init__(si)
+        self._space = space
+        self._n = n
+        self._motion_valid = motion_valid
+        self._index = range(n)
+        self._orders: dict[int, np.ndarray] = {}  # test order of the steps, by step count
+
+    def checkMotion(self, s1: ob.State, s2: ob.State) -> bool:  # noqa: N802 (OMPL's name)
+        # At least the end state, as OMPL's validator (which tests it first) does.
+        count = max(1, int(self._space.validSegmentCount(s1, s2)))
+        a = np.array([s1[i] for i in self._index])
+        b = np.array([s2[i] for i in self._index])
+        order = self._orders.get(count)
+        if order is None:
+            order = self._orders[count] = _bisection_order(count)
+        states = a + (b - a) * (order[:, None] / count)
+        states[order == count] = b
+        return bool(self._motion_valid(states))
+
+
+def _bisection_order(count: int) -> np.ndarray:
+    """Steps 1..count of an edge, the end first and then by bisection (midpoints of ever
+    smaller intervals), as OMPL's discrete motion validator visits them: a collision inside
+    the edge is met after a few tests, where a scan from one end would meet it after half."""
+    order = [count]
+    queue = [(1, count - 1)]
+    while queue:
+        next_queue = []
+        for low, high in queue:
+            if low > high:
+                continue
+            middle = (low + high) // 2
+            order.append(middle)
+            next_queue += [(low, middle - 1), (middle + 1, high)]
+        queue = next_queue
+    return np.array(order, dtype=np.float64)
+
+
 @dataclass(frozen=True)
 class JointPath:
     """An RRTConnect result: waypoints (N, n) [rad] from the start to one of the goals.
@@ -63,11 +116,14 @@ class JointSpacePlanner:
             to this planner (OMPL keeps it in C++, out of Python's cycle collector).
         resolution: joint-space step (L2) between validity checks along an edge [rad].
         planner_range: RRTConnect's longest extension [rad].
+        motion_valid: optional: True if all of the states (M, n) [rad] are valid (the same
+            test as ``is_valid``, in one batch): the edges are then tested with it.
     """
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray,
                  is_valid: Callable[[Sequence[float]], bool], *, resolution: float,
-                 planner_range: float) -> None:
+                 planner_range: float,
+                 motion_valid: Callable[[np.ndarray], bool] | None = None) -> None:
         self.lower = check_finite('lower', lower, shape=(-1,))
         self.upper = check_finite('upper', upper, shape=self.lower.shape)
         if np.any(self.upper <= self.lower):
@@ -87,6 +143,9 @@ class JointSpacePlanner:
         self._si.setStateValidityChecker(is_valid)
         self._si.setStateValidityCheckingResolution(
             min(1.0, resolution / self._space.getMaximumExtent()))
+        if motion_valid is not None:
+            self._si.setMotionValidator(
+                _BatchMotionValidator(self._si, self._space, self.n, motion_valid))
         self._si.setup()
 
     def plan(self, start: np.ndarray, goals: np.ndarray, *, timeout: float,

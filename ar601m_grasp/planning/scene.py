@@ -2,7 +2,7 @@
 
 The robot's shapes come from the URDF (``pinocchio.buildGeomFromUrdf``). The hand keeps one
 configuration while the arm moves (open by default), so the scene's kinematics is the arm alone
-(7 joints; the fingers locked at the planned angles, see ``_arm_model``) and the hand's links
+(7 joints; the fingers locked at the planned angles, see ``robot.arm_model``) and the hand's links
 are merged into convex hulls fixed to the last arm joint: the palm with the fingers
 of ``SceneConfig.palm_hull_fingers`` in one hull, each other finger (the thumb) in its own, so
 the space between thumb and palm, where the handle goes, stays free. The palm's own box is
@@ -31,18 +31,17 @@ from __future__ import annotations
 
 import copy
 import enum
-import functools
 import itertools
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from ar601m_grasp.errors import InvalidInputError, UrdfError, check_finite
+from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.planning.config import SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject, convex_hull, outer_points, table_shape
+from ar601m_grasp.robot.arm_model import arm_model
 from ar601m_grasp.robot.model import RobotModel
 
 TABLE_NAME = 'table'
@@ -90,6 +89,47 @@ class _CheckCounter:
         self.count = 0
 
 
+class BatchChecker:
+    """Collision tests of many arm configurations in one compiled call.
+
+    Pinocchio's ``computeCollisionsInParallel`` over a broad-phase manager pool of one
+    (one thread: the machine is shared, and the Python call, not the test, was the cost: a
+    state checked through ``PlanningScene.state_checker`` costs ~14 us, ~4 us of it coal's;
+    here the Python overhead is paid once per batch). The same pairs, paddings and broad
+    phase as ``state_checker``, so the same answers (compared on random states in the tests).
+    Joint limits are not tested. It holds no reference to a scene or planner.
+    """
+
+    def __init__(self, model: pin.Model, geometry_model: pin.GeometryModel,
+                 margins: Sequence[float], active: Sequence[bool],
+                 counter: _CheckCounter) -> None:
+        self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
+            model, geometry_model, 1)
+        data = self._pool.getGeometryData(0)
+        for k, (margin, on) in enumerate(zip(margins, active)):
+            data.collisionRequests[k].security_margin = margin
+            if not on:
+                data.deactivateCollisionPair(k)
+        self._pool.update(data)
+        self._counter = counter
+        self.n = model.nq
+
+    def first_collision(self, states: np.ndarray) -> int | None:
+        """The index of the first of ``states`` (M, n) [rad] in collision, or None; the
+        states after it are not tested."""
+        if len(states) == 0:
+            return None
+        columns = np.asfortranarray(np.asarray(states, dtype=np.float64).T)
+        hits = np.asarray(pin.computeCollisionsInParallel(1, self._pool, columns, True, True))
+        first = int(np.argmax(hits)) if hits.any() else None
+        self._counter.count += len(states) if first is None else first + 1
+        return first
+
+    def all_free(self, states: np.ndarray) -> bool:
+        """True if none of ``states`` (M, n) [rad] is in collision."""
+        return self.first_collision(states) is None
+
+
 class PlanningScene:
     """Collision checks of arm configurations against the scene, compiled (coal via Pinocchio).
 
@@ -114,9 +154,10 @@ class PlanningScene:
         if unknown:
             raise InvalidInputError(f'palm_hull_fingers {unknown} are not fingers of the model; '
                                     f'fingers: {list(model.finger_names)}')
-        self.pin_model, urdf_geometry = _arm_model(model, self.finger_active)
+        self.pin_model, urdf_geometry = arm_model(model, self.finger_active)
         self._q_reference = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
         self._data = self.pin_model.createData()
+        self._pair_memo: dict[tuple[str, str], CollisionPair | None] = {}
         self._robot_bodies = self._bodies(urdf_geometry)
         # Robot-robot pairs in collision in the reference pose cannot ever be separated.
         robot_pairs = self._candidate_pairs(self._robot_bodies)
@@ -162,8 +203,7 @@ class PlanningScene:
             self.geometry_model.addCollisionPair(pin.CollisionPair(
                 self.body_names.index(pair.first), self.body_names.index(pair.second)))
         self._geometry_data = {mode: self._mode_data(mode) for mode in CollisionMode}
-        self._checkers: dict[tuple[CollisionMode, float],
-                             Callable[[Sequence[float]], bool]] = {}
+        self._batch_checkers: dict[tuple[CollisionMode, float], BatchChecker] = {}
 
     # --- queries -----------------------------------------------------------------------------
     def is_valid(self, q_arm: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT) -> bool:
@@ -231,6 +271,21 @@ class PlanningScene:
 
         return is_valid
 
+    def batch_checker(self, mode: CollisionMode = CollisionMode.TRANSIT, *,
+                      padding_scale: float = 1.0) -> BatchChecker:
+        """The scene's BatchChecker for ``mode`` with every padding times ``padding_scale``
+        (in (0, 1]), built once per scene and key."""
+        key = (mode, padding_scale)
+        checker = self._batch_checkers.get(key)
+        if checker is None:
+            if not 0.0 < padding_scale <= 1.0:
+                raise InvalidInputError(f'padding_scale must be in (0, 1], got {padding_scale}')
+            checker = self._batch_checkers[key] = BatchChecker(
+                self.pin_model, self.geometry_model,
+                [pair.padding * padding_scale for pair in self.pairs],
+                [mode in pair.modes for pair in self.pairs], self._check_counter)
+        return checker
+
     def first_invalid(self, path: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT, *,
                       resolution: float) -> np.ndarray | None:
         """The first invalid configuration on the polyline ``path`` (N, n_arm) [rad], or None.
@@ -249,14 +304,13 @@ class PlanningScene:
         states = check_finite('states', states, shape=(-1, self.model.n_arm))
         outside = np.any((states < self.model.arm_lower) | (states > self.model.arm_upper),
                          axis=1)
-        key = (mode, padding_scale)
-        if key not in self._checkers:
-            self._checkers[key] = self.state_checker(mode, padding_scale=padding_scale)
-        checker = self._checkers[key]
-        for k, q in enumerate(states):
-            if outside[k] or not checker(q):
-                return states[k]
-        return None
+        # Up to the first state outside the limits: no state after it is tested.
+        end = int(np.argmax(outside)) if outside.any() else len(states)
+        first = self.batch_checker(mode, padding_scale=padding_scale).first_collision(
+            states[:end])
+        if first is not None:
+            return states[first]
+        return states[end] if end < len(states) else None
 
     @property
     def checks(self) -> int:
@@ -311,36 +365,48 @@ class PlanningScene:
         return None
 
     def _candidate_pairs(self, bodies: list[_Body]) -> list[CollisionPair]:
-        """Every pair that can collide, with its padding and modes (see the module docstring)."""
-        parents = self.pin_model.parents
-        config = self.config
-        every = frozenset(CollisionMode)
-        moving = (_Role.ARM, _Role.HAND)
+        """Every pair that can collide, with its padding and modes (see the module docstring).
+
+        A pair's verdict depends only on the two bodies' names, roles and joints and on the
+        config, alike in every scene that shares the memo (``with_object`` copies): a scene
+        with another object (two per plan) then costs a lookup per pair.
+        """
+        memo = self._pair_memo
         candidates: list[CollisionPair] = []
         for a, b in itertools.combinations(bodies, 2):
-            ja, jb = a.geometry.parentJoint, b.geometry.parentJoint
-            roles = {a.role, b.role}
-            if ja == jb or parents[ja] == jb or parents[jb] == ja:
-                continue  # the same body, or adjacent bodies
-            if _Role.OBJECT in roles:
-                other = b.role if a.role is _Role.OBJECT else a.role
-                if other is _Role.PALM:
-                    candidates.append(CollisionPair(a.name, b.name, config.contact_padding,
-                                                    frozenset({CollisionMode.APPROACH})))
-                elif other is _Role.HAND:
-                    candidates.append(CollisionPair(a.name, b.name, config.object_padding,
-                                                    frozenset({CollisionMode.TRANSIT})))
-                elif other is _Role.ARM:
-                    candidates.append(CollisionPair(
-                        a.name, b.name, config.object_padding,
-                        frozenset({CollisionMode.TRANSIT, CollisionMode.APPROACH})))
-                continue
-            if _Role.PALM in roles or not roles & set(moving):
-                continue  # the palm is inside its hull; static-static never changes
-            # The table is known less well than the robot's own links (torso, head included).
-            padding = config.padding if TABLE_NAME in (a.name, b.name) else config.self_padding
-            candidates.append(CollisionPair(a.name, b.name, padding, every))
+            key = (a.name, b.name)
+            if key not in memo:
+                memo[key] = self._pair_verdict(a, b)
+            pair = memo[key]
+            if pair is not None:
+                candidates.append(pair)
         return candidates
+
+    def _pair_verdict(self, a: _Body, b: _Body) -> CollisionPair | None:
+        """The pair of ``a`` and ``b`` if it can collide (padding and modes), else None."""
+        parents = self.pin_model.parents
+        config = self.config
+        ja, jb = a.geometry.parentJoint, b.geometry.parentJoint
+        roles = {a.role, b.role}
+        if ja == jb or parents[ja] == jb or parents[jb] == ja:
+            return None  # the same body, or adjacent bodies
+        if _Role.OBJECT in roles:
+            other = b.role if a.role is _Role.OBJECT else a.role
+            if other is _Role.PALM:
+                return CollisionPair(a.name, b.name, config.contact_padding,
+                                     frozenset({CollisionMode.APPROACH}))
+            if other is _Role.HAND:
+                return CollisionPair(a.name, b.name, config.object_padding,
+                                     frozenset({CollisionMode.TRANSIT}))
+            if other is _Role.ARM:
+                return CollisionPair(a.name, b.name, config.object_padding,
+                                     frozenset({CollisionMode.TRANSIT, CollisionMode.APPROACH}))
+            return None
+        if _Role.PALM in roles or not roles & {_Role.ARM, _Role.HAND}:
+            return None  # the palm is inside its hull; static-static never changes
+        # The table is known less well than the robot's own links (torso, head included).
+        padding = config.padding if TABLE_NAME in (a.name, b.name) else config.self_padding
+        return CollisionPair(a.name, b.name, padding, frozenset(CollisionMode))
 
     def _probe(self, bodies: list[_Body], pairs: list[CollisionPair]) -> list[bool]:
         """Whether each pair is in collision (within its padding) in the reference pose."""
@@ -367,43 +433,6 @@ class PlanningScene:
             if mode not in pair.modes:
                 data.deactivateCollisionPair(k)
         return data
-
-
-def _arm_model(model: RobotModel, finger_active: np.ndarray
-               ) -> tuple[pin.Model, pin.GeometryModel]:
-    """The arm alone (n_arm joints) with the fingers locked at ``finger_active``, and its shapes.
-
-    The fingers do not move while the arm is planned, so locking them makes forward
-    kinematics and shape placement cheaper (7 joints instead of 20). Pinocchio's
-    buildReducedModel crashes on a model built with mimic=True, so this builds the same URDF
-    without the mimic map and sets every finger joint, active and follower, to the angle the
-    mimic map gives (RobotModel.expand_fingers).
-    """
-    try:
-        stat = os.stat(model.path)
-        full, geometry = _parsed_urdf(str(model.path), stat.st_mtime_ns, stat.st_size)
-    except (OSError, RuntimeError, ValueError) as exc:
-        raise UrdfError(f'{model.path}: Pinocchio could not build the collision model: '
-                        f'{exc}') from exc
-    q = pin.neutral(full)
-    for name, angle in zip(model.finger_joint_names, model.expand_fingers(finger_active)):
-        q[full.idx_qs[full.getJointId(name)]] = angle
-    lock = [full.getJointId(name) for name in model.finger_joint_names]
-    arm, arm_geometry = pin.buildReducedModel(full, geometry, lock, q)
-    names = tuple(arm.names[i] for i in range(1, arm.njoints))
-    if names != model.arm_joint_names:
-        raise UrdfError(f'{model.path}: the arm model has joints {names}, expected '
-                        f'{model.arm_joint_names} (a joint that is neither arm nor finger?)')
-    return arm, arm_geometry
-
-
-@functools.lru_cache(maxsize=4)
-def _parsed_urdf(path: str, mtime_ns: int, size: int) -> tuple[pin.Model, pin.GeometryModel]:
-    """The full model and collision geometry of a URDF, parsed once per file version (a
-    scene per hand shape is built per handle; parsing is half of that). Read-only: only
-    buildReducedModel reads them."""
-    full = pin.buildModelFromUrdf(path)
-    return full, pin.buildGeomFromUrdf(full, path, pin.GeometryType.COLLISION)
 
 
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:

@@ -23,6 +23,7 @@ trapezoidal time scaling of the path, is replaced by that trapezoid.
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Sequence
 from typing import Literal
@@ -32,6 +33,7 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 import toppra.interpolator
+import toppra.solverwrapper
 from scipy.interpolate import PchipInterpolator
 
 from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
@@ -69,6 +71,40 @@ KNOT_OFFSET = 1e-3
 MIN_GRID_GAP = 0.05
 SplineKind = Literal['cubic', 'pchip']
 SPLINE_BOUNDARY = 'clamped'  # zero tangent at both ends: the motion starts and ends at rest
+
+
+def _cache_solver_lookup() -> None:
+    """Make toppra's lookup of its optional LP solvers happen once per process.
+
+    ``toppra.algorithm.TOPPRA()`` calls ``available_solvers``, which asks importlib for
+    qpoases and cvxpy on every call: ~1 ms, a fifth of a TOPP-RA run of ours (measured in
+    docs/speed.md). What is installed does not change while the process runs. The quiet
+    lookup (the only one toppra makes) is cached; a printing one still prints.
+    """
+    original = toppra.solverwrapper.available_solvers
+    if getattr(original, 'cached_by_ar601m_grasp', False):
+        return
+    quiet = functools.cache(lambda: original(output_msg=False))
+
+    def available_solvers(output_msg: bool = True):
+        return original(output_msg=True) if output_msg else quiet()
+
+    available_solvers.cached_by_ar601m_grasp = True  # type: ignore[attr-defined]
+    toppra.solverwrapper.available_solvers = available_solvers
+
+
+_cache_solver_lookup()
+
+
+@functools.lru_cache(maxsize=8)
+def _box_constraints(vmax: tuple[float, ...], amax: tuple[float, ...]) -> tuple:
+    """toppra's joint velocity and acceleration constraints for the limits [rad/s],
+    [rad/s^2], built once per limits: toppra's constructors format their arrays into log
+    messages, which costs about 1.5 ms each time (a planner per hand shape is built per
+    handle). They hold only the limits, which toppra reads."""
+    v, a = np.array(vmax), np.array(amax)
+    return (toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
+            toppra.constraint.JointAccelerationConstraint(np.column_stack([-a, a])))
 
 
 def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -205,9 +241,7 @@ class TrajectoryTimer:
         self.sample_period = float(sample_period)
         self.grid_points = int(grid_points)
         vmax, amax = self.velocity_limits, self.acceleration_limits
-        self._constraints = [
-            toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
-            toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
+        self._constraints = list(_box_constraints(tuple(vmax.tolist()), tuple(amax.tolist())))
 
     def time(self, path: SmoothPath, *, grid_points: int | None = None) -> Trajectory:
         """The time-optimal motion along ``path`` from rest to rest, sampled every

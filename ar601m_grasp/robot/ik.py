@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ar601m_grasp.errors import InvalidInputError, UnreachableError, check_finite
+from ar601m_grasp.robot.arm_model import shared_arm_model
 from ar601m_grasp.robot.model import RobotModel
 
 LIMIT_EPSILON = 1e-9  # [rad] a joint this close to a limit counts as on it
@@ -78,12 +79,13 @@ class IkSolver:
         self.model = model
         self.config = config or IkConfig()
         self.frame = frame or model.palm_frame
-        self._frame_id = model.frame_id(self.frame)
-        self._data = model.pin_model.createData()
-        self._q_full = model.configuration(np.clip(np.zeros(model.n_arm), model.arm_lower,
-                                                   model.arm_upper))
-        self._arm_q = model._arm_q_index
-        self._arm_v = model._arm_v_index
+        model.frame_id(self.frame)  # a clear error for an unknown frame
+        # The arm alone with the hand open (the full model's configuration for every frame):
+        # the descent's forward kinematics and Jacobian on 7 joints instead of 20.
+        self._pin_model = shared_arm_model(model, model.open_hand())
+        self._frame_id = self._pin_model.getFrameId(self.frame)
+        self._data = self._pin_model.createData()
+        self._eye = np.eye(6)
 
     def solve(self, T_target: np.ndarray, *, seed: np.ndarray | None = None,
               rng: np.random.Generator | None = None,
@@ -167,22 +169,22 @@ class IkSolver:
     def _attempt(self, q: np.ndarray, goal: pin.SE3, deadline: float
                  ) -> tuple[np.ndarray, float, float, int]:
         """One LM descent from q; returns (q, position error, orientation error, iterations)."""
-        model, data, config = self.model.pin_model, self._data, self.config
+        model, data, config = self._pin_model, self._data, self.config
         lower, upper = self.model.arm_lower, self.model.arm_upper
-        q_full = self._q_full
         frame_id = self._frame_id
-        eye = np.eye(6)
+        eye = self._eye
         pos_err = rot_err = np.inf
         history: list[float] = []
         for iteration in range(1, config.max_iterations + 1):
-            q_full[self._arm_q] = q
-            pin.computeJointJacobians(model, data, q_full)  # forward kinematics included
+            pin.computeJointJacobians(model, data, q)  # forward kinematics included
             current = pin.updateFramePlacement(model, data, frame_id)
             offset = current.actInv(goal)  # the goal seen from the current frame
             error_local = pin.log6(offset).vector
             # |R^T (p_goal - p)| = |p_goal - p|, and log6's angular part is the rotation angle.
-            pos_err = float(np.linalg.norm(offset.translation))
-            rot_err = float(np.linalg.norm(error_local[3:]))
+            translation = offset.translation
+            pos_err = math.sqrt(float(translation @ translation))
+            angular = error_local[3:]
+            rot_err = math.sqrt(float(angular @ angular))
             if pos_err <= config.position_tolerance and rot_err <= config.orientation_tolerance:
                 return q, pos_err, rot_err, iteration
             # A descent that stops making progress sits in a local minimum or on a joint
@@ -193,8 +195,7 @@ class IkSolver:
                 return q, pos_err, rot_err, iteration
             if time.perf_counter() > deadline:
                 return q, pos_err, rot_err, iteration
-            J = pin.getFrameJacobian(model, data, frame_id,
-                                     pin.ReferenceFrame.LOCAL)[:, self._arm_v]
+            J = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL)
             damping = config.damping * float(error_local @ error_local) + config.damping_floor
             # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
             step = J.T @ eigenpy.LLT(J @ J.T + damping * eye).solve(error_local)
