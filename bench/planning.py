@@ -14,19 +14,32 @@ Printed as markdown: success rate at the timeout, median and 95th percentile pla
 and lift, smoothing and TOPP-RA; and the CPU time, which is what a plan costs when the
 machine is shared), the stages' medians, and collision checks per second (the raw checker on
 random states, and as used while planning).
+
+``--baseline ROOT`` compares with the code of another checkout (e.g. a worktree of the
+commit before a change): the problems are drawn once (with this checkout's code), then two
+worker processes, one importing ``ar601m_grasp`` from ROOT and one from this checkout, plan
+them alternately, problem by problem, so that both see the same machine load; one table
+gives both columns and their ratio.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import pickle
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+HERE = Path(__file__).resolve().parent.parent
+# A worker imports the package of the checkout it is given (--worker ROOT), else this one's.
+CODE = Path(sys.argv[sys.argv.index('--worker') + 1]) if '--worker' in sys.argv else HERE
+sys.path.insert(0, str(CODE))
 
 from ar601m_grasp.planning import (  # noqa: E402
     ArmPlanner,
@@ -46,7 +59,8 @@ STANDING = dict(radius=0.012, length=0.2, height=(0.10, 0.10))  # a thin upright
 ORIENTATIONS = 12  # hand orientations tried per draw (evenly spaced, random offset)
 LIFT = 0.1  # [m], OBJECTS.md: lift by at least 0.10 m
 REACH_IK = IkConfig(time_budget=0.01)  # the reachability test's IK: more time than planning's
-TARGET_MEDIAN_MS = 50.0
+TARGET_MEDIAN_MS = 10.0  # issue 17 (p95: TARGET_P95_MS)
+TARGET_P95_MS = 25.0
 CHECKER_SAMPLES = 5000
 
 
@@ -147,18 +161,138 @@ def checker_rate(planner: ArmPlanner, seed: int) -> tuple[float, float]:
     return CHECKER_SAMPLES / seconds, seconds / CHECKER_SAMPLES * 1e6
 
 
+STAGES = ('ik', 'rrt', 'simplify', 'cartesian', 'smoothing')
+
+
+def plan_one(planner: ArmPlanner, problem: Problem, timeout: float) -> dict:
+    """One plan's figures: success, wall and CPU (thread) time [s], stages [s], checks."""
+    cpu = time.thread_time()
+    result = planner.plan_to_pose(problem.start, problem.T_target, lift_height=LIFT,
+                                  timeout=timeout, target_object=problem.target_object)
+    return {'success': result.success, 'wall': result.planning_time,
+            'cpu': time.thread_time() - cpu, 'checks': result.collision_checks,
+            'stages': {name: result.timings[name] for name in STAGES},
+            'message': result.message}
+
+
+def save_problems(problems: list[Problem], path: Path) -> None:
+    """The problems as plain arrays (a worker of other code reads them)."""
+    rows = [(p.start, p.T_target, p.target_object.kind, np.array(p.target_object.center),
+             np.array(p.target_object.rotation), np.array(p.target_object.size), p.kind)
+            for p in problems]
+    path.write_bytes(pickle.dumps(rows))
+
+
+def load_problems(path: Path) -> list[Problem]:
+    return [Problem(start, T, SceneObject(kind, center, rotation, size), problem_kind)
+            for start, T, kind, center, rotation, size, problem_kind
+            in pickle.loads(path.read_bytes())]
+
+
+def worker(problems_file: Path, timeout: float) -> None:
+    """Plan the problems whose indices arrive on stdin, one JSON line out per problem."""
+    planner = ArmPlanner(RobotModel(), SceneConfig(), PlannerConfig(timeout=timeout))
+    problems = load_problems(problems_file)
+    print(json.dumps({'ready': True}), flush=True)
+    for line in sys.stdin:
+        print(json.dumps(plan_one(planner, problems[int(line)], timeout)), flush=True)
+
+
+def compare(baseline: Path, problems: list[Problem], timeout: float) -> dict[str, list[dict]]:
+    """Each problem planned by a worker on ``baseline``'s code and one on this checkout's,
+    alternately (which goes first alternates too)."""
+    results: dict[str, list[dict]] = {'baseline': [], 'this': []}
+    with tempfile.TemporaryDirectory() as folder:
+        problems_file = Path(folder) / 'problems.pkl'
+        save_problems(problems, problems_file)
+        workers = {}
+        for name, root in (('baseline', baseline), ('this', HERE)):
+            workers[name] = subprocess.Popen(
+                [sys.executable, __file__, '--worker', str(root), str(problems_file),
+                 '--timeout', str(timeout)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        try:
+            for process in workers.values():
+                assert process.stdout is not None
+                json.loads(process.stdout.readline())  # ready
+            for index in range(len(problems)):
+                order = ('baseline', 'this') if index % 2 == 0 else ('this', 'baseline')
+                for name in order:
+                    process = workers[name]
+                    assert process.stdin is not None and process.stdout is not None
+                    process.stdin.write(f'{index}\n')
+                    process.stdin.flush()
+                    results[name].append(json.loads(process.stdout.readline()))
+        finally:
+            for process in workers.values():
+                if process.stdin is not None:
+                    process.stdin.close()
+                process.wait(timeout=60)
+    return results
+
+
+def summary(runs: list[dict]) -> dict[str, float]:
+    """Success count, wall and CPU median / p95 [ms], stage medians [ms], checks median."""
+    ok = [r for r in runs if r['success']]
+    wall = np.array([r['wall'] for r in runs]) * 1e3
+    cpu = np.array([r['cpu'] for r in runs]) * 1e3
+    figures = {'success': float(len(ok)), 'wall median': float(np.median(wall)),
+               'wall p95': float(np.percentile(wall, 95)),
+               'CPU median': float(np.median(cpu)), 'CPU p95': float(np.percentile(cpu, 95)),
+               'checks median': float(np.median([r['checks'] for r in runs]))}
+    for name in STAGES:
+        figures[f'stage {name} median'] = float(
+            np.median([r['stages'][name] for r in ok]) * 1e3) if ok else float('nan')
+    return figures
+
+
+def print_comparison(baseline: Path, results: dict[str, list[dict]], problems: list[Problem],
+                     timeout: float) -> None:
+    base, this = summary(results['baseline']), summary(results['this'])
+    count = len(problems)
+    print(f'## Arm planning, baseline ({baseline}) and this checkout ({HERE}), alternately: '
+          f'{count} problems, {timeout:g} s timeout\n')
+    print('| metric | baseline | this | this / baseline |')
+    print('|---|---:|---:|---:|')
+    for key in base:
+        unit = '' if key in ('success', 'checks median') else ' ms'
+        b, t = base[key], this[key]
+        ratio = f'{t / b:.2f}' if b > 0 else '-'
+        if key == 'success':
+            print(f'| success | {b:.0f}/{count} | {t:.0f}/{count} | |')
+        else:
+            print(f'| {key} | {b:.1f}{unit} | {t:.1f}{unit} | {ratio} |')
+    lost = [k for k, (b, t) in enumerate(zip(results['baseline'], results['this']))
+            if b['success'] and not t['success']]
+    print(f'\nProblems the baseline solves and this does not: {lost or "none"}')
+    for name in results:
+        for k, run in enumerate(results[name]):
+            if not run['success']:
+                print(f'- {name} problem {k}: {run["message"]}')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--problems', type=int, default=100)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--timeout', type=float, default=1.0, help='per plan [s]')
+    parser.add_argument('--baseline', type=Path, default=None, metavar='ROOT',
+                        help='another checkout to compare with, alternately')
+    parser.add_argument('--worker', nargs=2, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker is not None:
+        worker(Path(args.worker[1]), args.timeout)
+        return
 
     model = RobotModel()
     planner = ArmPlanner(model, SceneConfig(), PlannerConfig(timeout=args.timeout))
     began = time.perf_counter()
     problems, draws = make_problems(planner, args.problems, args.seed)
     setup_seconds = time.perf_counter() - began
+    if args.baseline is not None:
+        print_comparison(args.baseline, compare(args.baseline, problems, args.timeout),
+                         problems, args.timeout)
+        return
     rate, cost_us = checker_rate(planner, args.seed)
 
     results, cpu = [], []
@@ -185,7 +319,8 @@ def main() -> None:
           f'({100.0 * len(ok) / max(1, len(results)):.0f} %) | 100 % |')
     print(f'| planning time, median (wall) | {np.median(wall_ms):.1f} ms | '
           f'< {TARGET_MEDIAN_MS:.0f} ms |')
-    print(f'| planning time, 95th percentile (wall) | {np.percentile(wall_ms, 95):.1f} ms | |')
+    print(f'| planning time, 95th percentile (wall) | {np.percentile(wall_ms, 95):.1f} ms | '
+          f'< {TARGET_P95_MS:.0f} ms |')
     print(f'| planning time, median / 95th pct (CPU) | {np.median(cpu_ms):.1f} / '
           f'{np.percentile(cpu_ms, 95):.1f} ms | |')
     for name, value in stages.items():

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import copy
 import enum
+import functools
 import itertools
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -157,7 +159,9 @@ class PlanningScene:
         self.pin_model, urdf_geometry = arm_model(model, self.finger_active)
         self._q_reference = np.clip(np.zeros(model.n_arm), model.arm_lower, model.arm_upper)
         self._data = self.pin_model.createData()
-        self._pair_memo: dict[tuple[str, str], CollisionPair | None] = {}
+        stat = os.stat(model.path)
+        self._pair_memo = _pair_memo(str(model.path), stat.st_mtime_ns, stat.st_size,
+                                     model.arm_joint_names, self.config)
         self._robot_bodies = self._bodies(urdf_geometry)
         # Robot-robot pairs in collision in the reference pose cannot ever be separated.
         robot_pairs = self._candidate_pairs(self._robot_bodies)
@@ -202,7 +206,8 @@ class PlanningScene:
         for pair in self.pairs:
             self.geometry_model.addCollisionPair(pin.CollisionPair(
                 self.body_names.index(pair.first), self.body_names.index(pair.second)))
-        self._geometry_data = {mode: self._mode_data(mode) for mode in CollisionMode}
+        # Made on first use (a scene per plan uses one or two of the three modes here).
+        self._geometry_data: dict[CollisionMode, pin.GeometryData] = {}
         self._batch_checkers: dict[tuple[CollisionMode, float], BatchChecker] = {}
 
     # --- queries -----------------------------------------------------------------------------
@@ -213,13 +218,13 @@ class PlanningScene:
             return False
         self._check_counter.count += 1
         return not pin.computeCollisions(self.pin_model, self._data, self.geometry_model,
-                                         self._geometry_data[mode], q_arm, True)
+                                         self._mode_data_of(mode), q_arm, True)
 
     def colliding_pairs(self, q_arm: np.ndarray,
                         mode: CollisionMode = CollisionMode.TRANSIT) -> list[tuple[str, str]]:
         """The pairs closer than their padding at ``q_arm`` (n_arm,) [rad], by body name."""
         q = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
-        data = self._geometry_data[mode]
+        data = self._mode_data_of(mode)
         pin.computeCollisions(self.pin_model, self._data, self.geometry_model, data, q, False)
         names = self.body_names
         return [(names[pair.first], names[pair.second])
@@ -424,6 +429,13 @@ class PlanningScene:
                               self._q_reference, False)
         return [data.collisionResults[k].isCollision() for k in range(len(pairs))]
 
+    def _mode_data_of(self, mode: CollisionMode) -> pin.GeometryData:
+        """The scene's own GeometryData of ``mode`` (full paddings), made once."""
+        data = self._geometry_data.get(mode)
+        if data is None:
+            data = self._geometry_data[mode] = self._mode_data(mode)
+        return data
+
     def _mode_data(self, mode: CollisionMode, padding_scale: float = 1.0) -> pin.GeometryData:
         if not 0.0 < padding_scale <= 1.0:
             raise InvalidInputError(f'padding_scale must be in (0, 1], got {padding_scale}')
@@ -433,6 +445,16 @@ class PlanningScene:
             if mode not in pair.modes:
                 data.deactivateCollisionPair(k)
         return data
+
+
+@functools.lru_cache(maxsize=8)
+def _pair_memo(urdf: str, mtime_ns: int, size: int, arm_joints: tuple[str, ...],
+               config: SceneConfig) -> dict[tuple[str, str], CollisionPair | None]:
+    """The collision-pair verdicts (PlanningScene._candidate_pairs) of the scenes of one URDF
+    version, arm and config, whatever the hand shape or object: a verdict depends on the
+    bodies' names, roles and joints and on the config only, alike in all of them (each
+    planner per hand shape computed ~1,000 verdicts again: ~3 ms of its ~16 ms build)."""
+    return {}
 
 
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:

@@ -86,6 +86,9 @@ class IkSolver:
         self._frame_id = self._pin_model.getFrameId(self.frame)
         self._data = self._pin_model.createData()
         self._eye = np.eye(6)
+        # A joint this close to a limit is on it (LIMIT_EPSILON).
+        self._lower_on = model.arm_lower + LIMIT_EPSILON
+        self._upper_on = model.arm_upper - LIMIT_EPSILON
 
     def solve(self, T_target: np.ndarray, *, seed: np.ndarray | None = None,
               rng: np.random.Generator | None = None,
@@ -171,46 +174,51 @@ class IkSolver:
         """One LM descent from q; returns (q, position error, orientation error, iterations)."""
         model, data, config = self._pin_model, self._data, self.config
         lower, upper = self.model.arm_lower, self.model.arm_upper
-        frame_id = self._frame_id
-        eye = self._eye
+        # Per-iteration constants as locals: the loop's cost is Python's, not the algebra's.
+        lower_on, upper_on = self._lower_on, self._upper_on
+        frame_id, eye, local = self._frame_id, self._eye, pin.ReferenceFrame.LOCAL
+        position_tolerance = config.position_tolerance
+        orientation_tolerance = config.orientation_tolerance
+        stall, max_step = config.stall_iterations, config.max_step
+        damping_gain, damping_floor = config.damping, config.damping_floor
+        jacobians, place, log6 = pin.computeJointJacobians, pin.updateFramePlacement, pin.log6
+        frame_jacobian, llt, clock = pin.getFrameJacobian, eigenpy.LLT, time.perf_counter
         pos_err = rot_err = np.inf
         history: list[float] = []
         for iteration in range(1, config.max_iterations + 1):
-            pin.computeJointJacobians(model, data, q)  # forward kinematics included
-            current = pin.updateFramePlacement(model, data, frame_id)
-            offset = current.actInv(goal)  # the goal seen from the current frame
-            error_local = pin.log6(offset).vector
+            jacobians(model, data, q)  # forward kinematics included
+            offset = place(model, data, frame_id).actInv(goal)  # the goal seen from the frame
+            error_local = log6(offset).vector
             # |R^T (p_goal - p)| = |p_goal - p|, and log6's angular part is the rotation angle.
             translation = offset.translation
             pos_err = math.sqrt(float(translation @ translation))
             angular = error_local[3:]
             rot_err = math.sqrt(float(angular @ angular))
-            if pos_err <= config.position_tolerance and rot_err <= config.orientation_tolerance:
+            if pos_err <= position_tolerance and rot_err <= orientation_tolerance:
                 return q, pos_err, rot_err, iteration
             # A descent that stops making progress sits in a local minimum or on a joint
             # limit: a fresh random start is cheaper than more iterations (TRAC-IK's lesson).
             history.append(pos_err + rot_err)
-            if len(history) > config.stall_iterations and \
-                    history[-1] > 0.5 * history[-1 - config.stall_iterations]:
+            if len(history) > stall and history[-1] > 0.5 * history[-1 - stall]:
                 return q, pos_err, rot_err, iteration
-            if time.perf_counter() > deadline:
+            if clock() > deadline:
                 return q, pos_err, rot_err, iteration
-            J = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL)
-            damping = config.damping * float(error_local @ error_local) + config.damping_floor
+            J = frame_jacobian(model, data, frame_id, local)
+            damping = damping_gain * float(error_local @ error_local) + damping_floor
             # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
-            step = J.T @ eigenpy.LLT(J @ J.T + damping * eye).solve(error_local)
+            step = J.T @ llt(J @ J.T + damping * eye).solve(error_local)
             # Joints the step would push through a limit are held there, and the others
             # take over their share (an active set): clipping alone stalls at limits.
-            at_limit = (q <= lower + LIMIT_EPSILON) | (q >= upper - LIMIT_EPSILON)
-            if at_limit.any():
-                blocked = at_limit & (((q + step < lower) & (q <= lower + LIMIT_EPSILON))
-                                      | ((q + step > upper) & (q >= upper - LIMIT_EPSILON)))
+            at_lower, at_upper = q <= lower_on, q >= upper_on
+            if at_lower.any() or at_upper.any():
+                moved = q + step
+                blocked = (at_lower & (moved < lower)) | (at_upper & (moved > upper))
                 if blocked.any():
                     J = J.copy()
                     J[:, blocked] = 0.0
-                    step = J.T @ eigenpy.LLT(J @ J.T + damping * eye).solve(error_local)
-            largest = float(np.max(np.abs(step)))
-            if largest > config.max_step:
-                step *= config.max_step / largest
+                    step = J.T @ llt(J @ J.T + damping * eye).solve(error_local)
+            largest = float(abs(step).max())
+            if largest > max_step:
+                step *= max_step / largest
             q = np.minimum(np.maximum(q + step, lower), upper)  # np.clip is slower here
         return q, pos_err, rot_err, config.max_iterations
