@@ -7,7 +7,7 @@ after another. The in-process solvers' ``hand_target``, ``solve_fingers`` and ``
 are wrapped: each call's wall and CPU time (thread time: what the stage costs on a shared
 machine) is recorded, and a cProfile (CPU clock) per stage is summed over the trials.
 Printed as markdown: per object and stage the median wall / CPU time [ms] and the calls per
-trial, then each stage's functions by cumulative CPU time.
+trial, then each stage's functions by cumulative CPU time (unless --no-profile).
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ STAGES = {'target': 'hand_target', 'fingers': 'solve_fingers', 'plan': 'plan_arm
 class StageProfiler:
     """Wraps the solvers' stage methods: per-call times and one cProfile per stage."""
 
-    def __init__(self, solvers: LocalSolvers) -> None:
+    def __init__(self, solvers: LocalSolvers, *, profile: bool = True) -> None:
+        self.profile = profile
         self.profiles = {stage: cProfile.Profile(time.thread_time) for stage in STAGES}
         self.calls: dict[str, list[tuple[float, float]]] = defaultdict(list)
         for stage, method in STAGES.items():
@@ -48,6 +49,8 @@ class StageProfiler:
         def timed(*args, **kwargs):
             wall, cpu = time.perf_counter(), time.thread_time()
             try:
+                if not self.profile:
+                    return method(*args, **kwargs)
                 return profile.runcall(method, *args, **kwargs)
             finally:
                 self.calls[stage].append((time.perf_counter() - wall, time.thread_time() - cpu))
@@ -65,11 +68,13 @@ def main() -> None:
                         help="comma-separated object names, or 'paper' for all five")
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
     parser.add_argument('--top', type=int, default=25, help='functions listed per stage')
+    parser.add_argument('--no-profile', action='store_true',
+                        help='times only (cProfile roughly doubles the CPU time of these stages)')
     args = parser.parse_args()
     objects = OBJECT_NAMES if args.objects == 'paper' else tuple(args.objects.split(','))
 
     solvers = LocalSolvers()
-    profiler = StageProfiler(solvers)
+    profiler = StageProfiler(solvers, profile=not args.no_profile)
     # per object and stage: (wall, cpu) per trial, summed over the trial's calls
     per_trial: dict[str, dict[str, list[tuple[float, float, int]]]] = defaultdict(
         lambda: defaultdict(list))
@@ -97,7 +102,7 @@ def main() -> None:
             print(f'| {name} | {stage} | {len(rows)} | {np.mean(calls):.1f} | '
                   f'{np.median(wall) * 1e3:.1f} | {np.median(cpu) * 1e3:.1f} |')
     print('\nOutcomes: ' + '; '.join(outcomes))
-    for stage, profile in profiler.profiles.items():
+    for stage, profile in profiler.profiles.items() if profiler.profile else ():
         stream = io.StringIO()
         pstats.Stats(profile, stream=stream).sort_stats('cumulative').print_stats(args.top)
         print(f'\n### {stage}: functions by cumulative CPU time [s] over all trials\n')
