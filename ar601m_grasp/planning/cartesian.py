@@ -9,6 +9,7 @@ breaks the motion, as does a collision anywhere on the joint-space segments betw
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -76,18 +77,28 @@ class _StepSolver:
     def solve(self, q: np.ndarray, T: np.ndarray) -> np.ndarray | None:
         """Joints putting the frame at ``T`` near ``q``, or None if the descent stalls."""
         goal = pin.SE3(T[:3, :3], T[:3, 3])
+        goal_translation = goal.translation
         model, data, frame_id = self.model, self.data, self.frame_id
+        # Per-iteration constants as locals: the loop's cost is Python's, not the algebra's.
+        lower, upper, damped = self.lower, self.upper, STEP_DAMPING * self.eye
+        position_tolerance = self.position_tolerance
+        orientation_tolerance = self.orientation_tolerance
+        jacobians, place, log6 = pin.computeJointJacobians, pin.updateFramePlacement, pin.log6
+        frame_jacobian, local, solve = pin.getFrameJacobian, pin.ReferenceFrame.LOCAL, \
+            np.linalg.solve
         for _ in range(STEP_ITERATIONS):
-            pin.computeJointJacobians(model, data, q)  # forward kinematics included
-            current = pin.updateFramePlacement(model, data, frame_id)
-            error = pin.log6(current.actInv(goal)).vector
-            if (np.linalg.norm(goal.translation - current.translation)
-                    <= self.position_tolerance
-                    and np.linalg.norm(error[3:]) <= self.orientation_tolerance):
+            jacobians(model, data, q)  # forward kinematics included
+            current = place(model, data, frame_id)
+            error = log6(current.actInv(goal)).vector
+            offset = goal_translation - current.translation
+            angular = error[3:]
+            # sqrt(x . x): what np.linalg.norm computes for a vector, without its overhead.
+            if (math.sqrt(float(offset @ offset)) <= position_tolerance
+                    and math.sqrt(float(angular @ angular)) <= orientation_tolerance):
                 return q
-            J = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL)
-            step = J.T @ np.linalg.solve(J @ J.T + STEP_DAMPING * self.eye, error)
-            q = np.minimum(np.maximum(q + step, self.lower), self.upper)
+            J = frame_jacobian(model, data, frame_id, local)
+            step = J.T @ solve(J @ J.T + damped, error)
+            q = np.minimum(np.maximum(q + step, lower), upper)
         return None
 
 
