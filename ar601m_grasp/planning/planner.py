@@ -47,7 +47,7 @@ ROTATION_TOLERANCE = 1e-6
 # A smoothed segment in collision is densified (a midpoint in every piece) at most this many
 # times, 16 times the waypoints: the spline then hugs the collision-checked polyline.
 MAX_DENSIFY = 4
-# Planners kept per hand shape (each has its own scene, ~25 ms to build) by their users.
+# Planners kept per hand shape (each has its own scene, ~5 ms to build) by their users.
 MAX_HAND_SHAPES = 8
 
 
