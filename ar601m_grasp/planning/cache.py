@@ -3,9 +3,9 @@
 The hand moves in its preshape, not open (the open thumb's hull hit the table under the
 ladle's handle), and the preshape follows each handle's diameter, so a long-running grasp
 sees many shapes; each planner (collision scene with that hand) costs ~5 ms to build (16 ms
-before the pair verdicts were shared, docs/speed.md). The
-in-process solvers, the hand_target node (its scenes) and the arm_planner node share this
-one cache type, so the same shape gives the same scene everywhere.
+before the pair verdicts were shared, docs/speed.md). The in-process solvers, the
+hand_target node (its scenes) and the arm_planner node share this one cache type, so the
+same shape gives the same scene everywhere.
 """
 
 from __future__ import annotations
