@@ -47,7 +47,7 @@ ROTATION_TOLERANCE = 1e-6
 # A smoothed segment in collision is densified (a midpoint in every piece) at most this many
 # times, 16 times the waypoints: the spline then hugs the collision-checked polyline.
 MAX_DENSIFY = 4
-# Planners kept per hand shape (each has its own scene, ~25 ms to build) by their users.
+# Planners kept per hand shape (each has its own scene, ~5 ms to build) by their users.
 MAX_HAND_SHAPES = 8
 
 
@@ -194,7 +194,8 @@ class ArmPlanner:
                 self.model.arm_lower, self.model.arm_upper,
                 scene.state_checker(CollisionMode.TRANSIT),
                 resolution=self.config.collision_resolution,
-                planner_range=self.config.planner_range)
+                planner_range=self.config.planner_range,
+                motion_valid=scene.batch_checker(CollisionMode.TRANSIT).all_free)
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 raise PlanningError(f'the timeout of {timeout:.3f} s passed before RRTConnect '
