@@ -201,3 +201,52 @@ def test_rrt_rejects_bad_input(robot_model):
         rrt.plan(np.zeros(7), np.zeros((1, 7)), timeout=0.0, simplify_time=0.0)
     with pytest.raises(InvalidInputError):
         rrt.plan(np.zeros(6), np.zeros((1, 7)), timeout=1.0, simplify_time=0.0)
+
+
+# An arm pose over the default table whose straight 0.13 m lift jumps a joint 60 mm up (found
+# by sampling: 1 of 3,000 random valid poses with the palm low over the table).
+Q_STRAIGHT_LIFT_BLOCKED = np.array([0.3054, 0.9381, 1.4181, 1.2687, -1.6421, 0.6933, -0.7514])
+
+
+def test_where_the_straight_lift_meets_a_limit_another_shape_raises_the_palm(robot_model,
+                                                                            scene):
+    from ar601m_grasp.planning.cartesian import (
+        LIFT_MAX_TURN_RAD,
+        LIFT_MIN_RISE_FRACTION,
+        lift_path,
+    )
+    from ar601m_grasp.planning.config import PlannerConfig, SceneConfig
+
+    table_scene = scene  # the module's, its table lower: room for a free lift
+    scene, ik, config = PlanningScene(robot_model, SceneConfig()), IkSolver(robot_model), \
+        PlannerConfig()
+    q, height = Q_STRAIGHT_LIFT_BLOCKED, 0.13
+    settings = dict(mode=CollisionMode.LIFT, step=config.cartesian_step,
+                    rotation_step=config.cartesian_rotation_step,
+                    max_joint_jump=config.max_joint_jump,
+                    resolution=config.collision_resolution)
+    T_grasp = robot_model.forward_kinematics(q, ik.frame)
+    T_up = T_grasp.copy()
+    T_up[2, 3] += height
+    with pytest.raises(PlanningError, match='jump|no IK'):
+        cartesian_path(ik, scene, q, T_up, deadline=time.perf_counter() + 5.0,
+                       rng=np.random.default_rng(0), **settings)
+    path, shape = lift_path(ik, scene, q, height=height, deadline=time.perf_counter() + 5.0,
+                            rng=np.random.default_rng(0), **settings)
+    assert shape != 'straight up'
+    np.testing.assert_allclose(path[0], q)
+    T_end = robot_model.forward_kinematics(path[-1], ik.frame)
+    assert T_end[2, 3] - T_grasp[2, 3] >= LIFT_MIN_RISE_FRACTION * height - 1e-6
+    assert np.linalg.norm(pin.log3(T_grasp[:3, :3].T @ T_end[:3, :3])) <= LIFT_MAX_TURN_RAD
+    assert scene.first_invalid(path, CollisionMode.LIFT,
+                               resolution=config.collision_resolution) is None
+    # Where the straight lift is free it is the one taken, unchanged.
+    free, taken = lift_path(ik, table_scene, Q_OVER_TABLE, height=0.05,
+                            deadline=time.perf_counter() + 5.0, rng=np.random.default_rng(0),
+                            **settings)
+    assert taken == 'straight up'
+    rise = robot_model.forward_kinematics(free[-1], ik.frame)[:3, 3] \
+        - robot_model.forward_kinematics(Q_OVER_TABLE, ik.frame)[:3, 3]
+    np.testing.assert_allclose(rise, [0.0, 0.0, 0.05], atol=1e-3)
+    with pytest.raises(InvalidInputError, match='lift height'):
+        lift_path(ik, scene, q, height=-0.1, deadline=time.perf_counter() + 1.0, **settings)

@@ -72,6 +72,7 @@ class BenchRecord:
     seconds: float = math.nan
     rejected_draws: int = 0
     robot_verdict: bool | None = None  # the sequence's own verdict (None: the trial raised)
+    attempts: int = 0  # grasps tried in motion (1 + regrasps; 0: none reached the approach)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'stage_times', MappingProxyType(dict(self.stage_times)))
@@ -89,7 +90,7 @@ class BenchRecord:
                    stage_times=result.stage_times,
                    lift_height=result.lift_height, slip=result.slip, pose=result.pose,
                    seconds=seconds, rejected_draws=result.rejected_draws,
-                   robot_verdict=result.robot_verdict)
+                   robot_verdict=result.robot_verdict, attempts=result.attempts)
 
     @classmethod
     def error(cls, object_name: str, seed: int, message: str,
@@ -115,6 +116,13 @@ class BenchRecord:
         return self.robot_verdict is not None and self.robot_verdict != self.success
 
     @property
+    def grasp_seconds(self) -> float:
+        """The grasp's wall time [s]: every stage of the sequence (the capture before it left
+        out), over all its attempts."""
+        return sum(v for k, v in self.stage_times.items() if k != 'capture') \
+            if self.stage_times else math.nan
+
+    @property
     def latency(self) -> float:
         """Cloud to planned arm trajectory [s]: the planning stages' sum (NaN if none planned)."""
         return sum(self.stage_times[s] for s in PLAN_STAGES) if self.planned else math.nan
@@ -128,7 +136,8 @@ class BenchRecord:
                 'pose': pose, 'lift_height': _number(self.lift_height),
                 'slip': _number(self.slip), 'latency': _number(self.latency),
                 'seconds': _number(self.seconds), 'rejected_draws': self.rejected_draws,
-                'robot_verdict': self.robot_verdict,
+                'robot_verdict': self.robot_verdict, 'attempts': self.attempts,
+                'grasp_seconds': _number(self.grasp_seconds),
                 'stage_times': {k: round(v, 5) for k, v in self.stage_times.items()}}
 
 
@@ -153,6 +162,8 @@ class BenchRow:
     latency_p95: float
     rejected_draws: int = 0
     disagreements: int = 0  # trials whose robot verdict differs from the ground truth's
+    attempts_per_success: float = math.nan  # grasps tried in motion, mean over the successes
+    success_seconds: float = math.nan  # the grasp's wall time [s], median over the successes
 
     @classmethod
     def of(cls, name: str, records: Sequence[BenchRecord]) -> BenchRow:
@@ -164,6 +175,7 @@ class BenchRow:
         medians = {s: float(np.median(times)) for s in TIMED_STAGES
                    if (times := [r.stage_times[s] for r in records if s in r.stage_times])}
         latencies = [r.latency for r in records if r.planned]
+        successes = [r for r in records if r.success]
         return cls(object=name, trials=len(records), planned=len(latencies),
                    lifted=sum(r.lifted for r in records),
                    successes=sum(r.success for r in records),
@@ -172,7 +184,11 @@ class BenchRow:
                    latency_p95=float(np.percentile(latencies, LATENCY_PERCENTILE))
                    if latencies else math.nan,
                    rejected_draws=sum(r.rejected_draws for r in records),
-                   disagreements=sum(r.verdicts_disagree for r in records))
+                   disagreements=sum(r.verdicts_disagree for r in records),
+                   attempts_per_success=float(np.mean([r.attempts for r in successes]))
+                   if successes else math.nan,
+                   success_seconds=float(np.median([r.grasp_seconds for r in successes]))
+                   if successes else math.nan)
 
     @property
     def success_rate(self) -> float:
@@ -191,7 +207,9 @@ class BenchRow:
                 'stage_medians': {k: round(v, 5) for k, v in self.stage_medians.items()},
                 'latency_median': _number(self.latency_median),
                 'latency_p95': _number(self.latency_p95),
-                'rejected_draws': self.rejected_draws, 'disagreements': self.disagreements}
+                'rejected_draws': self.rejected_draws, 'disagreements': self.disagreements,
+                'attempts_per_success': _number(self.attempts_per_success),
+                'success_seconds': _number(self.success_seconds)}
 
 
 @dataclass(frozen=True)
@@ -229,17 +247,24 @@ class BenchReport:
         lines = [f'{len(self.records)} trial(s) of {len(self.objects)} object(s), {span}, '
                  f'{self.jobs} worker(s), wall {self.wall_seconds:.1f} s', '',
                  '| object | trials | planned | lifted | success | failures by stage | '
-                 'poses rejected | robot verdict wrong |',
-                 '|---|---:|---:|---:|---:|---|---:|---:|']
+                 'poses rejected | robot verdict wrong | attempts per success | '
+                 'grasp time per success [s] |',
+                 '|---|---:|---:|---:|---:|---|---:|---:|---:|---:|']
         lines += [f'| {r.object} | {r.trials} | {r.planned} | {r.lifted} | '
                   f'{_percent(r.success_rate)} | {r.failures_text()} | {r.rejected_draws} | '
-                  f'{r.disagreements} |' for r in rows]
+                  f'{r.disagreements} | {_fixed(r.attempts_per_success, 2)} | '
+                  f'{_fixed(r.success_seconds, 1)} |' for r in rows]
         lines += ['', 'poses rejected: random draws from the reachable region at which no '
                       'collision-free grasp pose exists or part of the object is out of '
                       "the camera's view (experiments.poses), drawn again"
                   if self.graspable else "poses: the reachable region's raw draws (the object "
-                  "on the table where the palm reaches its centre); a draw where no grasp is "
-                  "found counts as a failure",
+                  "on the table where the palm reaches its centre), drawn again only where "
+                  "the object's box is not wholly in the camera's view (poses rejected); a "
+                  "draw where no grasp is found counts as a failure",
+                  '', 'attempts per success: grasps tried in motion (1 + regrasps), mean over '
+                      'the successes; grasp time: the sequence from perceive to hold, all '
+                      "attempts, median over the successes (the simulation's stepping "
+                      'included)',
                   '', "success: the simulator's ground truth (OBJECTS.md's lift and slip); "
                       "robot verdict wrong: trials where the grasp's own verdict, from the "
                       "robot's senses, said otherwise"]
@@ -450,6 +475,10 @@ def _ms(seconds: float) -> str:
         return '-'
     milliseconds = seconds * 1e3
     return f'{milliseconds:.1f}' if milliseconds < 10.0 else f'{milliseconds:.0f}'
+
+
+def _fixed(value: float, digits: int) -> str:
+    return '-' if math.isnan(value) else f'{value:.{digits}f}'
 
 
 def _percent(rate: float) -> str:

@@ -1,5 +1,12 @@
-"""Random poses that admit a grasp: the reachable region's draws, each checked for a
-collision-free grasp pose before a trial uses it.
+"""Checks of the reachable region's random draws before a trial uses them.
+
+``ViewCheck`` (the bench's default, raw draws): the object wholly in the head camera's view,
+a geometric test of its bounding box against the camera's frustum (sim.placement.out_of_view),
+independent of our perception and grasp search. With it the region is the issue's: the
+object resting on the table where the palm can reach its centre (sim.reachability), the
+whole object in the camera's view.
+
+``GraspableCheck`` (``--graspable-poses``, labelled as conditional on our own search):
 
 The region (sim.reachability) tests one palm pose per approach direction with IK, the
 torso checked but not the table or the hand's own shape; it admits poses where no grasp
@@ -27,7 +34,7 @@ from ar601m_grasp.perception import detect_handles
 from ar601m_grasp.pipeline.selection import HandleSelection, StageError
 from ar601m_grasp.pipeline.solvers import LocalSolvers
 from ar601m_grasp.pipeline.target import checked_hand_target
-from ar601m_grasp.sim.placement import TablePose
+from ar601m_grasp.sim.placement import CameraView, TablePose, out_of_view
 
 # The check's IK search: up to this many seed-table samples per candidate.
 SEARCH_SEED_NEIGHBOURS = 64
@@ -37,6 +44,38 @@ _VIEW_MARGIN = 0.005
 # (the bottle fully in view shows ~8,500; at the view's edge 1 and 68 were measured, where
 # the detector saw nothing; 776, partly in view, is kept).
 MIN_POINTS_IN_VIEW = 200
+
+
+def camera_view(world, kinect_config=None) -> CameraView:
+    """The head Kinect's view (sim.kinect.KinectConfig, default: the shipped one) from the
+    robot's camera frame in ``world`` (a SimWorld; the head does not move)."""
+    from ar601m_grasp.robot.model import AR601M_CAMERA_FRAME
+    from ar601m_grasp.sim.kinect import KinectConfig, intrinsics
+
+    config = kinect_config or KinectConfig()
+    fx, fy, cx, cy = intrinsics(config)
+    return CameraView(T_base_optical=np.array(world.link_pose(AR601M_CAMERA_FRAME)), fx=fx,
+                      fy=fy, cx=cx, cy=cy, width=config.width, height=config.height,
+                      min_range=config.min_range_m, max_range=config.max_range_m)
+
+
+class ViewCheck:
+    """A test of poses of ``source``: the object's box wholly in ``view`` (out_of_view);
+    ``rejected`` counts the poses it turned down and ``reasons`` says why."""
+
+    def __init__(self, view: CameraView, source: str, table) -> None:
+        from ar601m_grasp.sim.objects import object_info
+
+        self.view, self.info, self.table = view, object_info(source), table
+        self.rejected = 0
+        self.reasons: list[str] = []
+
+    def __call__(self, pose: TablePose) -> bool:
+        why = out_of_view(self.info, pose, self.table, self.view)
+        if why:
+            self.rejected += 1
+            self.reasons.append(f'({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): {why}')
+        return not why
 
 
 class GraspableCheck:

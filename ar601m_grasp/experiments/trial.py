@@ -17,7 +17,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.experiments.poses import GraspableCheck
+from ar601m_grasp.experiments.poses import GraspableCheck, ViewCheck, camera_view
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PipelineConfig
 from ar601m_grasp.pipeline.selection import HandleSelection
@@ -45,7 +45,8 @@ class TrialResult:
     palm over the hold [m] (NaN if not reached); force_closure, epsilon: the finger solver's
     verdict (None before 'fingers'); stage_times: wall time per stage [s]; object_source,
     pose: what was grasped where; rejected_draws: random poses drawn before this one and
-    turned down (no grasp pose there, experiments.poses).
+    turned down (out of the camera's view, or with ``graspable`` no grasp pose there:
+    experiments.poses); attempts: grasps tried in motion (approaches made: 1 + the regrasps).
     """
 
     success: bool
@@ -61,6 +62,7 @@ class TrialResult:
     pose: TablePose | None = None
     rejected_draws: int = 0
     robot_verdict: bool = False
+    attempts: int = 0
 
     @property
     def verdicts_disagree(self) -> bool:
@@ -85,7 +87,7 @@ class TrialResult:
                 'object': self.object_source, 'pose': pose,
                 'handle': handle, 'lift_height': number(self.lift_height),
                 'slip': number(self.slip), 'force_closure': self.force_closure,
-                'epsilon': number(self.epsilon),
+                'epsilon': number(self.epsilon), 'attempts': self.attempts,
                 'stage_times': {k: round(v, 4) for k, v in self.stage_times.items()}}
 
 
@@ -202,8 +204,10 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
 
     Args:
         pose: a TablePose (x, y, yaw) in base_link; else ``seed``: a random pose from the
-            object's reachable region (with ``graspable``, drawn again until our own grasp
-            search finds a grasp there: experiments.poses); else the object's default pose.
+            object's reachable region, drawn again until the object is wholly in the
+            camera's view (experiments.poses.ViewCheck; with ``graspable``, until our own
+            grasp search finds a grasp there: GraspableCheck); else the object's default
+            pose.
         solvers: the in-process stages (default: new ones on the shipped robot).
         config: the sequence's parameters.
         noise_seed: seed of the Kinect's noise.
@@ -220,8 +224,11 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
     config = config or PipelineConfig()
     criterion = LiftCriterion(hold_time=config.hold_time)
     sequence = GraspSequence(solvers.model, solvers, config)
-    pose_check = GraspableCheck(solvers, source) if graspable and seed is not None else None
     with SimWorld(solvers.model) as world:
+        pose_check: GraspableCheck | ViewCheck | None = None
+        if seed is not None:
+            pose_check = GraspableCheck(solvers, source) if graspable else \
+                ViewCheck(camera_view(world), source, world.scene.table)
         placed = reset_scene(world, SceneRequest(source, pose=pose, seed=seed),
                              accept=pose_check)
         rejected = 0 if pose_check is None else pose_check.rejected
@@ -249,7 +256,8 @@ def run_trial(source: str, *, pose: TablePose | None = None, seed: int | None = 
         force_closure=None if fingers is None else bool(fingers.force_closure),
         epsilon=None if fingers is None else float(fingers.epsilon),
         stage_times=MappingProxyType(times), object_source=source, pose=placed.pose,
-        rejected_draws=rejected, robot_verdict=outcome.success)
+        rejected_draws=rejected, robot_verdict=outcome.success,
+        attempts=sum(r.stage == 'approach' for r in outcome.records))
 
 
 def _depth(world: SimWorld) -> np.ndarray:

@@ -180,3 +180,114 @@ def _middle(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
     T[:3, :3] = T_a[:3, :3] @ pin.exp3(0.5 * pin.log3(T_a[:3, :3].T @ T_b[:3, :3]))
     T[:3, 3] = 0.5 * (T_a[:3, 3] + T_b[:3, 3])
     return T
+
+
+# The lift's shapes, tried in turn until one is feasible (issue 16): the palm straight up;
+# straight up and back toward the body (base_link -x, where the torso is) at these angles
+# from the vertical, which keeps the wrist away from the reach's outer edge where the straight
+# lift met a joint limit 40-130 mm up (bench seeds 100-119: 7 'plan' failures); then a joint-
+# space lift to an IK solution of each of those raised poses.
+LIFT_BACK_ANGLES_RAD = (np.radians(30.0), np.radians(50.0))
+_BACK = np.array([-1.0, 0.0, 0.0])
+_UP = np.array([0.0, 0.0, 1.0])
+# A lift may end short of its height where its line meets a limit, once the palm has risen
+# this fraction of it: 0.85 of the pipeline's 0.13 m is 0.11 m, above OBJECTS.md's 0.10 m.
+LIFT_MIN_RISE_FRACTION = 0.85
+# A joint-space lift is checked at this many points for the palm's rise and turn: the palm
+# may not sink by more than LIFT_MAX_SINK_M (it would press the object into the table) nor
+# turn more than LIFT_MAX_TURN_RAD from its grasp orientation on the way (the object is held
+# by friction; a turning palm swings it out of the fingers).
+JOINT_LIFT_CHECKS = 20
+LIFT_MAX_SINK_M = 0.005
+LIFT_MAX_TURN_RAD = np.radians(20.0)
+
+
+def lift_directions() -> tuple[tuple[str, np.ndarray], ...]:
+    """The lift's directions, in the order tried: (name, unit vector (3,) in base_link)."""
+    tilted = tuple((f'up and back {np.degrees(a):.0f} deg',
+                    np.cos(a) * _UP + np.sin(a) * _BACK) for a in LIFT_BACK_ANGLES_RAD)
+    return (('straight up', _UP.copy()), *tilted)
+
+
+def lift_path(ik: IkSolver, scene: PlanningScene, q_grasp: np.ndarray, *, height: float,
+              mode: CollisionMode, step: float, rotation_step: float, max_joint_jump: float,
+              resolution: float, deadline: float, rng: np.random.Generator | None = None
+              ) -> tuple[np.ndarray, str]:
+    """Joint waypoints (K, n_arm) [rad] that raise the palm ``height`` [m] from where
+    ``q_grasp`` puts it, its orientation kept, collision-checked in ``mode``; and the shape
+    taken, in words.
+
+    Tried in turn (lift_directions): a straight line up, then up and back toward the body,
+    each allowed to end short once the palm has risen LIFT_MIN_RISE_FRACTION of ``height``;
+    then a joint-space motion to an IK solution (seeded at ``q_grasp``) of each raised pose,
+    along which the palm may neither sink LIFT_MAX_SINK_M nor turn LIFT_MAX_TURN_RAD.
+    The first shape costs what the straight lift always did; the others run only where it
+    fails.
+
+    Raises:
+        PlanningError: no shape is feasible (the message gives each one's reason), or the
+            deadline passed.
+    """
+    q_grasp = check_finite('q_grasp', q_grasp, shape=(scene.model.n_arm,))
+    if not np.isfinite(height) or height <= 0.0:
+        raise InvalidInputError(f'the lift height must be finite and > 0 m, got {height}')
+    T_grasp = scene.model.forward_kinematics(q_grasp, ik.frame)
+    min_rise = LIFT_MIN_RISE_FRACTION * height
+    reasons = []
+    raised = []
+    for name, direction in lift_directions():
+        T_to = T_grasp.copy()
+        T_to[:3, 3] += (height / float(direction @ _UP)) * direction
+        raised.append((name, T_to))
+        try:
+            path = cartesian_path(ik, scene, q_grasp, T_to, mode=mode, step=step,
+                                  rotation_step=rotation_step, max_joint_jump=max_joint_jump,
+                                  resolution=resolution, deadline=deadline, rng=rng,
+                                  min_distance=min_rise / float(direction @ _UP))
+        except PlanningError as exc:
+            reasons.append(f'{name}: {exc}')
+            continue
+        return path, name
+    for name, T_to in raised:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0.0:
+            reasons.append('joint-space lifts: the deadline passed')
+            break
+        why = _joint_lift_problem(ik, scene, q_grasp, T_grasp, T_to, mode=mode,
+                                  min_rise=min_rise, resolution=resolution, rng=rng,
+                                  time_budget=min(remaining, ik.config.time_budget))
+        if isinstance(why, np.ndarray):
+            return why, f'joint-space, to the pose {name}'
+        reasons.append(f'joint-space to the pose {name}: {why}')
+    raise PlanningError('no lift of the palm by '
+                        f'{height * 1e3:.0f} mm (at least {min_rise * 1e3:.0f}): '
+                        + '; '.join(reasons))
+
+
+def _joint_lift_problem(ik: IkSolver, scene: PlanningScene, q_grasp: np.ndarray,
+                        T_grasp: np.ndarray, T_to: np.ndarray, *, mode: CollisionMode,
+                        min_rise: float, resolution: float, rng: np.random.Generator | None,
+                        time_budget: float) -> np.ndarray | str:
+    """The joint-space lift's waypoints (2, n_arm) [rad] from ``q_grasp`` to an IK solution
+    of ``T_to`` (seeded at ``q_grasp``), or why there is none (a string)."""
+    result = ik.solve(T_to, seed=q_grasp, rng=rng, time_budget=time_budget)
+    if not result.success:
+        return f'no IK solution (error {result.position_error * 1e3:.1f} mm)'
+    path = np.stack([q_grasp, result.q])
+    fractions = np.linspace(0.0, 1.0, JOINT_LIFT_CHECKS + 1)[1:]
+    for fraction in fractions:
+        T = scene.model.forward_kinematics(q_grasp + fraction * (result.q - q_grasp), ik.frame)
+        rise = float(T[2, 3] - T_grasp[2, 3])
+        if rise < -LIFT_MAX_SINK_M:
+            return f'the palm sinks {-rise * 1e3:.0f} mm on the way'
+        turn = float(np.linalg.norm(pin.log3(T_grasp[:3, :3].T @ T[:3, :3])))
+        if turn > LIFT_MAX_TURN_RAD:
+            return (f'the palm turns {np.degrees(turn):.0f} deg on the way (> '
+                    f'{np.degrees(LIFT_MAX_TURN_RAD):.0f})')
+    rise = float(scene.model.forward_kinematics(result.q, ik.frame)[2, 3] - T_grasp[2, 3])
+    if rise < min_rise:
+        return f'the palm rises only {rise * 1e3:.0f} mm'
+    bad = scene.first_invalid(path, mode, resolution=resolution)
+    if bad is not None:
+        return scene.describe_collision(bad, mode)
+    return path

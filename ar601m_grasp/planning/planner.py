@@ -5,8 +5,9 @@ A plan has up to three segments, each from rest to rest:
      the hand open, the object padded (CollisionMode.TRANSIT);
   2. approach: the palm straight from the pre-grasp to the grasp pose (CollisionMode.APPROACH:
      the fingers may touch the object, the palm may not);
-  3. lift: the palm straight up by ``lift_height`` (CollisionMode.LIFT: the object is taken to
-     move with the hand, so it is not checked; the table, torso and arm still are).
+  3. lift: the palm up by ``lift_height`` (CollisionMode.LIFT: the object is taken to
+     move with the hand, so it is not checked; the table, torso and arm still are): straight
+     up, else another shape (cartesian.lift_path: up and back, a joint-space lift).
 The grasp pose's IK is solved from several seeds (the start first, then random ones); from
 each solution, nearest to the start first, the approach is traced backwards to the pre-grasp
 and the lift forwards; the pre-grasp ends of the feasible ones become RRTConnect's goals.
@@ -28,7 +29,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ar601m_grasp.errors import InvalidInputError, PlanningError, UnreachableError, check_finite
-from ar601m_grasp.planning.cartesian import cartesian_path
+from ar601m_grasp.planning.cartesian import cartesian_path, lift_path
 from ar601m_grasp.planning.config import PlannerConfig, SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject
 from ar601m_grasp.planning.rrt import JointSpacePlanner
@@ -260,8 +261,6 @@ class ArmPlanner:
         candidates: list[_Candidate] = []
         reasons: list[str] = []
         best_error = np.inf
-        T_lift = T_target.copy()
-        T_lift[2, 3] += lift_height
         attempts = 0
         first_seeds = [*ik_seeds, start_q]
         for attempt in range(config.ik_attempts + len(ik_seeds)):
@@ -296,7 +295,7 @@ class ArmPlanner:
                     if not scene.is_valid(approach[0], CollisionMode.TRANSIT):
                         raise PlanningError('pre-grasp in '
                                             + scene.describe_collision(approach[0]))
-                    lift = (self._straight(scene, q, T_lift, CollisionMode.LIFT, deadline, rng)
+                    lift = (self._lift(scene, q, lift_height, deadline, rng)
                             if lift_height > 0.0 else approach[-1:])
                 except PlanningError as exc:
                     reasons.append(str(exc))
@@ -334,6 +333,16 @@ class ArmPlanner:
                               rotation_step=config.cartesian_rotation_step,
                               max_joint_jump=config.max_joint_jump,
                               resolution=config.collision_resolution, deadline=deadline)
+
+    def _lift(self, scene: PlanningScene, q_grasp: np.ndarray, height: float, deadline: float,
+              rng: np.random.Generator) -> np.ndarray:
+        """The lift's waypoints: cartesian.lift_path (straight up, else other shapes)."""
+        config = self.config
+        return lift_path(self.ik, scene, q_grasp, height=height, mode=CollisionMode.LIFT,
+                         rng=rng, step=config.cartesian_step,
+                         rotation_step=config.cartesian_rotation_step,
+                         max_joint_jump=config.max_joint_jump,
+                         resolution=config.collision_resolution, deadline=deadline)[0]
 
     def _timed(self, scene: PlanningScene,
                parts: list[tuple[str, CollisionMode, np.ndarray]]

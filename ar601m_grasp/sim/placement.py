@@ -111,6 +111,83 @@ def footprint_xy(info: ObjectInfo, pose: TablePose) -> np.ndarray:
     return corners @ np.array([[c, s], [-s, c]]) + [pose.x, pose.y]
 
 
+def box_corners_base(info: ObjectInfo, pose: TablePose, table: TableConfig) -> np.ndarray:
+    """Corners (8, 3) [m] in base_link of the object's collision bounding box standing at
+    ``pose`` on the table top (before it settles)."""
+    low, high = np.asarray(info.bbox_min), np.asarray(info.bbox_max)
+    corners = np.array([[(low, high)[i][0], (low, high)[j][1], (low, high)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    T = pose.pose_in_base(table)
+    return corners @ T[:3, :3].T + T[:3, 3]
+
+
+@dataclass(frozen=True, eq=False)
+class CameraView:
+    """A pinhole camera's view as a frustum: optical frame (z forward, x right, y down) in
+    base_link, intrinsics [px], image size [px] and the depth range with a return [m]."""
+
+    T_base_optical: np.ndarray
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    min_range: float
+    max_range: float
+
+    def optical(self, points_base: np.ndarray) -> np.ndarray:
+        """Points (N, 3) [m] in base_link expressed in the optical frame."""
+        points = check_finite('points_base', points_base, shape=(-1, 3))
+        T_optical_base = np.linalg.inv(self.T_base_optical)
+        return points @ T_optical_base[:3, :3].T + T_optical_base[:3, 3]
+
+    def in_image(self, points_base: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points (N, 3) [m] in base_link lie in front of the camera and
+        project inside its image (the frustum's four side planes)."""
+        optical = self.optical(points_base)
+        z = optical[:, 2]
+        ahead = z > 0.0
+        safe = np.where(ahead, z, 1.0)
+        u = self.fx * optical[:, 0] / safe + self.cx
+        v = self.fy * optical[:, 1] / safe + self.cy
+        # Pixel centres run from 0 to width - 1: the image covers -0.5 .. width - 0.5.
+        return ahead & (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) \
+            & (v <= self.height - 0.5)
+
+    def depth(self, points_base: np.ndarray) -> np.ndarray:
+        """(N,) [m] the points' depth (optical z) from base_link points (N, 3) [m]."""
+        return self.optical(points_base)[:, 2]
+
+
+# The near plane is tested at the box's corners moved this fraction of the way to its centre:
+# the nearest top corners of tall objects' boxes come nearer the head Kinect than its 0.5 m
+# minimum range at poses in front of the shoulder (docs/objects.md: hammer 0.40 m, the
+# paper's bottle 0.48 m), and what is lost there is a corner of the box, not of the object
+# (an upright cylinder's box corners lie outside it; halfway in, they lie on its axis' ends).
+NEAR_PLANE_CORNER_FRACTION = 0.5
+
+
+def out_of_view(info: ObjectInfo, pose: TablePose, table: TableConfig, view: CameraView
+                ) -> str:
+    """Why the object at ``pose`` is not wholly in the camera's view ('' if it is).
+
+    A geometric test of the object's collision bounding box against the camera's frustum,
+    independent of any grasp or perception: every corner of the box inside the image (the
+    frustum's side planes) and nearer than the farthest range; the corners moved
+    NEAR_PLANE_CORNER_FRACTION of the way to the box's centre farther than the nearest
+    range. Occlusion is not tested: the arm starts out of the camera's way.
+    """
+    corners = box_corners_base(info, pose, table)
+    inner = corners + NEAR_PLANE_CORNER_FRACTION * (corners.mean(axis=0) - corners)
+    counts = ((int(np.count_nonzero(~view.in_image(corners))), 'box corners outside the image'),
+              (int(np.count_nonzero(view.depth(corners) > view.max_range)),
+               f'box corners beyond the {view.max_range} m range'),
+              (int(np.count_nonzero(view.depth(inner) < view.min_range)),
+               f'inner box points nearer than the {view.min_range} m range'))
+    return '; '.join(f'{n} of 8 {what}' for n, what in counts if n)
+
+
 def check_on_table(info: ObjectInfo, pose: TablePose, table: TableConfig,
                    margin: float = 0.0) -> None:
     """InvalidInputError unless the object's footprint at ``pose`` lies on the table top.
