@@ -85,9 +85,12 @@
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]
       max_attempts: 3
-      # when no palm pose of a handle is reachable or plans, try the next handle (best first)
+      # when no palm pose of a handle is reachable or plans, try the next handle (best first), then
+      # each box across its other side
       try_other_handles: true
-      # wall time after which no further handle is tried before motion [s]; range [0.0, 600.0]
-      fallback_budget: 10.0
+      # wall time after which no further handle is tried before motion (the target of a handle with
+      # no reachable palm pose took 4 s of CPU, 22 s of wall time on a loaded machine) [s]; range
+      # [0.0, 600.0]
+      fallback_budget: 60.0
       # fail at the fingers stage unless the solver predicts force closure
       require_force_closure: false

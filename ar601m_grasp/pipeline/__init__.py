@@ -13,7 +13,6 @@ from ar601m_grasp.pipeline.config import (
     PRESHAPE_CLEARANCES_M,
     PipelineConfig,
     pipeline_target_config,
-    pipeline_target_configs,
 )
 from ar601m_grasp.pipeline.robot import Cloud, FingerState, GraspRobot, MotionResult
 from ar601m_grasp.pipeline.selection import PLAN_STAGES, STAGES, HandleSelection, StageError
@@ -30,4 +29,4 @@ __all__ = ['PLAN_STAGES', 'PREGRASP_DISTANCE_M', 'PRESHAPE_CLEARANCES_M', 'STAGE
            'Cloud', 'FingerState', 'GraspOutcome', 'GraspRobot', 'GraspSequence',
            'GraspSolvers', 'HandleSelection', 'LocalSolvers', 'MotionResult', 'PalmCandidate',
            'PipelineConfig', 'StageError', 'StageRecord', 'TargetAnswer',
-           'pipeline_target_config', 'pipeline_target_configs']
+           'pipeline_target_config']

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from ar601m_grasp.grasp.config import HandTargetConfig
 
@@ -52,36 +51,6 @@ def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
                             table_clearance=TARGET_TABLE_CLEARANCE_M,
                             axial_margin=TARGET_AXIAL_MARGIN_M,
                             preshape_clearance=preshape_clearance)
-
-
-# When neither preshape finds a palm pose, one wider search with the narrower preshape (issue
-# 16: 'no reachable palm pose' was the first failure on raw draws, 12 of 100 on seeds
-# 100-119): approach directions every 15 deg instead of 30, more tilts, grasp points every
-# 10 mm along the handle, IK from 8 seed-table samples and then from the next 56, and
-# candidates up to 0.25 m from the nearest sample tried. It runs only where the first two
-# found nothing, so a first search that succeeds costs what it did; its IK checks are capped
-# so that a pose with no grasp fails in about a second.
-WIDE_APPROACH_STEP_RAD = math.radians(15.0)
-WIDE_TILT_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
-WIDE_LYING_TILT_FRACTIONS = (1.0, 0.875, 0.75, 0.625, 0.5)  # tilt 0 lets a lying handle pivot
-WIDE_AXIAL_STEP_M = 0.01
-WIDE_SEED_NEIGHBOURS = 8
-WIDE_RETRY_SEED_NEIGHBOURS = 64
-WIDE_SEED_GATE_M = 0.25
-WIDE_MAX_IK_CHECKS = 150
-
-
-def pipeline_target_configs() -> tuple[HandTargetConfig, ...]:
-    """The hand target's settings in the order the pipeline tries them: each of
-    PRESHAPE_CLEARANCES_M, then the wider search (the WIDE_* constants) with the last."""
-    configs = tuple(pipeline_target_config(c) for c in PRESHAPE_CLEARANCES_M)
-    wide = replace(configs[-1], approach_step=WIDE_APPROACH_STEP_RAD,
-                   tilt_fractions=WIDE_TILT_FRACTIONS,
-                   lying_tilt_fractions=WIDE_LYING_TILT_FRACTIONS,
-                   axial_step=WIDE_AXIAL_STEP_M, seed_neighbours=WIDE_SEED_NEIGHBOURS,
-                   retry_seed_neighbours=WIDE_RETRY_SEED_NEIGHBOURS, seed_gate=WIDE_SEED_GATE_M,
-                   max_ik_checks=WIDE_MAX_IK_CHECKS)
-    return (*configs, wide)
 
 
 @dataclass(frozen=True)
@@ -141,9 +110,10 @@ class PipelineConfig:
                        'another palm pose, up to this many in all', 'range': (1, 10)})
     try_other_handles: bool = field(default=True, metadata={
         'description': 'when no palm pose of a handle is reachable or plans, try the next '
-                       'handle (best first)'})
-    fallback_budget: float = field(default=10.0, metadata={
-        'description': 'wall time after which no further handle is tried before motion [s]',
-        'range': (0.0, 600.0)})
+                       'handle (best first), then each box across its other side'})
+    fallback_budget: float = field(default=60.0, metadata={
+        'description': 'wall time after which no further handle is tried before motion (the '
+                       'target of a handle with no reachable palm pose took 4 s of CPU, 22 s '
+                       'of wall time on a loaded machine) [s]', 'range': (0.0, 600.0)})
     require_force_closure: bool = field(default=False, metadata={
         'description': 'fail at the fingers stage unless the solver predicts force closure'})

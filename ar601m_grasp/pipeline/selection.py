@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -79,3 +79,25 @@ class HandleSelection:
                                        f'{np.round(point, 3).tolist()}: the nearest of '
                                        f'{len(handles)} lies {nearest:.3f} m away')
         return handles[0]
+
+
+# A box whose horizontal sides differ by less than this is taken the same way across either
+# [m]: the other side is no new grasp.
+MIN_SIDE_DIFFERENCE_M = 0.005
+
+
+def across_the_other_side(handle: Handle) -> Handle | None:
+    """A box handle to be pinched across its longer horizontal side instead of its shorter
+    one (the detector's choice), or None (a cylinder, or sides alike).
+
+    Where no palm pose reaches a box across its narrow side, one across its wide side may:
+    the vitamin box (60 x 35 mm) near the body's midline (bench seed 207, x 0.225 m) had no
+    reachable pose across its 35 mm, and the reachable region's grasp there pinches it
+    across its 60 mm (the approach along its narrow side). The hand opens to 118 mm.
+    """
+    if handle.kind != 'box' or handle.box_size is None:
+        return None
+    wide, narrow = float(handle.box_size[0]), float(handle.box_size[1])
+    if wide - narrow < MIN_SIDE_DIFFERENCE_M:
+        return None
+    return replace(handle, radius=0.5 * wide)

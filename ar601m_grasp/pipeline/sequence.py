@@ -30,7 +30,12 @@ from ar601m_grasp.errors import GraspError, InvalidInputError, check_finite
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PipelineConfig
 from ar601m_grasp.pipeline.robot import FingerState, GraspRobot, MotionResult
-from ar601m_grasp.pipeline.selection import STAGES, HandleSelection, StageError
+from ar601m_grasp.pipeline.selection import (
+    STAGES,
+    HandleSelection,
+    StageError,
+    across_the_other_side,
+)
 from ar601m_grasp.pipeline.solvers import (
     ArmPlan,
     FingerAnswer,
@@ -304,17 +309,23 @@ class _Run:
                 order = order[:1]
             note['message'] = (f'{len(order)} handle(s) to try, first a {order[0].kind} at '
                                f'{np.round(order[0].center, 3).tolist()} m')
+        # Each handle as detected, best first; then, with the fallback, each box across its
+        # other side (selection.across_the_other_side): tried only where all else failed.
+        tries = [(h, _index_of(c['handles'], h)) for h in order]
+        if config.try_other_handles:
+            tries += [(turned, index) for h, index in tries
+                      if (turned := across_the_other_side(h)) is not None]
         began = time.monotonic()
-        for k, handle in enumerate(order):
+        for k, (handle, index) in enumerate(tries):
             try:
                 self._prepare(handle, excluded)
-                c['handle_index'] = c['handles'].index(handle)
+                c['handle_index'] = index
                 break
             except StageError as failure:
                 self.attempts.append(Attempt(c['attempt'], failure.stage, failure.reason,
-                                             c['handles'].index(handle)))
+                                             index))
                 spent = time.monotonic() - began
-                last = k == len(order) - 1
+                last = k == len(tries) - 1
                 if last or spent > config.fallback_budget:
                     if k > 0:
                         why = 'no other handle' if last else (
@@ -508,6 +519,11 @@ class _Run:
         index reached its command at the rim while the thumb stopped 0.44-0.47 rad short, so
         one finger is evidence enough."""
         return bool(short) and max(short) >= self.config.contact_margin
+
+
+def _index_of(handles: list[Handle], handle: Handle) -> int:
+    """The position of ``handle`` (the same object) among the detected ``handles``."""
+    return next(i for i, h in enumerate(handles) if h is handle)
 
 
 def _rad(values: tuple[float, ...]) -> str:

@@ -188,6 +188,10 @@ def _middle(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
 # lift met a joint limit 40-130 mm up (bench seeds 100-119: 7 'plan' failures); then a joint-
 # space lift to an IK solution of each of those raised poses.
 LIFT_BACK_ANGLES_RAD = (np.radians(30.0), np.radians(50.0))
+# Near the body the elbow folds as the palm rises and up-and-back closes it further (the
+# forearm met the upper arm: bench seeds 200-209, juice box and ladle): up and away from the
+# shoulder at this angle opens it.
+LIFT_OUT_ANGLE_RAD = np.radians(30.0)
 _BACK = np.array([-1.0, 0.0, 0.0])
 _UP = np.array([0.0, 0.0, 1.0])
 # A lift may end short of its height where its line meets a limit, once the palm has risen
@@ -198,15 +202,23 @@ LIFT_MIN_RISE_FRACTION = 0.85
 # turn more than LIFT_MAX_TURN_RAD from its grasp orientation on the way (the object is held
 # by friction; a turning palm swings it out of the fingers).
 JOINT_LIFT_CHECKS = 20
+_MIN_OUTWARD_M = 0.01  # a palm nearer the shoulder's vertical has no outward direction
 LIFT_MAX_SINK_M = 0.005
 LIFT_MAX_TURN_RAD = np.radians(20.0)
 
 
-def lift_directions() -> tuple[tuple[str, np.ndarray], ...]:
-    """The lift's directions, in the order tried: (name, unit vector (3,) in base_link)."""
-    tilted = tuple((f'up and back {np.degrees(a):.0f} deg',
-                    np.cos(a) * _UP + np.sin(a) * _BACK) for a in LIFT_BACK_ANGLES_RAD)
-    return (('straight up', _UP.copy()), *tilted)
+def lift_directions(outward: np.ndarray | None = None) -> tuple[tuple[str, np.ndarray], ...]:
+    """The lift's directions, in the order tried: (name, unit vector (3,) in base_link);
+    with ``outward`` (3,), the horizontal direction from the shoulder to the palm, also up
+    and out along it at LIFT_OUT_ANGLE_RAD."""
+    shapes = [('straight up', _UP.copy())]
+    shapes += [(f'up and back {np.degrees(a):.0f} deg', np.cos(a) * _UP + np.sin(a) * _BACK)
+               for a in LIFT_BACK_ANGLES_RAD]
+    if outward is not None:
+        a = LIFT_OUT_ANGLE_RAD
+        shapes.append((f'up and out {np.degrees(a):.0f} deg',
+                       np.cos(a) * _UP + np.sin(a) * outward))
+    return tuple(shapes)
 
 
 def lift_path(ik: IkSolver, scene: PlanningScene, q_grasp: np.ndarray, *, height: float,
@@ -235,7 +247,7 @@ def lift_path(ik: IkSolver, scene: PlanningScene, q_grasp: np.ndarray, *, height
     min_rise = LIFT_MIN_RISE_FRACTION * height
     reasons = []
     raised = []
-    for name, direction in lift_directions():
+    for name, direction in lift_directions(_outward(scene, T_grasp[:3, 3])):
         T_to = T_grasp.copy()
         T_to[:3, 3] += (height / float(direction @ _UP)) * direction
         raised.append((name, T_to))
@@ -262,6 +274,18 @@ def lift_path(ik: IkSolver, scene: PlanningScene, q_grasp: np.ndarray, *, height
     raise PlanningError('no lift of the palm by '
                         f'{height * 1e3:.0f} mm (at least {min_rise * 1e3:.0f}): '
                         + '; '.join(reasons))
+
+
+def _outward(scene: PlanningScene, palm: np.ndarray) -> np.ndarray | None:
+    """(3,) the horizontal unit direction from the arm's first joint to ``palm`` (3,) [m] in
+    base_link, or None when the palm is above the shoulder."""
+    model = scene.pin_model  # the arm's joints only: joint 1 is the first arm joint
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    shoulder = data.oMi[1].translation
+    horizontal = (palm - shoulder) * np.array([1.0, 1.0, 0.0])
+    norm = float(np.linalg.norm(horizontal))
+    return horizontal / norm if norm > _MIN_OUTWARD_M else None
 
 
 def _joint_lift_problem(ik: IkSolver, scene: PlanningScene, q_grasp: np.ndarray,
