@@ -33,11 +33,11 @@ def _times(perceive: float, plan: float, *, upto: str = 'hold') -> dict[str, flo
 
 
 def _record(name: str, seed: int, stage: str = '', times: dict | None = None,
-            rejected: int = 0) -> BenchRecord:
+            rejected: int = 0, attempts: int = 1) -> BenchRecord:
     return BenchRecord(name, seed, success=not stage, failed_stage=stage,
                        message=f'{stage}: fabricated' if stage else 'lifted and held',
                        stage_times=times if times is not None else _times(0.05, 0.1),
-                       seconds=1.0, rejected_draws=rejected)
+                       seconds=1.0, rejected_draws=rejected, attempts=attempts)
 
 
 @pytest.fixture
@@ -45,7 +45,7 @@ def report() -> BenchReport:
     records = (
         _record('bottle', 0, times=_times(0.10, 0.20)),  # latency 0.10 + 3 * 0.01 + 0.20
         _record('bottle', 1, times=_times(0.20, 0.30), rejected=2),
-        _record('bottle', 2, times=_times(0.30, 0.40)),
+        _record('bottle', 2, times=_times(0.30, 0.40), attempts=2),  # one regrasp
         _record('bottle', 3, 'plan', _times(0.40, 1.00, upto='plan')),
         _record('cup', 0, 'hold', _times(0.05, 0.10), rejected=1),
         _record('cup', 1, ERROR_STAGE, {}),
@@ -96,10 +96,13 @@ def test_markdown_has_a_row_per_object_and_lists_every_failure(report):
     for name, failures, rejected in (('bottle', 'plan 1', 2),
                                      ('cup', 'target 1, hold 1, error 1', 1)):
         assert any(line.startswith(f'| {name} |')
-                   and line.endswith(f'| {failures} | {rejected} | 0 |') for line in lines)
+                   and f'| {failures} | {rejected} | 0 |' in line for line in lines)
     assert sum(line.startswith('| all |') for line in lines) == 2  # outcomes and times
-    assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 | 2 | 0 |' in lines
-    assert '| all | 7 | 4 | 4 | 43 % | target 1, plan 1, hold 1, error 1 | 3 | 0 |' in lines
+    # Attempts per success: (1 + 1 + 2) / 3; grasp time: the median of 0.37, 0.57, 0.77 s.
+    assert '| bottle | 4 | 3 | 3 | 75 % | plan 1 | 2 | 0 | 1.33 | 0.6 |' in lines
+    assert '| cup | 3 | 1 | 1 | 0 % | target 1, hold 1, error 1 | 1 | 0 | - | - |' in lines
+    assert '| all | 7 | 4 | 4 | 43 % | target 1, plan 1, hold 1, error 1 | 3 | 0 | 1.33 | 0.6 |' \
+        in lines
     assert sum(line.startswith('- ') for line in lines) == 4
     assert 'median 430 ms' in text and 'NOT met' in text  # (0.33 + 0.53) / 2 > 0.3 s
     assert not any(line.startswith('- ') for line in report.markdown(failures=False).split('\n'))

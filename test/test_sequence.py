@@ -5,6 +5,7 @@ the robot is test/fakes.py's FakeRobot. A separate interpreter checks that the s
 its solvers never import pybullet or rclpy.
 """
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -185,3 +186,58 @@ def test_a_handle_the_hand_cannot_take_is_passed_over_for_the_next(robot_model, 
     alone, _ = _run(robot_model, ThinFirst(robot_model), FakeRobot(robot_model, points),
                     try_other_handles=False)
     assert alone.failed_stage == 'target' and 'diameter' in alone.message
+
+
+def _box(size=(0.060, 0.035, 0.110)):
+    from ar601m_grasp.perception.handles import Handle
+
+    return Handle(kind='box', center=np.array([0.23, -0.15, -0.075]),
+                  axis=np.array([0.0, 0.0, 1.0]), radius=0.5 * size[1], extent=size[2],
+                  score=0.7, shells=None, cluster_id=0, num_points=900,
+                  box_size=np.array(size), box_rotation=np.eye(3))
+
+
+def test_a_box_is_turned_to_be_pinched_across_its_other_side():
+    from ar601m_grasp.grasp.surfaces import surface_from_handle
+    from ar601m_grasp.pipeline.selection import across_the_other_side
+
+    box = _box()
+    turned = across_the_other_side(box)
+    assert turned.radius == pytest.approx(0.030) and turned.box_size is box.box_size
+    # The finger surface of the turned handle pinches along the box's 60 mm side.
+    surface = surface_from_handle(turned, taper_threshold=0.003)
+    assert surface.pinch_diameter == pytest.approx(0.060)
+    np.testing.assert_allclose(np.abs(surface.pinch_direction), [1.0, 0.0, 0.0])
+    assert across_the_other_side(_box((0.040, 0.038, 0.1))) is None  # sides alike
+    assert across_the_other_side(dataclasses.replace(box, kind='cylinder', box_size=None)) \
+        is None
+
+
+def test_a_box_with_no_pose_across_its_narrow_side_is_tried_across_its_wide_side(
+        robot_model, points):
+    # The target finds nothing for either width here (a stand-in): the grasp fails at
+    # 'target' after trying the box as detected and then across its other side, in that order.
+    from ar601m_grasp.errors import UnreachableError
+
+    asked = []
+
+    class Nowhere(LocalSolvers):
+        def detect(self, cloud, **kwargs):
+            return [_box()]
+
+        def hand_target(self, handle, q_arm):
+            asked.append(round(float(handle.radius), 4))
+            raise UnreachableError(f'no palm pose for a box pinched {2 * handle.radius:.3f} m '
+                                   'wide')
+
+    robot = FakeRobot(robot_model, points)
+    outcome, _ = _run(robot_model, Nowhere(robot_model), robot)
+    assert asked == [0.0175, 0.03]
+    assert outcome.failed_stage == 'target' and '2 handles tried' in outcome.message
+    assert [(a.stage, a.handle_index) for a in outcome.attempts] == [('target', 0)] * 2
+    assert '0.060 m wide' in outcome.attempts[1].reason
+    assert 'execute' not in robot.calls  # no motion
+    asked.clear()
+    _run(robot_model, Nowhere(robot_model), FakeRobot(robot_model, points),
+         try_other_handles=False)
+    assert asked == [0.0175]
