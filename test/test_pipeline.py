@@ -164,7 +164,16 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     assert seeded.rejected_draws >= 1
     unchecked = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline,
                           graspable=False)
-    assert unchecked.rejected_draws == 0 and unchecked.pose != seeded.pose
+    assert unchecked.pose != seeded.pose
+    # The raw draw is drawn again only where the cup is not wholly in the camera's view.
+    from ar601m_grasp.experiments.poses import camera_view
+    from ar601m_grasp.sim.objects import object_info
+    from ar601m_grasp.sim.placement import out_of_view
+
+    with SimWorld(pipeline.model) as world:
+        assert out_of_view(object_info('cup'), unchecked.pose, world.scene.table,
+                           camera_view(world)) == ''
+    assert unchecked.rejected_draws >= 1  # seed 11's first draw is partly below the image
 
 
 def test_a_selection_is_checked():
