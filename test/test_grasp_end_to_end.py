@@ -66,18 +66,21 @@ CLIENT_THREADS = 4
 
 
 def check_ended_cleanly(outcome: GraspOutcome) -> None:
-    """Every outcome: one stage failed (named), or all succeeded; timings in stage order."""
+    """Every outcome: one stage failed (named), or all succeeded; timings in stage order (a
+    fallback to another handle runs a failed stage again right after it)."""
     result = outcome.result
     stages = [t.stage for t in result.timings]
-    assert stages == list(STAGES[:len(stages)]), stages
+    distinct = [s for i, s in enumerate(stages) if i == 0 or s != stages[i - 1]]
+    assert distinct == list(STAGES[:len(distinct)]), stages
+    for timing, after in zip(result.timings, result.timings[1:]):
+        assert timing.success or after.stage == timing.stage, stages
     if result.success:
         assert outcome.status == GoalStatus.STATUS_SUCCEEDED and result.failed_stage == ''
-        assert all(t.success for t in result.timings)
+        assert result.timings[-1].success
     else:
         assert outcome.status in (GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
         assert result.failed_stage == stages[-1] and not result.timings[-1].success
         assert result.message.startswith(f'{result.failed_stage}: ')
-        assert all(t.success for t in result.timings[:-1])
 
 
 def describe(what: str, outcome: GraspOutcome) -> str:

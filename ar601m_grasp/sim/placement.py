@@ -5,7 +5,8 @@ origin at the bottom centre of their resting footprint (objects.py), so the obje
 the table top at z = TableConfig.top_z. Explicit poses are checked: the footprint (the
 collision bounding box, turned by yaw) must lie on the table top. Random poses come from the
 reachable region of the object's grasp (reachability.py), so that every drawn pose is one the
-right hand can grasp and lift.
+right hand can grasp and lift; ``out_of_view`` tests a pose's bounding box against a
+camera's frustum (``CameraView``), for draws that must be wholly in view.
 """
 
 from __future__ import annotations
