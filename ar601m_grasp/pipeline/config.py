@@ -110,9 +110,10 @@ class PipelineConfig:
                        'another palm pose, up to this many in all', 'range': (1, 10)})
     try_other_handles: bool = field(default=True, metadata={
         'description': 'when no palm pose of a handle is reachable or plans, try the next '
-                       'handle (best first)'})
-    fallback_budget: float = field(default=10.0, metadata={
-        'description': 'wall time after which no further handle is tried before motion [s]',
-        'range': (0.0, 600.0)})
+                       'handle (best first), then each box across its other side'})
+    fallback_budget: float = field(default=60.0, metadata={
+        'description': 'wall time after which no further handle is tried before motion (the '
+                       'target of a handle with no reachable palm pose took 4 s of CPU, 22 s '
+                       'of wall time on a loaded machine) [s]', 'range': (0.0, 600.0)})
     require_force_closure: bool = field(default=False, metadata={
         'description': 'fail at the fingers stage unless the solver predicts force closure'})
