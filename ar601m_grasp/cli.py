@@ -14,7 +14,6 @@ import numpy as np
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.scene import TABLE_TOP_Z_M
-from ar601m_grasp.sim.objects import OBJECT_NAMES
 
 DEFAULT_OUT = Path('out')
 
@@ -229,7 +228,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.min_success is not None and not 0.0 <= args.min_success <= 1.0:
         raise InvalidInputError(f'--min-success must be a fraction in [0, 1] (0.8 = 80 %), '
                                 f'got {args.min_success}')
-    from ar601m_grasp.sim.objects import NOVEL_OBJECT_NAMES
+    from ar601m_grasp.sim.objects import NOVEL_OBJECT_NAMES, OBJECT_NAMES
 
     sets = {'paper': OBJECT_NAMES, 'novel': NOVEL_OBJECT_NAMES}
     objects = [item for name in args.objects.split(',') if name.strip()

@@ -17,6 +17,7 @@ from ar601m_grasp.experiments.synthetic import (
     upright_box,
     upright_cylinder,
 )
+from ar601m_grasp.paths import config_path
 from ar601m_grasp.perception.frames import invert, pose_from_transform, transform_points
 from ar601m_grasp.robot.workspace import write_ply
 
@@ -209,17 +210,42 @@ def test_pose_and_levelling_exclude_each_other(tmp_path, capsys):
     assert exit_info.value.code == 2 and 'not allowed with' in capsys.readouterr().err
 
 
-def test_detect_imports_neither_open3d_nor_the_simulator(tmp_path, bottle_points):
-    """What keeps `detect` fast to start: its path imports no open3d, pybullet or rclpy."""
-    path = tmp_path / 'scene.npy'
-    np.save(path, bottle_points)
-    code = ('import sys; from ar601m_grasp.cli import main; status = main(["detect", '
-            f'{str(path)!r}, "--json"]); heavy = [m for m in ("open3d", "pybullet", "rclpy", '
-            '"matplotlib") if m in sys.modules]; print(status, heavy, file=sys.stderr)')
+# What keeps `detect` quick to start (issue 17): modules its path must not import. The
+# simulator, ROS, the robot model and the plots are seconds of imports between them; the
+# detector reads files itself (not through open3d).
+NOT_FOR_DETECT = ('open3d', 'pybullet', 'rclpy', 'pinocchio', 'matplotlib')
+# --help needs no numerics beyond numpy: not even scipy (the detector's KD-trees).
+NOT_FOR_HELP = (*NOT_FOR_DETECT, 'scipy')
+
+
+def _imported(argv: list[str]) -> tuple[int, list[str], str]:
+    """Run `ar601m-grasp ARGV` in a fresh interpreter: (exit status, the NOT_FOR_HELP
+    modules it imported, stdout)."""
+    code = ('import sys\nfrom ar601m_grasp.cli import main\ntry:\n    status = main('
+            f'{argv!r})\nexcept SystemExit as exc:\n    status = exc.code\n'
+            f'heavy = [m for m in {NOT_FOR_HELP!r} if m in sys.modules]\n'
+            'print(status, *heavy, file=sys.stderr)')
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=120)
-    assert run.stderr.strip().splitlines()[-1] == '0 []', run.stderr
-    assert json.loads(run.stdout)['handles']
+    status, *heavy = run.stderr.strip().splitlines()[-1].split()
+    return int(status), heavy, run.stdout
+
+
+@pytest.mark.parametrize('with_config', [False, True])
+def test_detect_imports_neither_open3d_nor_the_simulator(tmp_path, bottle_points,
+                                                         with_config):
+    path = tmp_path / 'scene.npy'
+    np.save(path, bottle_points)
+    config = ['--config', str(config_path('handle_detector.yaml'))] if with_config else []
+    status, heavy, out = _imported(['detect', str(path), '--json', *config])
+    assert status == 0 and json.loads(out)['handles']
+    assert not set(heavy) & set(NOT_FOR_DETECT), heavy
+
+
+def test_detect_help_imports_no_scipy_and_no_simulator():
+    status, heavy, out = _imported(['detect', '--help'])
+    assert status == 0 and '--level-on-table' in out
+    assert heavy == [], heavy
 
 
 def test_json_keeps_library_prints_off_stdout(tmp_path, capfd, monkeypatch, bottle_points):
