@@ -8,7 +8,11 @@ are limited to 1 before numpy loads. Times are wall clock (perf_counter) medians
 runs after a warm-up; the CPU time of the process is given beside the total, since other
 jobs on a shared machine stretch the wall clock.
 
-    .venv/bin/python bench/perception.py [--runs 11]
+    .venv/bin/python bench/perception.py [--runs 11] [--profile 25]
+
+--profile N: instead of the tables, cProfile the frame's runs on the process's CPU clock
+(time.process_time, so that waiting for a core on a shared machine does not count) and
+print the N functions with the most CPU time of their own, per frame.
 """
 
 from __future__ import annotations
@@ -19,7 +23,10 @@ import os
 for _variable in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_variable] = '1'
 
+import cProfile  # noqa: E402
+import io  # noqa: E402
 import math  # noqa: E402
+import pstats  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -73,13 +80,38 @@ def measure(cloud: np.ndarray, config: HandleDetectorConfig, runs: int):
     return medians, counts, float(np.median(cpu)), handles
 
 
+def profile(cloud: np.ndarray, config: HandleDetectorConfig, runs: int, top: int) -> str:
+    """The top functions by own CPU time (cProfile on time.process_time) over runs frames
+    after the warm-up, as pstats prints them; times there are totals over the runs."""
+    for _ in range(WARMUP):
+        detect_handles(cloud, config)
+    profiler = cProfile.Profile(time.process_time)
+    profiler.enable()
+    for _ in range(runs):
+        detect_handles(cloud, config)
+    profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats('tottime').print_stats(top)
+    return out.getvalue()
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=11, help='timed runs per measurement')
     parser.add_argument('--seed', type=int, default=0, help='noise seed of the scene')
+    parser.add_argument('--profile', type=int, default=None, metavar='N',
+                        help='print the N functions with the most own CPU time instead')
     args = parser.parse_args(argv)
+    if args.runs < 1 or (args.profile is not None and args.profile < 1):
+        parser.error(f'--runs and --profile take a count >= 1, got {args.runs} and '
+                     f'{args.profile}')
     config = HandleDetectorConfig()
     frame = synthetic.render_scene(scene(), seed=args.seed).points
+    if args.profile is not None:
+        print(f'cProfile of {args.runs} frames (CPU clock; totals over the runs), load '
+              f'average {os.getloadavg()[0]:.1f}:')
+        print(profile(frame, config, args.runs, args.profile))
+        return
     medians, counts, cpu, handles = measure(frame, config, args.runs)
 
     print(f'## detect_handles on one 640 x 480 frame (median of {args.runs} runs, 1 thread)')
