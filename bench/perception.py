@@ -8,11 +8,15 @@ are limited to 1 before numpy loads. Times are wall clock (perf_counter) medians
 runs after a warm-up; the CPU time of the process is given beside the total, since other
 jobs on a shared machine stretch the wall clock.
 
-    .venv/bin/python bench/perception.py [--runs 11] [--profile 25]
+    .venv/bin/python bench/perception.py [--runs 11] [--profile 25] [--against ../main]
 
 --profile N: instead of the tables, cProfile the frame's runs on the process's CPU clock
 (time.process_time, so that waiting for a core on a shared machine does not count) and
 print the N functions with the most CPU time of their own, per frame.
+--against CHECKOUT: instead of the tables, the detector of another checkout (its
+ar601m_grasp copied under another name) and this one called alternately on the frame in one
+process, median CPU time of each: both see the same contention, so their ratio holds on a
+busy machine where the absolute times do not.
 """
 
 from __future__ import annotations
@@ -27,7 +31,13 @@ import cProfile  # noqa: E402
 import io  # noqa: E402
 import math  # noqa: E402
 import pstats  # noqa: E402
+import re  # noqa: E402
+import shutil  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -95,12 +105,52 @@ def profile(cloud: np.ndarray, config: HandleDetectorConfig, runs: int, top: int
     return out.getvalue()
 
 
+OTHER_PACKAGE = 'ar601m_grasp_other'  # the --against checkout's package, renamed
+
+
+def import_other(checkout: Path, into: Path):
+    """The other checkout's ar601m_grasp.perception, copied into a folder as OTHER_PACKAGE
+    (its imports renamed), so that both versions load in one process."""
+    source = checkout / 'ar601m_grasp'
+    if not (source / 'perception' / 'detector.py').is_file():
+        raise SystemExit(f'--against {checkout}: no ar601m_grasp/perception/detector.py '
+                         'there; give the root of a checkout of this project')
+    target = into / OTHER_PACKAGE
+    shutil.copytree(source, target, ignore=shutil.ignore_patterns('__pycache__'))
+    for path in target.rglob('*.py'):
+        path.write_text(re.sub(r'\bar601m_grasp\b', OTHER_PACKAGE, path.read_text()))
+    sys.path.insert(0, str(into))
+    import importlib
+
+    return importlib.import_module(f'{OTHER_PACKAGE}.perception')
+
+
+def compare(cloud: np.ndarray, checkout: Path, runs: int) -> tuple[float, float]:
+    """Median CPU times [s] (other, this) of runs alternate calls after the warm-up."""
+    with tempfile.TemporaryDirectory() as folder:
+        other = import_other(checkout, Path(folder))
+        calls = (lambda: other.detect_handles(cloud, other.HandleDetectorConfig()),
+                 lambda: detect_handles(cloud, HandleDetectorConfig()))
+        for _ in range(WARMUP):
+            for call in calls:
+                call()
+        cpu: tuple[list[float], list[float]] = ([], [])
+        for _ in range(runs):
+            for times, call in zip(cpu, calls, strict=True):
+                start = time.process_time()
+                call()
+                times.append(time.process_time() - start)
+    return statistics.median(cpu[0]), statistics.median(cpu[1])
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=11, help='timed runs per measurement')
     parser.add_argument('--seed', type=int, default=0, help='noise seed of the scene')
     parser.add_argument('--profile', type=int, default=None, metavar='N',
                         help='print the N functions with the most own CPU time instead')
+    parser.add_argument('--against', type=Path, default=None, metavar='CHECKOUT',
+                        help="compare this checkout's CPU time per frame with another's")
     args = parser.parse_args(argv)
     if args.runs < 1 or (args.profile is not None and args.profile < 1):
         parser.error(f'--runs and --profile take a count >= 1, got {args.runs} and '
@@ -111,6 +161,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f'cProfile of {args.runs} frames (CPU clock; totals over the runs), load '
               f'average {os.getloadavg()[0]:.1f}:')
         print(profile(frame, config, args.runs, args.profile))
+        return
+    if args.against is not None:
+        load = os.getloadavg()[0]
+        other, this = compare(frame, args.against, args.runs)
+        print(f'CPU per frame, median of {args.runs} alternate calls: {args.against} '
+              f'{1e3 * other:.1f} ms, this checkout {1e3 * this:.1f} ms (ratio '
+              f'{this / other:.3f}); load average {load:.1f} -> {os.getloadavg()[0]:.1f}')
         return
     medians, counts, cpu, handles = measure(frame, config, args.runs)
 
