@@ -1,14 +1,19 @@
-"""Shared test fixtures. ROS traffic stays on this machine, on a domain of this run's own."""
-
-import os
+"""Shared test fixtures: the test kit's (ar601m_grasp.testing, as a downstream package gets
+them), and the project's own. ROS traffic stays on this machine, on a domain of this run's
+own, with config/dds_profile.xml (the kit's plugin sets that up as it is imported)."""
 
 import pytest
 
-# Before rclpy is imported anywhere: no traffic off the machine, no cross-talk between runs.
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 180))
-# Small matrix products on a shared 2-core machine: threaded BLAS only adds stalls.
-os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+# The kit's fixtures (ros_context, ros_executor, graph_options, grasp_graph) and spin_until,
+# which tests import from here. Imported rather than named in pytest_plugins: pytest refuses
+# pytest_plugins in a conftest below the rootdir.
+from ar601m_grasp.testing.pytest_plugin import (  # noqa: F401
+    graph_options,
+    grasp_graph,
+    ros_context,
+    ros_executor,
+)
+from ar601m_grasp.testing.ros import spin_until  # noqa: F401
 
 
 @pytest.fixture(scope='session')
@@ -32,41 +37,3 @@ def generator():
     sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
-
-
-@pytest.fixture
-def ros_context():
-    """An rclpy Context of the test's own, shut down afterwards."""
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(context=context)
-    yield context
-    if context.ok():
-        rclpy.shutdown(context=context)
-
-
-@pytest.fixture
-def ros_executor(ros_context):
-    """A multi-threaded executor on the test's context; nodes added to it are destroyed after."""
-    from rclpy.executors import MultiThreadedExecutor
-
-    executor = MultiThreadedExecutor(num_threads=4, context=ros_context)
-    yield executor
-    for node in list(executor.get_nodes()):
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown(timeout_sec=2.0)
-
-
-def spin_until(executor, predicate, timeout: float = 10.0) -> bool:
-    """Spin ``executor`` until ``predicate()`` is true or ``timeout`` [s] passes."""
-    import time
-
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return bool(predicate())

@@ -32,7 +32,7 @@ from ar601m_grasp.ros.service_calls import (
 from ar601m_grasp.ros.spin import (
     DDS_PROFILE_VARIABLES,
     MultiThreadedExecutor,
-    use_liveness_profile,
+    use_dds_profile,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -215,11 +215,16 @@ def test_a_slow_server_times_out_a_stop_ends_the_wait_no_server_is_named(caller)
         call_service(node, client, Trigger.Request(), timeout=float('nan'))
 
 
-def test_the_liveness_profile_is_set_unless_the_user_has_one():
+def test_the_profile_is_set_unless_the_user_has_one():
     environ: dict[str, str] = {}
-    use_liveness_profile(environ)
-    assert set(environ) == set(DDS_PROFILE_VARIABLES)
+    use_dds_profile(environ)
+    # Fast DDS 3 (Kilted) reads only the first; its rmw warns when the second is set.
+    assert set(environ) == {DDS_PROFILE_VARIABLES[0]}
     assert Path(environ[DDS_PROFILE_VARIABLES[0]]).read_text().count('<leaseDuration>') == 1
-    own = {DDS_PROFILE_VARIABLES[0]: '/my/profile.xml'}
-    use_liveness_profile(own)
-    assert own == {DDS_PROFILE_VARIABLES[0]: '/my/profile.xml'}
+    jazzy = {'ROS_DISTRO': 'jazzy'}
+    use_dds_profile(jazzy)
+    assert set(jazzy) == {'ROS_DISTRO', *DDS_PROFILE_VARIABLES}
+    for variable in DDS_PROFILE_VARIABLES:
+        own = {variable: '/my/profile.xml'}
+        use_dds_profile(own)
+        assert own == {variable: '/my/profile.xml'}

@@ -13,6 +13,8 @@ headless demo): the simulation runs as fast as the CPU allows instead of in real
 from __future__ import annotations
 
 import importlib
+import re
+import sys
 import threading
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -21,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ar601m_grasp.errors import InvalidInputError
-from ar601m_grasp.paths import config_path
+from ar601m_grasp.paths import PACKAGE, config_path
 
 ParameterValues = Mapping[str, Mapping[str, Any]]
 """Parameters of named nodes: {node name: {parameter name: value}}."""
@@ -41,6 +43,8 @@ IN_PROCESS_THREADS = 8
 # The background spin looks for its stop request this often [s].
 SPIN_SLICE = 0.05
 UNWATCHED_CLOUD_RATE = 0.5  # [Hz]
+# One name of a namespace (rcl's rules: rmw_validate_namespace).
+NAMESPACE_TOKEN = re.compile(r'(?!.*__)[A-Za-z_][A-Za-z0-9_]*')
 UNWATCHED_PARAMETERS: ParameterValues = {
     'sim': {'real_time_factor': UNWATCHED_REAL_TIME_FACTOR,
             'cloud_rate': UNWATCHED_CLOUD_RATE},
@@ -126,60 +130,121 @@ def check_parameter_nodes(parameters: ParameterValues | None) -> None:
                                 f'{sorted(known)}')
 
 
-def node_arguments(spec: NodeSpec, parameters: ParameterValues | None = None) -> list[str]:
+def check_namespace(namespace: str) -> str:
+    """``namespace`` as an absolute ROS namespace ('' and '/' are the root: ''; 'robot1'
+    becomes '/robot1'); InvalidInputError naming what is valid."""
+    if not isinstance(namespace, str):
+        raise InvalidInputError(f'namespace must be a str, got {type(namespace).__name__}')
+    absolute = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    tokens = absolute.split('/')[1:]
+    if any(not token or not NAMESPACE_TOKEN.fullmatch(token) for token in tokens):
+        raise InvalidInputError(
+            f"namespace '{namespace}' is not a ROS namespace; valid: '' (the root) or names "
+            "joined by '/' (e.g. '/robot1' or '/lab/robot1'), each of letters, digits and "
+            "'_', not starting with a digit, with no '__'")
+    return absolute
+
+
+def check_ros_args(ros_args: Sequence[str]) -> list[str]:
+    """``ros_args`` as a list of ROS arguments without a leading ``--ros-args`` (remaps,
+    ``-p``, ``--log-level``, ...); InvalidInputError for a bare string or a non-str."""
+    if isinstance(ros_args, str) or not all(isinstance(a, str) for a in ros_args):
+        raise InvalidInputError(f"ros_args must be a sequence of str (e.g. ['-r', "
+                                f"'/tf:=tf']), got {ros_args!r}")
+    arguments = list(ros_args)
+    return arguments[1:] if arguments[:1] == ['--ros-args'] else arguments
+
+
+def node_arguments(spec: NodeSpec, parameters: ParameterValues | None = None, *,
+                   namespace: str = '') -> list[str]:
     """The ROS arguments of one node: its parameter file, then its values in ``parameters``
     (``-p name:=value``, unprefixed: they are the node's own, whatever it is renamed to; of two
-    assignments ROS keeps the last, so these override the file)."""
+    assignments ROS keeps the last, so these override the file), then its namespace
+    (``-r __ns:=/robot1``; '' keeps the root)."""
     check_parameter_nodes(parameters)
     arguments = params_arguments([spec])
     for name, value in (parameters or {}).get(spec.name, {}).items():
         arguments += ['-p', f'{name}:={_parameter_text(value)}']
+    absolute = check_namespace(namespace)
+    if absolute:
+        arguments += ['-r', f'__ns:={absolute}']
     return arguments
 
 
 def process_command(spec: NodeSpec, launcher_dir: str | Path,
-                    parameters: ParameterValues | None = None) -> list[str]:
+                    parameters: ParameterValues | None = None, *, namespace: str = '',
+                    ros_args: Sequence[str] = ()) -> list[str]:
     """The command that runs one node as its own process, as ``ros2 run`` would, with its
     parameter file and ``parameters`` (only those of this node are passed).
 
     Args:
-        launcher_dir: where the launchers are installed (``<prefix>/lib/ar601m_grasp``).
+        launcher_dir: where the launchers are installed (``<prefix>/lib/ar601m_grasp``,
+            ``launcher_dir()``).
+        namespace: the node's namespace ('' the root).
+        ros_args: further ROS arguments (remaps, ``-p``, ``--log-level``...), after ours, so
+            they take precedence.
     """
-    return [str(Path(launcher_dir) / spec.name), *node_arguments(spec, parameters)]
+    return [str(Path(launcher_dir) / spec.name),
+            *node_arguments(spec, parameters, namespace=namespace), *check_ros_args(ros_args)]
+
+
+def launcher_dir() -> Path:
+    """Where the node launchers are installed (``<prefix>/lib/ar601m_grasp``): through the
+    ament index (a ROS workspace, or the venv with AMENT_PREFIX_PATH set), else in this
+    interpreter's prefix; InvalidInputError saying what to set when neither has them."""
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        candidates.append(Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE)
+    except (ImportError, LookupError, ValueError):
+        pass
+    candidates.append(Path(sys.prefix) / 'lib' / PACKAGE)
+    for candidate in candidates:
+        if all((candidate / spec.name).is_file() for spec in NODES):
+            return candidate
+    raise InvalidInputError(
+        f'the node launchers are not installed in {[str(c) for c in candidates]}; install the '
+        'package (make setup, or colcon build) and set AMENT_PREFIX_PATH to its prefix')
 
 
 def create_nodes(context, specs: Sequence[NodeSpec],
-                 parameters: ParameterValues | None = None) -> list:
-    """The nodes of ``specs`` on ``context``, each given its own file and ``parameters``
-    as node-local arguments (node_arguments)."""
-    return [spec.node_class()(context=context, cli_args=node_arguments(spec, parameters))
+                 parameters: ParameterValues | None = None, *, namespace: str = '') -> list:
+    """The nodes of ``specs`` on ``context``, each given its own file, ``parameters`` and
+    ``namespace`` as node-local arguments (node_arguments)."""
+    return [spec.node_class()(context=context,
+                              cli_args=node_arguments(spec, parameters, namespace=namespace))
             for spec in specs]
 
 
 def run_in_process(names: Sequence[str] | None = None, args: list[str] | None = None, *,
                    threads: int | None = None,
-                   parameters: ParameterValues | None = None) -> None:
+                   parameters: ParameterValues | None = None, namespace: str = '') -> None:
     """Run the graph's nodes (all, or ``names``) in this process until Ctrl-C.
 
     Args:
         args: process-wide ROS arguments (remaps, use_sim_time...); a node's own file and
             ``parameters`` (node-local arguments) take precedence over their values.
         parameters: values that override the parameter files (see node_arguments).
+        namespace: the nodes' namespace ('' the root).
+    The process gets config/dds_profile.xml unless a profile is set (spin.use_dds_profile).
     """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException
 
-    from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down, use_dds_profile
 
     specs = select(names)
     check_parameter_nodes(parameters)  # before ROS starts
+    check_namespace(namespace)
+    use_dds_profile()
     context = Context()
     rclpy.init(args=args or [], context=context)
     executor = MultiThreadedExecutor(num_threads=threads, context=context)
     nodes = []
     try:
-        nodes = create_nodes(context, specs, parameters)
+        nodes = create_nodes(context, specs, parameters, namespace=namespace)
         for node in nodes:
             executor.add_node(node)
         executor.spin()
@@ -201,6 +266,7 @@ class InProcessGraph:
     context: Any
     executor: Any
     nodes: list = field(default_factory=list)
+    namespace: str = ''  # the graph's nodes' ('' the root)
 
     def add_node(self, node) -> None:
         """Spin ``node`` (created on ``context``) with the graph's nodes."""
@@ -219,28 +285,38 @@ class InProcessGraph:
 @contextmanager
 def start_in_process(names: Sequence[str] | None = None, *,
                      parameters: ParameterValues | None = None,
-                     threads: int = IN_PROCESS_THREADS) -> Iterator[InProcessGraph]:
+                     threads: int = IN_PROCESS_THREADS, namespace: str = '',
+                     ros_args: Sequence[str] = ()) -> Iterator[InProcessGraph]:
     """The graph's nodes (all, or ``names``) running in this process until the block ends.
 
     Args:
         parameters: values that override the parameter files (e.g. UNWATCHED_PARAMETERS).
         threads: executor threads.
+        namespace: the nodes' namespace ('' the root; 'robot1' is '/robot1').
+        ros_args: ROS arguments of the context (remaps, ``-p``...: every node on it, a
+            client added with add_node too); a node's own file, ``parameters`` and namespace
+            take precedence.
+    The process gets config/dds_profile.xml unless a profile is set (spin.use_dds_profile;
+    Fast DDS reads it at the process's first participant).
     """
     import rclpy
     from rclpy.context import Context
 
-    from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down
+    from ar601m_grasp.ros.spin import MultiThreadedExecutor, shut_down, use_dds_profile
 
     specs = select(names)
     check_parameter_nodes(parameters)  # before ROS starts
+    absolute = check_namespace(namespace)
+    arguments = check_ros_args(ros_args)
+    use_dds_profile()
     context = Context()
-    rclpy.init(args=[], context=context)
+    rclpy.init(args=['--ros-args', *arguments] if arguments else [], context=context)
     executor = MultiThreadedExecutor(num_threads=threads, context=context)
-    graph = InProcessGraph(context, executor)
+    graph = InProcessGraph(context, executor, namespace=absolute)
     try:
         for spec in specs:  # one by one: a node that fails to start leaves the others to clean
-            graph.add_node(spec.node_class()(context=context,
-                                             cli_args=node_arguments(spec, parameters)))
+            graph.add_node(spec.node_class()(
+                context=context, cli_args=node_arguments(spec, parameters, namespace=absolute)))
         with spinning(executor):
             yield graph
     finally:

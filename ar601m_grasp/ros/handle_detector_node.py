@@ -10,8 +10,9 @@ the latest received cloud or on one given in the request, and publishes its answ
 handles topic too, so that a listener (the arm_planner, which takes the object to grasp from
 that topic) sees the handles a grasp was planned for even when ``detect_on_receive`` is off.
 Only the newest cloud is kept (a queue of one): a detection slower than the cloud rate skips
-clouds instead of working through stale ones; the subscription is reliable unless
-``cloud_reliable`` is false (for a driver that publishes best effort). Parameters: every field of
+clouds instead of working through stale ones; the subscription is best effort, so that it
+matches camera drivers (sensor-data QoS) and reliable publishers alike (ros/qos.py), unless
+``cloud_reliable`` asks for reliable publishers only. Parameters: every field of
 HandleDetectorConfig (config/handle_detector.yaml) plus the node's topics and frames.
 """
 
@@ -26,7 +27,6 @@ from ar601m_grasp_interfaces.msg import HandleArray
 from ar601m_grasp_interfaces.srv import DetectHandles
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -37,6 +37,7 @@ from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import msg_to_cloud
 from ar601m_grasp.ros.handle_msgs import handles_to_markers, handles_to_msg
 from ar601m_grasp.ros.parameters import declare_from_dataclass, read_config
+from ar601m_grasp.ros.qos import cloud_subscription_qos
 from ar601m_grasp.ros.safe_callbacks import service_callback, subscription_callback
 from ar601m_grasp.ros.spin import run_node
 from ar601m_grasp.ros.tf_buffer import TransformBuffer, listen
@@ -62,10 +63,10 @@ class HandleDetectorNodeConfig:
     urdf_path: str = field(default='', metadata={
         'description': 'robot URDF with the camera frames (empty: the shipped AR-601M)',
         'read_only': True})
-    cloud_reliable: bool = field(default=True, metadata={
-        'description': 'subscribe to the cloud reliably, as the sim publishes it (a best-effort '
-                       'cloud of several MB between processes is lost with any lost fragment); '
-                       'false for a camera driver that publishes best effort (sensor QoS)',
+    cloud_reliable: bool = field(default=False, metadata={
+        'description': 'subscribe reliably: matches reliable cloud publishers only (lost '
+                       'fragments are resent, e.g. over a lossy link); false (default): best '
+                       'effort, matches best-effort (sensor-data QoS) and reliable publishers',
         'read_only': True})
     detect_on_receive: bool = field(default=True, metadata={
         'description': 'run the detector on every received cloud (else only on request)'})
@@ -123,14 +124,10 @@ class HandleDetectorNode(Node):
         group = MutuallyExclusiveCallbackGroup()
         self.handles_pub = self.create_publisher(HandleArray, self.node_config.handles_topic, 10)
         self.markers_pub = self.create_publisher(MarkerArray, self.node_config.markers_topic, 10)
-        # The newest cloud only; reliable (cloud_reliable) or best effort.
-        reliability = (ReliabilityPolicy.RELIABLE if self.node_config.cloud_reliable
-                       else ReliabilityPolicy.BEST_EFFORT)
-        latest_only = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                                 reliability=reliability,
-                                 durability=qos_profile_sensor_data.durability)
-        self.create_subscription(PointCloud2, self.node_config.cloud_topic, self._on_cloud,
-                                 latest_only, callback_group=group)
+        self.create_subscription(
+            PointCloud2, self.node_config.cloud_topic, self._on_cloud,
+            cloud_subscription_qos(reliable=self.node_config.cloud_reliable),
+            callback_group=group)
         self.create_service(DetectHandles, self.node_config.service, self._on_request,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f'ready: {self.node_config.cloud_topic} -> '

@@ -6,7 +6,7 @@ helpers wait on the future and, every LIVENESS_PERIOD, ask the graph whether the
 still there (``node.count_services``: its node left the graph); when it is gone they drop
 the pending request and raise ServerGoneError naming the service. A killed process leaves
 the graph when its DDS lease runs out: 20 s by default, about 1 s with the profile every
-node process runs with (config/dds_liveness.xml, set by ``ros.spin.run_node``).
+node process runs with (config/dds_profile.xml, set by ``ros.spin.run_node``).
 
 A restarted server: the first request after a restart was often never answered (2 of 3
 restarts of a toy server here, with the default lease and with the short one; the second

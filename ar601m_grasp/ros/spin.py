@@ -10,6 +10,7 @@ import time
 import traceback
 import weakref
 from collections.abc import Callable, MutableMapping, Sequence
+from pathlib import Path
 
 import rclpy
 import rclpy.logging
@@ -31,20 +32,35 @@ RESUBMIT_PAUSE = 0.002
 SHUTDOWN_WAIT = 5.0
 # Name of the logger that reports a callback's unexpected exception.
 EXECUTOR_LOGGER = 'executor'
-# The DDS profile of every node process (a short lease: a killed node leaves the graph within
-# about a second, see config/dds_liveness.xml) and the variables Fast DDS 3.x / 2.x read it
-# from.
-DDS_PROFILE = 'dds_liveness.xml'
+# The Fast DDS profile of every participant we start (config/dds_profile.xml: a 1 s lease, so
+# a killed node leaves the graph within about a second; shared-memory segments that hold
+# whole 640 x 480 clouds; see docs/transport.md).
+DDS_PROFILE = 'dds_profile.xml'
+# The variables Fast DDS reads a default profile from: 3.x (Kilted) reads the first, and its
+# rmw warns at every start when the second is set; 2.x (Humble, Jazzy) reads only the second.
 DDS_PROFILE_VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+FAST_DDS_2_DISTROS = ('humble', 'jazzy')
 
 
-def use_liveness_profile(environ: MutableMapping[str, str] = os.environ) -> None:
-    """Point Fast DDS at config/dds_liveness.xml (before rclpy.init), unless a profile of
-    the user's own is set already (then its lease applies)."""
-    if any(variable in environ for variable in DDS_PROFILE_VARIABLES):
+def dds_profile_path() -> Path:
+    """The shipped Fast DDS profile (config/dds_profile.xml)."""
+    return config_path(DDS_PROFILE)
+
+
+def use_dds_profile(environ: MutableMapping[str, str] = os.environ) -> None:
+    """Point Fast DDS at config/dds_profile.xml, unless a profile of the user's own is set
+    already (then it applies, whole).
+
+    Fast DDS reads the variable once per process, when the process's first participant is
+    made: call this before the first rclpy.init. ``ROS_DISTRO`` (set by a sourced ROS 2
+    install) humble or jazzy also sets the variable of Fast DDS 2.x.
+    """
+    if any(environ.get(variable) for variable in DDS_PROFILE_VARIABLES):
         return
-    for variable in DDS_PROFILE_VARIABLES:
-        environ[variable] = str(config_path(DDS_PROFILE))
+    path = str(dds_profile_path())
+    environ[DDS_PROFILE_VARIABLES[0]] = path
+    if environ.get('ROS_DISTRO', '').lower() in FAST_DDS_2_DISTROS:
+        environ[DDS_PROFILE_VARIABLES[1]] = path
 
 
 def _invalid_handle_type() -> type[BaseException]:
@@ -188,13 +204,14 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         make_node: builds the node (after rclpy.init, so it may read its parameters).
         args: command-line arguments for rclpy (``--ros-args ...``); None: sys.argv.
         threads: executor threads (None: rclpy's default, the number of CPUs).
-    The process's DDS participant gets the short lease of config/dds_liveness.xml
-    (use_liveness_profile), so that callers notice within about a second when it dies.
+    The process's DDS participant gets config/dds_profile.xml (use_dds_profile): its short
+    lease lets callers notice within about a second when it dies, its shared memory carries
+    whole clouds.
 
     Returns:
         the exit status: 0 after Ctrl-C, EXIT_START_FAILED when the node could not start.
     """
-    use_liveness_profile()
+    use_dds_profile()
     rclpy.init(args=args)
     nodes: list[Node] = []
     executor = MultiThreadedExecutor(num_threads=threads)
