@@ -14,11 +14,13 @@ setup:
 demo: setup
 	$(VENV)/bin/ar601m-grasp demo
 
+# The project's tests, then the example of a downstream package's test (its own pytest root).
 test: setup
 	$(PYTHON) -m pytest -q test
+	$(PYTHON) -m pytest -q examples/downstream_test
 
 lint: setup
-	$(PYTHON) -m ruff check ar601m_grasp test bench
+	$(PYTHON) -m ruff check ar601m_grasp test bench examples
 	$(PYTHON) -m mypy ar601m_grasp
 
 bench: setup

@@ -20,6 +20,7 @@ from ar601m_grasp.pipeline import PREGRASP_DISTANCE_M, PipelineConfig, pipeline_
 from ar601m_grasp.ros.graph import (
     NODES,
     UNWATCHED_PARAMETERS,
+    check_namespace,
     node_arguments,
     process_command,
     select,
@@ -98,6 +99,22 @@ def test_process_command_is_the_launcher_with_its_file_and_only_its_overrides(tm
         str(config_path('handle_detector.yaml'))]
 
 
+def test_a_namespace_and_ros_args_reach_the_command_after_the_nodes_own_arguments(tmp_path):
+    sim = select(['sim'])[0]
+    command = process_command(sim, tmp_path, namespace='robot1',
+                              ros_args=['--ros-args', '-r', '/tf:=tf'])
+    # The node's own arguments, its namespace, then the caller's (the last assignment wins).
+    assert command == [str(tmp_path / 'sim'), *node_arguments(sim), '-r', '__ns:=/robot1',
+                       '-r', '/tf:=tf']
+    assert check_namespace('/') == check_namespace('') == ''
+    assert check_namespace('lab/robot1/') == '/lab/robot1'
+    for bad in ('robot 1', '/1robot', '/a__b', '/a//b'):
+        with pytest.raises(InvalidInputError, match='is not a ROS namespace; valid:'):
+            check_namespace(bad)
+    with pytest.raises(InvalidInputError, match='ros_args must be a sequence of str'):
+        process_command(sim, tmp_path, ros_args='-r /tf:=tf')
+
+
 def test_select_keeps_graph_order_and_names_unknown_nodes():
     assert [s.name for s in select(['arm_planner', 'sim'])] == ['sim', 'arm_planner']
     with pytest.raises(InvalidInputError, match="unknown node.*'gazebo'"):
@@ -111,8 +128,9 @@ class _Recorder:
         self.args, self.kwargs = args, kwargs
 
 
-def _run_launch_file(monkeypatch, wanted: str):
+def _run_launch_file(monkeypatch, wanted: str, namespace: str = ''):
     """Execute the launch file with stub launch/launch_ros modules; return its Node actions."""
+    values = {'nodes': wanted, 'namespace': namespace}
     launch = types.ModuleType('launch')
     launch.LaunchDescription = lambda actions: actions
     actions = types.ModuleType('launch.actions')
@@ -120,7 +138,7 @@ def _run_launch_file(monkeypatch, wanted: str):
     actions.OpaqueFunction = _Recorder
     substitutions = types.ModuleType('launch.substitutions')
     substitutions.LaunchConfiguration = lambda name: types.SimpleNamespace(
-        perform=lambda context: wanted)
+        perform=lambda context: values[name])
     launch_ros = types.ModuleType('launch_ros')
     ros_actions = types.ModuleType('launch_ros.actions')
     ros_actions.Node = _Recorder
@@ -142,6 +160,11 @@ def test_the_launch_file_starts_the_graphs_nodes_with_their_parameters(monkeypat
         assert node.kwargs['parameters'] == [str(config_path(spec.params_file))]
     some = _run_launch_file(monkeypatch, 'sim,arm_planner')
     assert [n.kwargs['executable'] for n in some] == ['sim', 'arm_planner']
+    assert {n.kwargs['namespace'] for n in some} == {''}
+    robot = _run_launch_file(monkeypatch, 'sim', namespace='robot1')
+    assert [n.kwargs['namespace'] for n in robot] == ['/robot1']
+    with pytest.raises(InvalidInputError, match="namespace 'robot 1' is not a ROS namespace"):
+        _run_launch_file(monkeypatch, 'sim', namespace='robot 1')
 
 
 def test_all_nodes_run_in_one_process_and_offer_their_services():

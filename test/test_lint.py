@@ -10,7 +10,7 @@ REPO = Path(__file__).resolve().parent.parent
 def test_ruff_is_clean():
     result = subprocess.run(
         [sys.executable, '-m', 'ruff', 'check', '--no-cache', 'ar601m_grasp', 'test', 'bench',
-         'urdf', 'nodes', 'launch'], cwd=REPO, capture_output=True, text=True)
+         'examples', 'urdf', 'nodes', 'launch'], cwd=REPO, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
 
 
