@@ -91,13 +91,15 @@ class GraphOptions:
 
 @dataclass
 class RunningGraph:
-    """A started graph: its client node (in its namespace, spun), a GraspClient on it, and in
-    process mode the node processes and their logs."""
+    """A started graph: its client node (in its namespace, spun), a GraspClient on it; in
+    process mode the node processes and their logs, in this process the InProcessGraph (add
+    a node of your own with ``in_process.add_node``)."""
 
     options: GraphOptions
     context: Any
     node: Any
     client: Any
+    in_process: Any = None
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
     exit_codes: dict[str, int | None] = field(default_factory=dict)
@@ -235,7 +237,7 @@ def _in_process(options: GraphOptions) -> Iterator[RunningGraph]:
         graph.add_node(node)
         client = GraspClient(node)
         try:
-            yield RunningGraph(options, graph.context, node, client)
+            yield RunningGraph(options, graph.context, node, client, in_process=graph)
         finally:
             client.destroy()
 
@@ -271,7 +273,7 @@ def _as_processes(options: GraphOptions, log_dir: Path) -> Iterator[RunningGraph
                                  context=context)
         executor.add_node(node)
         client = GraspClient(node)
-        graph = RunningGraph(options, context, node, client, processes, logs)
+        graph = RunningGraph(options, context, node, client, processes=processes, logs=logs)
         try:
             with spinning(executor):
                 yield graph
