@@ -5,7 +5,10 @@ conversions.cloud_to_msg builds them) at ``--rate`` for ``--seconds``; a subscri
 records when each arrives. Latency is the wall time from just before ``publish()`` to the
 start of the subscriber's callback (serialisation, transport, deserialisation and the
 executor's wake-up: what a node sees); both processes read the same clock (one machine).
-A message is lost when it never reaches the callback. Each combination of transport
+A message is lost when it never reaches the callback: lost on the way (the middleware's
+message_lost event counts those it noticed: fragments missing from a best-effort sample) or
+replaced in the reader's KEEP_LAST history by a newer one before the callback took it (a
+subscriber slower than the rate, e.g. on a loaded machine). Each combination of transport
 (Fast DDS's default, our profile config/dds_profile.xml) and reliability (best effort, as
 camera drivers publish; reliable, as the sim publishes) runs as a fresh pair of processes
 on a domain of its own; the QoS is the product's (KEEP_LAST, ``--depth`` 1 as the sim and
@@ -93,10 +96,15 @@ def publish(args: argparse.Namespace) -> None:
 def subscribe(args: argparse.Namespace) -> None:
     """The subscriber process: record each arrival until SIGINT, then write them."""
     import rclpy
+    from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from sensor_msgs.msg import PointCloud2
 
     arrivals: dict[int, float] = {}
+    lost_in_transport = [0]  # what the middleware reports as lost (rmw message_lost)
+
+    def on_lost(info) -> None:
+        lost_in_transport[0] = info.total_count
 
     def on_cloud(msg: PointCloud2) -> None:
         received = time.time_ns()
@@ -105,14 +113,16 @@ def subscribe(args: argparse.Namespace) -> None:
 
     rclpy.init()
     node = rclpy.create_node('transport_bench_subscriber')
-    node.create_subscription(PointCloud2, TOPIC, on_cloud, _qos(args.reliability, args.depth))
+    node.create_subscription(PointCloud2, TOPIC, on_cloud, _qos(args.reliability, args.depth),
+                             event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    Path(args.out).write_text(json.dumps({'latencies': list(arrivals.values())}))
+    Path(args.out).write_text(json.dumps({'latencies': list(arrivals.values()),
+                                          'lost_in_transport': lost_in_transport[0]}))
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -152,9 +162,11 @@ def run_pair(args: argparse.Namespace, transport: str, reliability: str,
             raise RuntimeError(f'{transport}/{reliability}: publisher exited '
                                f'{publisher.returncode}, subscriber {subscriber.returncode}')
         sent = json.loads(pub_out.read_text())
-        latencies = sorted(json.loads(sub_out.read_text())['latencies'])
+        received = json.loads(sub_out.read_text())
+    latencies = sorted(received['latencies'])
     result = {'transport': transport, 'reliability': reliability, 'sent': sent['sent'],
               'received': len(latencies), 'lost': sent['sent'] - len(latencies),
+              'lost_in_transport': received['lost_in_transport'],
               'megabytes': sent['bytes'] / 1e6}
     if latencies:
         result['median_ms'] = statistics.median(latencies) * 1e3
@@ -165,14 +177,16 @@ def run_pair(args: argparse.Namespace, transport: str, reliability: str,
 
 def table(results: list[dict]) -> str:
     """The results as a markdown table."""
-    lines = ['| transport | reliability | cloud [MB] | sent | lost | median [ms] | p95 [ms] |',
-             '|---|---|---:|---:|---:|---:|---:|']
+    lines = ['| transport | reliability | cloud [MB] | sent | lost | of which the middleware '
+             'reported lost | median [ms] | p95 [ms] |',
+             '|---|---|---:|---:|---:|---:|---:|---:|']
     for r in results:
         median = f"{r['median_ms']:.1f}" if 'median_ms' in r else '-'
         p95 = f"{r['p95_ms']:.1f}" if 'p95_ms' in r else '-'
         name = 'Fast DDS default' if r['transport'] == 'default' else 'config/dds_profile.xml'
         lines.append(f"| {name} | {r['reliability'].replace('_', ' ')} | "
-                     f"{r['megabytes']:.2f} | {r['sent']} | {r['lost']} | {median} | {p95} |")
+                     f"{r['megabytes']:.2f} | {r['sent']} | {r['lost']} | "
+                     f"{r['lost_in_transport']} | {median} | {p95} |")
     return '\n'.join(lines)
 
 
