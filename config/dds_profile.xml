@@ -22,9 +22,12 @@
      touched (in Docker, give /dev/shm room with docker run's shm-size option).
      Data sharing (zero copy) is not possible for PointCloud2: Fast DDS offers it only for
      bounded (plain) types.
-     UDPv4 stays for other hosts and for tools that do not share memory with us. Under
-     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST rmw_fastrtps adds its own default SHM and UDPv4
-     transports (localhost peers only) to these (docs/transport.md). -->
+     The builtin transports stay (Fast DDS's default SHM and UDPv4, for other hosts and for
+     tools that do not share memory with us); under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+     rmw_fastrtps puts its own SHM and localhost UDPv4 in their place. Ours is added to
+     them. Turning the builtins off and naming a UDPv4 of our own instead made two UDPv4
+     transports under LOCALHOST, and a restarted node's first exchanges were lost (3 of 9
+     runs of test/test_kill_restart.py failed, 0 of 6 so; docs/transport.md). -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
     <transport_descriptors>
@@ -33,10 +36,6 @@
         <type>SHM</type>
         <segment_size>33554432</segment_size>
         <port_queue_capacity>1024</port_queue_capacity>
-      </transport_descriptor>
-      <transport_descriptor>
-        <transport_id>ar601m_grasp_udp</transport_id>
-        <type>UDPv4</type>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="ar601m_grasp" is_default_profile="true">
@@ -49,9 +48,8 @@
         </builtin>
         <userTransports>
           <transport_id>ar601m_grasp_shm</transport_id>
-          <transport_id>ar601m_grasp_udp</transport_id>
         </userTransports>
-        <useBuiltinTransports>false</useBuiltinTransports>
+        <useBuiltinTransports>true</useBuiltinTransports>
       </rtps>
     </participant>
   </profiles>
