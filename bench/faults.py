@@ -17,17 +17,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import rclpy  # noqa: E402
 from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
-from process_graph import ProcessGraph, wait_for_graph  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 
-from ar601m_grasp.ros.graph import spinning  # noqa: E402
 from ar601m_grasp.ros.grasp_client import GraspClient  # noqa: E402
-from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
+from ar601m_grasp.testing.running_graph import GraphOptions, start_graph  # noqa: E402
 
 # The stage during which each node is at work.
 STAGE_OF = {'handle_detector': 'perceive', 'hand_target': 'target', 'finger_solver': 'fingers',
@@ -53,45 +48,39 @@ def main() -> int:
     unknown = sorted(set(names) - set(STAGE_OF))
     if unknown:
         parser.error(f'unknown nodes {unknown}; valid: {", ".join(STAGE_OF)}')
-    nodes = ProcessGraph(Path(tempfile.mkdtemp(prefix='faults_')))
-    context = Context()
-    rclpy.init(context=context)
-    executor = MultiThreadedExecutor(num_threads=4, context=context)
-    node = rclpy.create_node('fault_bench_client', context=context)
-    executor.add_node(node)
-    client = GraspClient(node)
     rows = []
-    try:
-        with spinning(executor):
-            wait_for_graph(client, STARTUP)
-            for name in names:
-                stage, killed = STAGE_OF[name], {}
+    options = GraphOptions(mode='processes', startup=STARTUP)
+    with start_graph(options, log_dir=tempfile.mkdtemp(prefix='faults_')) as graph:
+        client = graph.client
+        for name in names:
+            stage, killed = STAGE_OF[name], {}
 
-                def kill_at_stage(feedbacks, name=name, stage=stage, killed=killed) -> bool:
-                    if not killed and any(f.stage == stage for f in feedbacks):
-                        nodes.kill(name)
-                        killed['at'] = time.monotonic()
-                    return False
+            def kill_at_stage(feedbacks, name=name, stage=stage, killed=killed) -> bool:
+                if not killed and any(f.stage == stage for f in feedbacks):
+                    graph.kill(name)
+                    killed['at'] = time.monotonic()
+                return False
 
-                outcome = _goal(client, cancel_when=kill_at_stage)
-                failed_after = time.monotonic() - killed.get('at', float('nan'))
-                result = outcome.result
-                restarted = time.monotonic()
-                nodes.start(name)
-                wait_for_graph(client, STARTUP)
-                recovered = float('nan')
-                for _ in range(RECOVERY_TRIES):
-                    if _goal(client).result.success:
-                        recovered = time.monotonic() - restarted
-                        break
-                rows.append((name, stage, result.failed_stage, failed_after, recovered,
-                             result.message))
-    finally:
-        client.destroy()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        nodes.stop()
+            outcome = _goal(client, cancel_when=kill_at_stage)
+            failed_after = time.monotonic() - killed.get('at', float('nan'))
+            result = outcome.result
+            restarted = time.monotonic()
+            if killed:  # a goal that never reached the stage killed nothing
+                graph.restart(name)
+            graph.wait_ready(STARTUP)
+            recovered = float('nan')
+            for _ in range(RECOVERY_TRIES):
+                if _goal(client).result.success:
+                    recovered = time.monotonic() - restarted
+                    break
+            rows.append((name, stage, result.failed_stage, failed_after, recovered,
+                         result.message))
+        # Printed before the graph stops: a node not ending cleanly must not lose the table.
+        _print(rows)
+    return 0
+
+
+def _print(rows: list) -> None:
     print('| node killed | during | failed stage | kill to failure [s] | restart to the next '
           'success [s] |')
     print('|---|---|---|---:|---:|')
@@ -100,7 +89,6 @@ def main() -> int:
     print()
     for name, *_, message in rows:
         print(f'- {name}: {message[:200]}')
-    return 0
 
 
 if __name__ == '__main__':

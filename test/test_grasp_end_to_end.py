@@ -21,13 +21,6 @@ moves (the hold is a trajectory too, so it lasts its 2 s of simulated time), the
 detects when asked.
 """
 
-import os
-import signal
-import subprocess
-import sys
-import time
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -35,23 +28,15 @@ pytest.importorskip('ar601m_grasp_interfaces')
 
 import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
-from ament_index_python.packages import get_package_prefix  # noqa: E402
 from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
 from ar601m_grasp_interfaces.msg import Handle as HandleMsg  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 
 from ar601m_grasp.pipeline import STAGES  # noqa: E402
 from ar601m_grasp.ros.conversions import msg_to_trajectory  # noqa: E402
-from ar601m_grasp.ros.graph import (  # noqa: E402
-    NODES,
-    UNWATCHED_PARAMETERS,
-    process_command,
-    spinning,
-    start_in_process,
-)
-from ar601m_grasp.ros.grasp_client import GraspClient, GraspOutcome, NoAnswerError  # noqa: E402
-from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
+from ar601m_grasp.ros.graph import UNWATCHED_PARAMETERS, start_in_process  # noqa: E402
+from ar601m_grasp.ros.grasp_client import GraspClient, GraspOutcome  # noqa: E402
+from ar601m_grasp.testing.running_graph import GraphOptions, start_graph  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -64,8 +49,6 @@ MAX_SLIP = 0.02  # OBJECTS.md [m]
 STARTUP = 90.0  # every node up and answering (processes import open3d, pinocchio, ...) [s]
 VIEW_TIMEOUT = 30.0  # a reset, and the detector seeing its cloud [s]
 GOAL_TIMEOUT = 120.0  # one whole goal: a bound on hanging, not an expectation [s]
-STOP_WAIT = 20.0  # a node process ending after SIGINT [s]
-CLIENT_THREADS = 4
 # Grasp feedback during the approach and the lift: at least this often [Hz] (issue 14, item 7).
 MIN_MOTION_FEEDBACK_RATE = 5.0
 
@@ -175,79 +158,15 @@ class TestAllNodesInOneProcess:
 
 # --- (b) every node its own process ------------------------------------------------------------
 
-class _Processes:
-    """The graph's nodes as processes; their output in ``log_dir``."""
-
-    def __init__(self, log_dir: Path) -> None:
-        launchers = Path(get_package_prefix('ar601m_grasp')) / 'lib' / 'ar601m_grasp'
-        self.logs = {spec.name: log_dir / f'{spec.name}.log' for spec in NODES}
-        # The launchers start with '#!/usr/bin/env python3': the venv's, as `make` puts it
-        # first on PATH. ROS_DOMAIN_ID is this run's (conftest).
-        env = dict(os.environ, PYTHONUNBUFFERED='1',
-                   PATH=f'{Path(sys.executable).parent}:{os.environ.get("PATH", "")}')
-        self.processes: dict[str, subprocess.Popen] = {}
-        for spec in NODES:
-            with open(self.logs[spec.name], 'w') as output:
-                self.processes[spec.name] = subprocess.Popen(
-                    process_command(spec, launchers, UNWATCHED_PARAMETERS), stdout=output,
-                    stderr=subprocess.STDOUT, env=env, cwd=log_dir)
-
-    def dead(self) -> str:
-        """'' while all run; else which ended, with the end of its output."""
-        ended = [name for name, p in self.processes.items() if p.poll() is not None]
-        return '; '.join(f'{name} exited {self.processes[name].returncode}: '
-                         f'{self.logs[name].read_text()[-2000:]}' for name in ended)
-
-    def stop(self) -> dict[str, int | None]:
-        """SIGINT every node (as Ctrl-C does), wait, kill what is left; the exit codes."""
-        for process in self.processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        codes: dict[str, int | None] = {}
-        deadline = time.monotonic() + STOP_WAIT
-        for name, process in self.processes.items():
-            try:
-                codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-                codes[name] = None
-        return codes
-
-
 @pytest.fixture(scope='class')
 def process_client(tmp_path_factory):
-    """A client (in this process) of the graph's nodes, each in its own process; on teardown
-    every node must end with status 0 after SIGINT."""
-    if not os.environ.get('AMENT_PREFIX_PATH'):
-        pytest.fail('AMENT_PREFIX_PATH is not set: run the tests with `make test`')
-    processes = _Processes(tmp_path_factory.mktemp('nodes'))
-    context = Context()
-    rclpy.init(context=context)
-    executor = MultiThreadedExecutor(num_threads=CLIENT_THREADS, context=context)
-    node = rclpy.create_node('end_to_end_client', context=context)
-    executor.add_node(node)
-    client = GraspClient(node)
-    try:
-        with spinning(executor):
-            deadline = time.monotonic() + STARTUP
-            while True:
-                assert not processes.dead(), processes.dead()
-                try:
-                    client.wait_for_servers(1.0)
-                    break
-                except NoAnswerError:
-                    if time.monotonic() > deadline:
-                        raise
-            yield client
-    finally:
-        client.destroy()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        codes = processes.stop()
-        print(f'node exit codes: {codes}')
-    assert all(code == 0 for code in codes.values()), (codes, processes.dead())
+    """A client (in this process) of the graph's nodes, each in its own process (the test
+    kit's process mode); on teardown every node must end with status 0 after SIGINT (else
+    the kit raises GraphStartError with the exit codes and the nodes' output)."""
+    options = GraphOptions(mode='processes', startup=STARTUP)
+    with start_graph(options, log_dir=tmp_path_factory.mktemp('nodes')) as graph:
+        yield graph.client
+    print(f'node exit codes: {graph.exit_codes}')
 
 
 class TestEachNodeInItsOwnProcess:

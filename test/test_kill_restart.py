@@ -1,31 +1,26 @@
 """Faults with every node its own process: a node killed in the middle of a goal is named in
-the goal's failure within 2 s, and once it is started again the next goal succeeds."""
+the goal's failure within 2 s, and once it is started again the next goal succeeds; the kit's
+ProcessGraph (which the kill and the restart go through) kills and starts one node, and says
+what is wrong with a kill or start it cannot do."""
 
-import os
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip('ar601m_grasp_interfaces')
 
-import rclpy  # noqa: E402
-from ament_index_python.packages import get_package_prefix  # noqa: E402
 from ar601m_grasp_interfaces.action import Grasp  # noqa: E402
 from ar601m_grasp_interfaces.srv import ResetScene  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 
-from ar601m_grasp.ros.graph import (  # noqa: E402
-    NODES,
-    UNWATCHED_PARAMETERS,
-    process_command,
-    spinning,
+from ar601m_grasp.errors import InvalidInputError  # noqa: E402
+from ar601m_grasp.ros.grasp_client import GraspClient  # noqa: E402
+from ar601m_grasp.testing.running_graph import (  # noqa: E402
+    GraphOptions,
+    ProcessGraph,
+    RunningGraph,
+    start_graph,
 )
-from ar601m_grasp.ros.grasp_client import GraspClient, NoAnswerError  # noqa: E402
-from ar601m_grasp.ros.spin import MultiThreadedExecutor  # noqa: E402
 
 pytestmark = pytest.mark.slow
 STARTUP = 90.0  # every node up [s]
@@ -33,74 +28,12 @@ GOAL_TIMEOUT = 120.0  # [s]
 NAMED_WITHIN = 2.0  # a killed node named in the failure within this [s] (issue 18)
 
 
-class Graph:
-    """The graph's nodes as processes, each restartable; their output under ``log_dir``."""
-
-    def __init__(self, log_dir: Path) -> None:
-        self.launchers = Path(get_package_prefix('ar601m_grasp')) / 'lib' / 'ar601m_grasp'
-        self.log_dir = log_dir
-        self.env = dict(os.environ, PYTHONUNBUFFERED='1',
-                        PATH=f'{Path(sys.executable).parent}:{os.environ.get("PATH", "")}')
-        self.specs = {spec.name: spec for spec in NODES}
-        self.processes: dict[str, subprocess.Popen] = {}
-        for name in self.specs:
-            self.start(name)
-
-    def start(self, name: str) -> None:
-        log = open(self.log_dir / f'{name}.log', 'a')  # noqa: SIM115 - the process holds it
-        self.processes[name] = subprocess.Popen(
-            process_command(self.specs[name], self.launchers, UNWATCHED_PARAMETERS),
-            stdout=log, stderr=subprocess.STDOUT, env=self.env, cwd=self.log_dir)
-
-    def kill(self, name: str) -> None:
-        process = self.processes[name]
-        process.kill()
-        process.wait()
-
-    def stop(self) -> None:
-        for process in self.processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in self.processes.values():
-            try:
-                process.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-
-
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
-    if not os.environ.get('AMENT_PREFIX_PATH'):
-        pytest.fail('AMENT_PREFIX_PATH is not set: run the tests with `make test`')
-    nodes = Graph(tmp_path_factory.mktemp('kill_restart'))
-    context = Context()
-    rclpy.init(context=context)
-    executor = MultiThreadedExecutor(num_threads=4, context=context)
-    node = rclpy.create_node('kill_restart_client', context=context)
-    executor.add_node(node)
-    client = GraspClient(node)
-    try:
-        with spinning(executor):
-            _wait_for_graph(client)
-            yield nodes, client
-    finally:
-        client.destroy()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        nodes.stop()
-
-
-def _wait_for_graph(client: GraspClient) -> None:
-    deadline = time.monotonic() + STARTUP
-    while True:
-        try:
-            client.wait_for_servers(1.0)
-            return
-        except NoAnswerError:
-            if time.monotonic() > deadline:
-                raise
+    """Every node its own process (the kit's process mode), each one killable."""
+    with start_graph(GraphOptions(mode='processes', startup=STARTUP),
+                     log_dir=tmp_path_factory.mktemp('kill_restart')) as running:
+        yield running
 
 
 def _grasp(client: GraspClient, **kwargs):
@@ -111,12 +44,12 @@ def _grasp(client: GraspClient, **kwargs):
 
 
 def test_the_sim_killed_during_the_approach_is_named_fast_and_a_restart_serves(graph):
-    nodes, client = graph
+    client = graph.client
     killed: dict[str, float] = {}
 
     def kill_in_approach(feedbacks) -> bool:
         if not killed and any(f.stage == 'approach' and '%' in f.detail for f in feedbacks):
-            nodes.kill('sim')
+            graph.kill('sim')
             killed['at'] = time.monotonic()
         return False  # never cancel
 
@@ -133,8 +66,36 @@ def test_the_sim_killed_during_the_approach_is_named_fast_and_a_restart_serves(g
     assert '_controller/follow_joint_trajectory' in result.message, result.message
     assert named_after < NAMED_WITHIN, (named_after, result.message)
     # Restarted, the sim serves at once, and the next goal succeeds.
-    nodes.start('sim')
-    _wait_for_graph(client)
+    graph.restart('sim')
+    graph.wait_ready(STARTUP)
     again = _grasp(client)
     assert again.result.success, again.result.message
 
+
+
+def test_kill_and_restart_need_process_mode():
+    in_process = RunningGraph(GraphOptions(), context=None, node=None, client=None)
+    with pytest.raises(InvalidInputError, match="need mode 'processes'"):
+        in_process.kill('sim')
+    with pytest.raises(InvalidInputError, match="need mode 'processes'"):
+        in_process.restart('sim')
+
+
+def test_a_node_process_is_killed_and_started_again(tmp_path):
+    # Its own namespace: the module's graph may still run.
+    options = GraphOptions(mode='processes', namespace='/process_graph_test', nodes=('sim',))
+    nodes = ProcessGraph(options, tmp_path)
+    try:
+        first = nodes.processes['sim']
+        with pytest.raises(InvalidInputError, match="node 'sim' is running"):
+            nodes.start('sim')
+        with pytest.raises(InvalidInputError, match="unknown node 'arm'"):
+            nodes.kill('arm')
+        nodes.kill('sim')
+        assert first.returncode == -signal.SIGKILL
+        nodes.start('sim')
+        assert nodes.processes['sim'] is not first and nodes.processes['sim'].poll() is None
+    finally:
+        codes = nodes.stop()
+    assert set(codes) == {'sim'}
+    assert nodes.processes['sim'].poll() is not None  # stop() leaves nothing running

@@ -21,17 +21,19 @@ if TYPE_CHECKING:
         MODES,
         GraphOptions,
         GraphStartError,
+        ProcessGraph,
         RunningGraph,
         start_graph,
     )
 
 _LAZY = {'executor_on': 'ros', 'own_context': 'ros', 'spin_until': 'ros',
          'MODES': 'running_graph', 'GraphOptions': 'running_graph',
-         'GraphStartError': 'running_graph', 'RunningGraph': 'running_graph',
-         'start_graph': 'running_graph'}
+         'GraphStartError': 'running_graph', 'ProcessGraph': 'running_graph',
+         'RunningGraph': 'running_graph', 'start_graph': 'running_graph'}
 
-__all__ = ['MODES', 'FakeRobot', 'GraphOptions', 'GraphStartError', 'RunningGraph',
-           'executor_on', 'isolate_ros', 'own_context', 'spin_until', 'start_graph']
+__all__ = ['MODES', 'FakeRobot', 'GraphOptions', 'GraphStartError', 'ProcessGraph',
+           'RunningGraph', 'executor_on', 'isolate_ros', 'own_context', 'spin_until',
+           'start_graph']
 
 
 def __getattr__(name: str) -> Any:

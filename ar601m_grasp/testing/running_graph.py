@@ -6,6 +6,9 @@ each node as its own process (its installed launcher, as ``ros2 run`` starts it)
 client node in the same namespace, and returns once every node is on the graph and, for the
 whole pipeline, the sim's reset, the detector and the Grasp action answer. Everything it
 started is stopped when the block ends; node processes must then end with status 0.
+
+In process mode a node can be killed (SIGKILL, as a crash) and started again
+(``RunningGraph.kill`` / ``restart``, over ProcessGraph): the fault tests and bench/faults.py.
 """
 
 from __future__ import annotations
@@ -103,6 +106,7 @@ class RunningGraph:
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
     exit_codes: dict[str, int | None] = field(default_factory=dict)
+    node_processes: ProcessGraph | None = None
 
     @property
     def namespace(self) -> str:
@@ -122,6 +126,21 @@ class RunningGraph:
         ended = [name for name, p in self.processes.items() if p.poll() is not None]
         return '; '.join(f'{name} exited {self.processes[name].returncode}: '
                          f'{self.logs[name].read_text()[-LOG_TAIL:]}' for name in ended)
+
+    def kill(self, name: str) -> None:
+        """SIGKILL node ``name``'s process (as a crash: no clean shutdown) and reap it."""
+        self._processes().kill(name)
+
+    def restart(self, name: str) -> None:
+        """Start node ``name``'s process again (after ``kill``); its output is appended to
+        its log. Not waited for: call ``wait_ready`` for that."""
+        self._processes().start(name)
+
+    def _processes(self) -> ProcessGraph:
+        if self.node_processes is None:
+            raise InvalidInputError(f"kill and restart need mode 'processes'; this graph's "
+                                    f'mode is {self.options.mode!r}')
+        return self.node_processes
 
     def endpoints(self, name: str) -> set[str]:
         """The services, action servers, publishers and subscriptions node ``name`` shows on
@@ -197,6 +216,72 @@ class RunningGraph:
             time.sleep(POLL)
 
 
+class ProcessGraph:
+    """The graph's nodes (``options.nodes``), each its own process from its installed
+    launcher (as ``ros2 run`` starts it), all started on construction; each one can be
+    killed and started again. Node ``name`` writes its output to ``<log_dir>/<name>.log``.
+    """
+
+    def __init__(self, options: GraphOptions, log_dir: Path) -> None:
+        self.options = options
+        self.log_dir = log_dir
+        self.specs = {spec.name: spec for spec in select(options.nodes)}
+        self.launchers = launcher_dir()
+        # The launchers start with '#!/usr/bin/env python3': this interpreter's.
+        self.environ = dict(os.environ, PYTHONUNBUFFERED='1', PATH=(
+            f'{Path(sys.executable).parent}{os.pathsep}{os.environ.get("PATH", "")}'))
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.logs = {name: log_dir / f'{name}.log' for name in self.specs}
+        try:
+            for name in self.specs:
+                self.start(name)
+        except BaseException:
+            self.stop()
+            raise
+
+    def start(self, name: str) -> None:
+        """Start node ``name`` (again: its output appended to its log); InvalidInputError if
+        it is not one of this graph's nodes or its process still runs."""
+        if name not in self.specs:
+            raise InvalidInputError(f"unknown node '{name}'; this graph has {list(self.specs)}")
+        running = self.processes.get(name)
+        if running is not None and running.poll() is None:
+            raise InvalidInputError(f"node '{name}' is running (pid {running.pid}): kill it "
+                                    'before starting it again')
+        with open(self.logs[name], 'a' if running else 'w') as output:  # the child has a copy
+            self.processes[name] = subprocess.Popen(
+                process_command(self.specs[name], self.launchers, self.options.parameters,
+                                namespace=self.options.namespace,
+                                ros_args=self.options.ros_args),
+                stdout=output, stderr=subprocess.STDOUT, env=self.environ, cwd=self.log_dir)
+
+    def kill(self, name: str) -> None:
+        """SIGKILL node ``name``'s process and reap it; InvalidInputError for an unknown or
+        never started node."""
+        if name not in self.processes:
+            raise InvalidInputError(f"unknown node '{name}'; this graph has "
+                                    f'{list(self.processes)}')
+        self.processes[name].kill()
+        self.processes[name].wait()
+
+    def stop(self) -> dict[str, int | None]:
+        """SIGINT every process (as Ctrl-C does), wait up to STOP_WAIT, kill what is left;
+        the exit codes (None: killed)."""
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        codes: dict[str, int | None] = {}
+        deadline = time.monotonic() + STOP_WAIT
+        for name, process in self.processes.items():
+            try:
+                codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+                codes[name] = None
+        return codes
+
+
 # What every rclpy node has: services for its parameters and type descriptions, topics.
 DEFAULT_TOPICS = ('/rosout', '/parameter_events', '/clock')
 PARAMETER_SERVICE_SUFFIXES = ('describe_parameters', 'get_parameter_types', 'get_parameters',
@@ -250,30 +335,20 @@ def _as_processes(options: GraphOptions, log_dir: Path) -> Iterator[RunningGraph
     from ar601m_grasp.ros.grasp_client import GraspClient
     from ar601m_grasp.ros.spin import MultiThreadedExecutor, use_dds_profile
 
-    launchers = launcher_dir()
     use_dds_profile()  # the children inherit it, and this process's client uses it too
-    # The launchers start with '#!/usr/bin/env python3': this interpreter's.
-    environ = dict(os.environ, PYTHONUNBUFFERED='1',
-                   PATH=f'{Path(sys.executable).parent}{os.pathsep}{os.environ.get("PATH", "")}')
-    processes: dict[str, subprocess.Popen] = {}
-    logs: dict[str, Path] = {}
+    nodes = ProcessGraph(options, log_dir)
     context = Context()
     graph: RunningGraph | None = None
     try:
-        for spec in select(options.nodes):
-            logs[spec.name] = log_dir / f'{spec.name}.log'
-            with open(logs[spec.name], 'w') as output:
-                processes[spec.name] = subprocess.Popen(
-                    process_command(spec, launchers, options.parameters,
-                                    namespace=options.namespace, ros_args=options.ros_args),
-                    stdout=output, stderr=subprocess.STDOUT, env=environ, cwd=log_dir)
         rclpy.init(context=context)
         executor = MultiThreadedExecutor(num_threads=CLIENT_THREADS, context=context)
         node = rclpy.create_node(CLIENT_NODE, namespace=options.namespace or None,
                                  context=context)
         executor.add_node(node)
         client = GraspClient(node)
-        graph = RunningGraph(options, context, node, client, processes=processes, logs=logs)
+        # processes and logs are the ProcessGraph's own: a restart shows in them.
+        graph = RunningGraph(options, context, node, client, processes=nodes.processes,
+                             logs=nodes.logs, node_processes=nodes)
         try:
             with spinning(executor):
                 yield graph
@@ -283,29 +358,11 @@ def _as_processes(options: GraphOptions, log_dir: Path) -> Iterator[RunningGraph
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
-        codes = _stop(processes)
+        codes = nodes.stop()
         if graph is not None:
             graph.exit_codes = codes
     failed = {name: code for name, code in codes.items() if code != 0}
     if failed:
-        tails = '; '.join(f'{name}: {logs[name].read_text()[-LOG_TAIL:]}' for name in failed)
+        tails = '; '.join(f'{name}: {nodes.logs[name].read_text()[-LOG_TAIL:]}'
+                          for name in failed)
         raise GraphStartError(f'node processes did not exit 0 after SIGINT: {failed}; {tails}')
-
-
-def _stop(processes: dict[str, subprocess.Popen]) -> dict[str, int | None]:
-    """SIGINT every process (as Ctrl-C does), wait, kill what is left; the exit codes (None:
-    killed)."""
-    for process in processes.values():
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    codes: dict[str, int | None] = {}
-    deadline = time.monotonic() + STOP_WAIT
-    for name, process in processes.items():
-        try:
-            codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-            codes[name] = None
-    return codes
-
