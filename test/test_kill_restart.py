@@ -99,3 +99,24 @@ def test_a_node_process_is_killed_and_started_again(tmp_path):
         codes = nodes.stop()
     assert set(codes) == {'sim'}
     assert nodes.processes['sim'].poll() is not None  # stop() leaves nothing running
+
+
+def test_a_node_process_prints_its_stacks_on_sigusr1_and_keeps_running(tmp_path):
+    # What the kit sends a node that does not end after SIGINT, before it kills it.
+    options = GraphOptions(mode='processes', namespace='/stack_dump_test',
+                           nodes=('finger_solver',))
+    nodes = ProcessGraph(options, tmp_path)
+    try:
+        process, log = nodes.processes['finger_solver'], nodes.logs['finger_solver']
+        deadline = time.monotonic() + 60.0
+        while 'ready' not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        process.send_signal(signal.SIGUSR1)
+        deadline = time.monotonic() + 10.0
+        while 'in run_node' not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert 'in run_node' in log.read_text(), log.read_text()[-2000:]
+        assert process.poll() is None
+    finally:
+        codes = nodes.stop()
+    assert codes == {'finger_solver': 0}

@@ -3,7 +3,9 @@ node as its own process (what every node's ``main()`` does)."""
 
 from __future__ import annotations
 
+import faulthandler
 import os
+import signal
 import sys
 import threading
 import time
@@ -212,6 +214,9 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         the exit status: 0 after Ctrl-C, EXIT_START_FAILED when the node could not start.
     """
     use_dds_profile()
+    # SIGUSR1 prints every thread's stack to stderr (the node's log): what a node that does not
+    # end after Ctrl-C is waiting on (the test kit sends it before it kills such a node).
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     nodes: list[Node] = []
     executor = MultiThreadedExecutor(num_threads=threads)

@@ -45,10 +45,11 @@ MODES: tuple[Mode, ...] = ('in_process', 'processes')
 # 10-40 s on 2 loaded cores) [s].
 STARTUP = 120.0
 STOP_WAIT = 20.0  # a node process ending after SIGINT [s]
+STACK_DUMP_WAIT = 1.0  # for a node that did not end to write its stacks before the kill [s]
 POLL = 0.1  # the readiness checks run this often [s]
 CLIENT_THREADS = 4  # the client's executor in process mode
 CLIENT_NODE = 'ar601m_grasp_test_client'
-LOG_TAIL = 2000  # characters of a dead node's output in an error [-]
+LOG_TAIL = 3000  # characters of a dead node's output in an error [-]
 # A started graph's endpoints unchanged this long: discovery has brought them all [s].
 ENDPOINTS_SETTLE = 0.5
 # The nodes GraspClient talks to: with all three the graph is ready when they answer.
@@ -276,6 +277,10 @@ class ProcessGraph:
             try:
                 codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                # Its threads' stacks into its log first (ros/spin.py registers SIGUSR1 with
+                # faulthandler): what it waits on is then in the failure's log tail.
+                process.send_signal(signal.SIGUSR1)
+                time.sleep(STACK_DUMP_WAIT)
                 process.kill()
                 process.wait()
                 codes[name] = None
