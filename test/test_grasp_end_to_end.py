@@ -55,13 +55,21 @@ MIN_MOTION_FEEDBACK_RATE = 5.0
 
 def check_ended_cleanly(outcome: GraspOutcome) -> None:
     """Every outcome: one stage failed (named), or all succeeded; timings in stage order (a
-    fallback to another handle runs a failed stage again right after it)."""
+    fallback to another handle runs a failed stage again right after it; a regrasp backs out,
+    'retreat', and starts again from 'perceive')."""
     result = outcome.result
     stages = [t.stage for t in result.timings]
-    distinct = [s for i, s in enumerate(stages) if i == 0 or s != stages[i - 1]]
-    assert distinct == list(STAGES[:len(distinct)]), stages
+    attempts: list[list[str]] = [[]]
+    for stage in stages:
+        if stage == 'retreat':
+            attempts.append([])
+        else:
+            attempts[-1].append(stage)
+    for attempt in filter(None, attempts):
+        distinct = [s for i, s in enumerate(attempt) if i == 0 or s != attempt[i - 1]]
+        assert distinct == list(STAGES[:len(distinct)]), stages
     for timing, after in zip(result.timings, result.timings[1:]):
-        assert timing.success or after.stage == timing.stage, stages
+        assert timing.success or after.stage in (timing.stage, 'retreat'), stages
     if result.success:
         assert outcome.status == GoalStatus.STATUS_SUCCEEDED and result.failed_stage == ''
         assert result.timings[-1].success

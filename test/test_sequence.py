@@ -15,6 +15,7 @@ import pytest
 from fakes import FakeRobot, bottle_cloud
 
 from ar601m_grasp.pipeline import STAGES, GraspSequence, LocalSolvers, PipelineConfig
+from ar601m_grasp.pipeline.robot import MotionResult
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
@@ -110,6 +111,38 @@ def test_a_hand_that_closed_on_nothing_backs_out_and_tries_another_palm_pose(
     # The second attempt grasped at another palm pose.
     first_grasp = robot.motions[1].positions[-1]
     assert not np.allclose(outcome.plan.approach.positions[-1], first_grasp, atol=1e-3)
+
+
+@pytest.mark.parametrize('outcome_of_retreat, goes_on', [('goal', True), ('blocked', False)])
+def test_a_retreat_that_ends_near_its_goal_goes_on_to_the_next_attempt(
+        robot_model, solvers, points, outcome_of_retreat, goes_on):
+    # The first close finds nothing; the arm's retreat then ends outside its goal tolerance
+    # (it only has to get clear: the next attempt goes on) or blocked (the grasp ends there).
+    robot = FakeRobot(robot_model, points, finger_block=0.0)
+    closes = {'n': 0}
+    real_execute = robot.execute
+
+    def execute(trajectory, **kwargs):
+        closing = trajectory.joint_names == robot_model.finger_active_names and \
+            trajectory.positions[-1].max() > robot_model.open_hand().max() + 0.3
+        if closing:
+            closes['n'] += 1
+            robot.finger_block = 0.0 if closes['n'] == 1 else 0.3
+        result = real_execute(trajectory, **kwargs)
+        if len(robot.motions) == 5:  # the approach reversed, after the hand opened
+            return MotionResult(False, outcome_of_retreat, 'r_wrist_yaw 0.047 rad off its goal')
+        return result
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot)
+    assert outcome.success == goes_on, outcome.message
+    stages = [r.stage for r in outcome.records]
+    if goes_on:
+        assert stages.count('perceive') == 2
+        assert 'ended near its goal' in next(r.message for r in outcome.records
+                                             if r.stage == 'retreat')
+    else:
+        assert outcome.failed_stage == 'retreat' and stages.count('perceive') == 1
 
 
 def test_an_object_that_falls_out_during_the_hold_fails_the_hold(robot_model, solvers, points):

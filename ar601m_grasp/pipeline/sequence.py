@@ -433,10 +433,18 @@ class _Run:
             self._move('retreat', Trajectory.hold(hand, target.preshape_active,
                                                   self.config.close_time))
             lift = plan.lift if failed_stage == 'hold' else None
+            missed = []
             for motion in (lift, plan.approach):
                 if motion is not None:
-                    self._move('retreat', motion.reversed())
-            note['message'] = 'backed out to the start; perceiving again'
+                    # Backing out only has to get clear: an arm that ends near, not within
+                    # its goal tolerance (it rubbed the object on the way) is where the next
+                    # attempt plans from (a cup's retreat once ended 0.047 rad off, which
+                    # ended the grasp instead of its next attempt).
+                    miss = self._move('retreat', motion.reversed(), accept_goal_miss=True)
+                    if miss:
+                        missed.append(miss)
+            note['message'] = 'backed out to the start; perceiving again' + (
+                f' (ended near its goal: {"; ".join(missed)})' if missed else '')
 
     def _fingers_at(self, handle: Handle, target: TargetAnswer,
                     candidate: PalmCandidate) -> FingerAnswer:
@@ -467,7 +475,10 @@ class _Run:
         raise StageError('plan', f'no arm plan for {len(reasons)} palm candidate(s): '
                                  + '; '.join(reasons))
 
-    def _move(self, stage: str, trajectory: Trajectory) -> None:
+    def _move(self, stage: str, trajectory: Trajectory, *, accept_goal_miss: bool = False) -> str:
+        """Run ``trajectory`` on the robot; StageError when it fails, except (with
+        ``accept_goal_miss``) a motion that ran to its end and missed only its goal tolerance
+        (outcome 'goal'), whose message is returned ('' otherwise)."""
         on_stage = self.on_stage
 
         def progress(fraction: float) -> None:
@@ -490,7 +501,10 @@ class _Run:
         if not result.success:
             if result.outcome == 'cancelled' and self.should_cancel():
                 raise _CanceledError(stage)
+            if accept_goal_miss and result.outcome == 'goal':
+                return result.message
             raise StageError(stage, f'{result.outcome}: {result.message}')
+        return ''
 
     def _short_of(self, command: np.ndarray, state: FingerState) -> tuple[float, ...]:
         """How far each finger stopped short of ``command`` (n,) [rad], in model order."""
