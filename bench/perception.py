@@ -43,6 +43,7 @@ import numpy as np  # noqa: E402
 
 from ar601m_grasp.experiments import synthetic  # noqa: E402
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
+from ar601m_grasp.perception.sensor import KINECT_HEIGHT_PX, KINECT_WIDTH_PX  # noqa: E402
 
 STAGES = ('crop', 'table', 'voxel', 'cluster', 'quadric1', 'quadric2', 'clearance', 'align',
           'refine', 'box', 'retry')
@@ -68,9 +69,9 @@ def scene() -> synthetic.TabletopScene:
 
 def camera_for(points: int) -> synthetic.DepthCamera:
     """A Kinect with the same field of view and about this many pixels."""
-    scale = math.sqrt(points / (synthetic.KINECT_WIDTH * synthetic.KINECT_HEIGHT))
-    return synthetic.DepthCamera(width=round(synthetic.KINECT_WIDTH * scale),
-                                 height=round(synthetic.KINECT_HEIGHT * scale))
+    scale = math.sqrt(points / (KINECT_WIDTH_PX * KINECT_HEIGHT_PX))
+    return synthetic.DepthCamera(width=round(KINECT_WIDTH_PX * scale),
+                                 height=round(KINECT_HEIGHT_PX * scale))
 
 
 def measure(cloud: np.ndarray, config: HandleDetectorConfig, runs: int):

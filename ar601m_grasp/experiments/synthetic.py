@@ -32,13 +32,6 @@ from ar601m_grasp.perception.sensor import (  # noqa: F401 (re-exported for the 
     NOISE_SIGMA0,
 )
 
-# The Kinect v1's facts, from perception.sensor (their one definition).
-KINECT_WIDTH = KINECT_WIDTH_PX
-KINECT_HEIGHT = KINECT_HEIGHT_PX
-KINECT_FOV_X_DEG = KINECT_HFOV_DEG
-KINECT_FOV_Y_DEG = KINECT_VFOV_DEG
-KINECT_MIN_DEPTH = KINECT_MIN_RANGE_M
-KINECT_MAX_DEPTH = KINECT_MAX_RANGE_M
 # The noise model and the head camera's place: one definition, in sensor.py.
 HEAD_CAMERA_RPY = (0.0, math.radians(55.0), math.radians(-20.0))  # [rad], URDF fixed axes
 OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)
@@ -55,12 +48,12 @@ _EPS = 1e-12
 class DepthCamera:
     """A pinhole depth camera with the Kinect v1's image, range and noise model."""
 
-    width: int = KINECT_WIDTH
-    height: int = KINECT_HEIGHT
-    fov_x_deg: float = KINECT_FOV_X_DEG
-    fov_y_deg: float = KINECT_FOV_Y_DEG
-    min_depth: float = KINECT_MIN_DEPTH  # [m]
-    max_depth: float = KINECT_MAX_DEPTH  # [m]
+    width: int = KINECT_WIDTH_PX
+    height: int = KINECT_HEIGHT_PX
+    fov_x_deg: float = KINECT_HFOV_DEG
+    fov_y_deg: float = KINECT_VFOV_DEG
+    min_depth: float = KINECT_MIN_RANGE_M  # [m]
+    max_depth: float = KINECT_MAX_RANGE_M  # [m]
     noise_sigma0: float = NOISE_SIGMA0  # [m]
     noise_quadratic: float = NOISE_QUADRATIC  # [1/m]
     noise_depth0: float = NOISE_DEPTH0  # [m]
