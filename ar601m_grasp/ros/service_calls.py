@@ -35,6 +35,7 @@ Every error is a ServiceCallError (a GraspError) whose ``name`` is the service o
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -110,6 +111,38 @@ def action_server_count(node: Node, action_name: str) -> int:
     return server_count(node, ACTION_RESULT_SERVICE.format(action=action_name))
 
 
+def _server_gone(name: str, what: str, elapsed: float) -> ServerGoneError:
+    return ServerGoneError(
+        name, f'{what}: the server of {name!r} left the graph after {elapsed:.1f} s without '
+              'answering (its node died or was stopped)')
+
+
+def _watch(done: threading.Event, *, name: str, what: str, timeout: float,
+           should_stop: Callable[[], bool], check: Callable[[float], None],
+           poll: Callable[[float], None] | None = None) -> None:
+    """Wait until ``done`` is set, the one wait loop of every call here.
+
+    Every POLL_PERIOD it asks ``should_stop`` and calls ``poll(now)`` (resends); every
+    LIVENESS_PERIOD it calls ``check(elapsed)``, which raises when the server is gone.
+    Raises CallStoppedError, AnswerTimeoutError after ``timeout`` [s], or what ``check``
+    raises.
+    """
+    started = time.monotonic()
+    deadline, next_check = started + timeout, started + LIVENESS_PERIOD
+    while not done.wait(POLL_PERIOD):
+        now = time.monotonic()
+        if should_stop():
+            raise CallStoppedError(name, f'stopped while waiting for {what}')
+        if now >= next_check:
+            next_check = now + LIVENESS_PERIOD
+            check(now - started)
+        if poll is not None:
+            poll(now)
+        if now >= deadline:
+            raise AnswerTimeoutError(name, f'{what}: no answer within {timeout:.1f} s '
+                                           f'(the server of {name!r} is still there)')
+
+
 def wait_for(future: Future, *, node_alive: Callable[[], bool], name: str, what: str,
              timeout: float, should_stop: Callable[[], bool] = _never) -> Any:
     """The result of ``future`` within ``timeout`` [s]; typed errors otherwise.
@@ -126,22 +159,12 @@ def wait_for(future: Future, *, node_alive: Callable[[], bool], name: str, what:
     timeout = _check_timeout(timeout)
     done = threading.Event()
     future.add_done_callback(lambda _future: done.set())
-    started = time.monotonic()
-    deadline, next_check = started + timeout, started + LIVENESS_PERIOD
-    while not done.wait(POLL_PERIOD):
-        now = time.monotonic()
-        if should_stop():
-            raise CallStoppedError(name, f'stopped while waiting for {what}')
-        if now >= next_check:
-            next_check = now + LIVENESS_PERIOD
-            if not node_alive() and not future.done():
-                raise ServerGoneError(
-                    name, f'{what}: the server of {name!r} left the graph after '
-                          f'{now - started:.1f} s without answering (its node died or was '
-                          'stopped)')
-        if now >= deadline:
-            raise AnswerTimeoutError(name, f'{what}: no answer within {timeout:.1f} s '
-                                           f'(the server of {name!r} is still there)')
+
+    def check(elapsed: float) -> None:
+        if not node_alive() and not future.done():
+            raise _server_gone(name, what, elapsed)
+
+    _watch(done, name=name, what=what, timeout=timeout, should_stop=should_stop, check=check)
     return future.result()
 
 
@@ -213,36 +236,32 @@ class ServiceCaller:
             """The servers when told apart; None when only counted (no DDS names)."""
             return server_ids(node, name) if sent_to else None
 
+        next_resend = math.inf  # the first resend's time, set once the request is sent
+
+        def check(elapsed: float) -> None:
+            nonlocal sent_to, resends, next_resend
+            ids = servers_now()
+            gone = not ids if ids is not None else server_count(node, name) == 0
+            if gone and not done.is_set():
+                raise _server_gone(name, what, elapsed)
+            if ids and not ids & sent_to and not done.is_set():
+                # Those it was sent to are gone, a restarted one is there: to it.
+                sent_to, resends = ids, max(resends, 1)
+                next_resend = time.monotonic()
+
+        def resend(now: float) -> None:
+            nonlocal resends, next_resend
+            if resends and now >= next_resend:
+                resends -= 1
+                next_resend = now + NEW_SERVER_RESEND
+                send()
+
         send()
-        started = time.monotonic()
-        deadline, next_check = started + timeout, started + LIVENESS_PERIOD
-        next_resend = started + NEW_SERVER_RESEND
+        next_resend = time.monotonic() + NEW_SERVER_RESEND
         what = f'the answer of service {name!r}'
         try:
-            while not done.wait(POLL_PERIOD):
-                now = time.monotonic()
-                if should_stop():
-                    raise CallStoppedError(name, f'stopped while waiting for {what}')
-                if now >= next_check:
-                    next_check = now + LIVENESS_PERIOD
-                    ids = servers_now()
-                    gone = not ids if ids is not None else server_count(node, name) == 0
-                    if gone and not done.is_set():
-                        raise ServerGoneError(
-                            name, f'{what}: the server of {name!r} left the graph after '
-                                  f'{now - started:.1f} s without answering (its node died or '
-                                  'was stopped)')
-                    if ids and not ids & sent_to and not done.is_set():
-                        # Those it was sent to are gone, a restarted one is there: to it.
-                        sent_to, resends = ids, max(resends, 1)
-                        next_resend = now
-                if resends and now >= next_resend:
-                    resends -= 1
-                    next_resend = now + NEW_SERVER_RESEND
-                    send()
-                if now >= deadline:
-                    raise AnswerTimeoutError(name, f'{what}: no answer within {timeout:.1f} s '
-                                                   f'(the server of {name!r} is still there)')
+            _watch(done, name=name, what=what, timeout=timeout, should_stop=should_stop,
+                   check=check, poll=resend)
         finally:
             for future in futures:
                 if not future.done():
