@@ -4,14 +4,16 @@ with the number of input points. Prints markdown tables.
 The scene is synthetic (ar601m_grasp.experiments.synthetic): a table filling the image, a
 0.5 l bottle and a juice box on it, seen by the URDF's head Kinect (640 x 480, organised,
 NaN where there is no return, Nguyen et al. depth noise). One core: BLAS and OpenMP threads
-are limited to 1 before numpy loads. Times are wall clock (perf_counter) medians over the
-runs after a warm-up; the CPU time of the process is given beside the total, since other
-jobs on a shared machine stretch the wall clock.
+are limited to 1 before numpy loads. Times are medians over the runs after a warm-up, of the
+calling thread's CPU time (time.thread_time: other jobs on a shared machine stretch the wall
+clock, which is given beside it). The process keeps freed memory for the next frame as the
+handle_detector node does (perception.allocator; --default-allocator: glibc's defaults).
 
     .venv/bin/python bench/perception.py [--runs 11] [--profile 25] [--against ../main]
+        [--default-allocator]
 
---profile N: instead of the tables, cProfile the frame's runs on the process's CPU clock
-(time.process_time, so that waiting for a core on a shared machine does not count) and
+--profile N: instead of the tables, cProfile the frame's runs on the thread's CPU clock
+(time.thread_time, so that waiting for a core on a shared machine does not count) and
 print the N functions with the most CPU time of their own, per frame.
 --against CHECKOUT: instead of the tables, the detector of another checkout (its
 ar601m_grasp copied under another name) and this one called alternately on the frame in one
@@ -43,6 +45,7 @@ import numpy as np  # noqa: E402
 
 from ar601m_grasp.experiments import synthetic  # noqa: E402
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
+from ar601m_grasp.perception.allocator import retain_freed_memory  # noqa: E402
 from ar601m_grasp.perception.sensor import KINECT_HEIGHT_PX, KINECT_WIDTH_PX  # noqa: E402
 
 STAGES = ('crop', 'table', 'voxel', 'cluster', 'quadric1', 'quadric2', 'clearance', 'align',
@@ -75,28 +78,27 @@ def camera_for(points: int) -> synthetic.DepthCamera:
 
 
 def measure(cloud: np.ndarray, config: HandleDetectorConfig, runs: int):
-    """Median stage times [s], the counts, median CPU time [s] and the handles."""
-    records, cpu = [], []
+    """Median stage times [s] (wall '<stage>_s', CPU '<stage>_cpu_s'), the counts and the
+    handles."""
+    records = []
     handles = []
     for run in range(WARMUP + runs):
         timings: dict = {}
-        start = time.process_time()
         handles = detect_handles(cloud, config, timings=timings)
         if run >= WARMUP:
-            cpu.append(time.process_time() - start)
             records.append(timings)
     medians = {key: float(np.median([r[key] for r in records]))
                for key in records[0] if key.endswith('_s')}
     counts = {key: value for key, value in records[0].items() if key.startswith('n_')}
-    return medians, counts, float(np.median(cpu)), handles
+    return medians, counts, handles
 
 
 def profile(cloud: np.ndarray, config: HandleDetectorConfig, runs: int, top: int) -> str:
-    """The top functions by own CPU time (cProfile on time.process_time) over runs frames
+    """The top functions by own CPU time (cProfile on time.thread_time) over runs frames
     after the warm-up, as pstats prints them; times there are totals over the runs."""
     for _ in range(WARMUP):
         detect_handles(cloud, config)
-    profiler = cProfile.Profile(time.process_time)
+    profiler = cProfile.Profile(time.thread_time)
     profiler.enable()
     for _ in range(runs):
         detect_handles(cloud, config)
@@ -138,9 +140,9 @@ def compare(cloud: np.ndarray, checkout: Path, runs: int) -> tuple[float, float]
         cpu: tuple[list[float], list[float]] = ([], [])
         for _ in range(runs):
             for times, call in zip(cpu, calls, strict=True):
-                start = time.process_time()
+                start = time.thread_time()
                 call()
-                times.append(time.process_time() - start)
+                times.append(time.thread_time() - start)
     return statistics.median(cpu[0]), statistics.median(cpu[1])
 
 
@@ -152,10 +154,14 @@ def main(argv: list[str] | None = None) -> None:
                         help='print the N functions with the most own CPU time instead')
     parser.add_argument('--against', type=Path, default=None, metavar='CHECKOUT',
                         help="compare this checkout's CPU time per frame with another's")
+    parser.add_argument('--default-allocator', action='store_true',
+                        help="glibc's default malloc settings instead of the node's "
+                        '(retain_freed_memory)')
     args = parser.parse_args(argv)
     if args.runs < 1 or (args.profile is not None and args.profile < 1):
         parser.error(f'--runs and --profile take a count >= 1, got {args.runs} and '
                      f'{args.profile}')
+    allocator = 'default' if args.default_allocator or not retain_freed_memory() else 'retained'
     config = HandleDetectorConfig()
     frame = synthetic.render_scene(scene(), seed=args.seed).points
     if args.profile is not None:
@@ -170,19 +176,21 @@ def main(argv: list[str] | None = None) -> None:
               f'{1e3 * other:.1f} ms, this checkout {1e3 * this:.1f} ms (ratio '
               f'{this / other:.3f}); load average {load:.1f} -> {os.getloadavg()[0]:.1f}')
         return
-    medians, counts, cpu, handles = measure(frame, config, args.runs)
+    medians, counts, handles = measure(frame, config, args.runs)
 
-    print(f'## detect_handles on one 640 x 480 frame (median of {args.runs} runs, 1 thread)')
+    print(f'## detect_handles on one 640 x 480 frame (median of {args.runs} runs, 1 thread, '
+          f'{allocator} allocator)')
     print()
-    print('| stage | points in | time [ms] |')
-    print('|---|---:|---:|')
+    print('| stage | points in | CPU [ms] | wall [ms] |')
+    print('|---|---:|---:|---:|')
     for stage in STAGES:
         print(f'| {stage} | {counts[STAGE_POINTS[stage]]:,} | '
+              f'{1e3 * medians.get(f"{stage}_cpu_s", 0.0):.1f} | '
               f'{1e3 * medians.get(f"{stage}_s", 0.0):.1f} |')
-    print(f'| **total** (CPU {1e3 * cpu:.1f}) | {counts["n_input"]:,} | '
-          f'**{1e3 * medians["total_s"]:.1f}** |')
+    print(f'| **total** | {counts["n_input"]:,} | **{1e3 * medians["total_cpu_s"]:.1f}** | '
+          f'{1e3 * medians["total_s"]:.1f} |')
     print()
-    print(f'{medians["total_s"] / KINECT_FRAME_S:.2f} x the Kinect\'s frame period '
+    print(f'CPU {medians["total_cpu_s"] / KINECT_FRAME_S:.2f} x the Kinect\'s frame period '
           f'({1e3 * KINECT_FRAME_S:.0f} ms); load average {os.getloadavg()[0]:.1f} on '
           f'{os.cpu_count()} cores')
     print()
@@ -192,16 +200,16 @@ def main(argv: list[str] | None = None) -> None:
     print()
     print(f'## Growth with the input size (median of {args.runs} runs)')
     print()
-    print('| input points | image | with a return | object points | total [ms] | CPU [ms] |')
+    print('| input points | image | with a return | object points | CPU [ms] | wall [ms] |')
     print('|---:|---|---:|---:|---:|---:|')
     for size in SIZES:
         camera = camera_for(size)
         cloud = synthetic.render_scene(scene(), camera=camera, seed=args.seed).points
-        medians, counts, cpu, _ = measure(cloud, config, args.runs)
+        medians, counts, _ = measure(cloud, config, args.runs)
         finite = int(np.isfinite(cloud).all(axis=2).sum())
         print(f'| {counts["n_input"]:,} | {camera.width} x {camera.height} | {finite:,} | '
-              f'{counts["n_objects"]:,} | {1e3 * medians["total_s"]:.1f} | '
-              f'{1e3 * cpu:.1f} |')
+              f'{counts["n_objects"]:,} | {1e3 * medians["total_cpu_s"]:.1f} | '
+              f'{1e3 * medians["total_s"]:.1f} |')
 
 
 if __name__ == '__main__':

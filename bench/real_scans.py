@@ -28,10 +28,12 @@ the mug's points are those above the table within MUG_SELECT_RADIUS of the publi
 and the handles are scored against the published cylinder (and our own fit beside it).
 
 Tuning set learn33-40; held out (looked at for checking only) learn41-44 and the mug.
-One thread: BLAS/OpenMP limited before numpy loads. Times: median wall clock of --runs.
+One thread: BLAS/OpenMP limited before numpy loads. Times: median wall clock and thread CPU
+time of --runs; the process keeps freed memory for the next frame as the handle_detector
+node does (perception.allocator; --default-allocator: glibc's defaults).
 
     .venv/bin/python bench/real_scans.py [--data ../shared/data] [--set tuning|held-out|all]
-        [--runs 3] [--json FILE]
+        [--runs 3] [--json FILE] [--default-allocator]
 """
 
 from __future__ import annotations
@@ -45,7 +47,6 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -56,6 +57,7 @@ if __package__ in (None, ''):  # run as a script: the repository on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles  # noqa: E402
+from ar601m_grasp.perception.allocator import retain_freed_memory  # noqa: E402
 from ar601m_grasp.perception.files import load_pcd_fields  # noqa: E402
 from ar601m_grasp.scene import TABLE_TOP_Z_M  # noqa: E402
 
@@ -378,11 +380,10 @@ def evaluate(scan: Scan, config: HandleDetectorConfig, runs: int
     records, handles = [], []
     for _ in range(runs):
         timings: dict = {}
-        start = time.process_time()
         handles = detect_handles(scan.cloud_base, config, timings=timings,
                                  viewpoint=scan.camera_base)
         # CPU time beside the wall clock: other jobs on a shared machine stretch the latter
-        timings['cpu_s'] = time.process_time() - start
+        timings['cpu_s'] = timings['total_cpu_s']
         records.append(timings)
     timing = {key: float(np.median([r[key] for r in records])) for key in records[0]}
     if scan.name == 'mug':  # one object, scored against the published cylinder
@@ -484,13 +485,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--json', type=Path, help='write every figure to this file')
     parser.add_argument('--write-fixture', type=Path,
                         help='write the test fixture named by the file (FIXTURES) and stop')
+    parser.add_argument('--default-allocator', action='store_true',
+                        help="glibc's default malloc settings instead of the node's "
+                        '(retain_freed_memory)')
     args = parser.parse_args(argv)
+    if args.runs < 1:
+        parser.error(f'--runs takes a count >= 1, got {args.runs}')
     if not (args.data / MOSD_DIR).is_dir():
         print(f'no scans in {args.data / MOSD_DIR}: pass --data', file=sys.stderr)
         return 2
     if args.write_fixture:
         write_fixture(args.data, args.write_fixture)
         return 0
+    allocator = 'default' if args.default_allocator or not retain_freed_memory() else 'retained'
     config = HandleDetectorConfig()
     names = tuple(args.scans) if args.scans else scan_names(args.set)
     rows, all_scores, all_times, all_cpu, per_scan = [], [], [], [], {}
@@ -521,7 +528,7 @@ def main(argv: list[str] | None = None) -> int:
     total = summary(all_scores, all_times, all_cpu)
     print_table([*rows, ('**total (learn scans)**', total)])
     print(f'\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; time: median of '
-          f'{args.runs} runs per scan, one thread')
+          f'{args.runs} runs per scan, one thread, {allocator} allocator')
     if args.json:
         args.json.write_text(json.dumps({'scans': per_scan, 'total': total,
                                          'config': asdict(config)}, indent=1))

@@ -63,21 +63,25 @@ FOOTPRINT_TOLERANCE = 0.3
 
 
 class _Clock:
-    """Stage times [s] ('<stage>_s') and counts ('n_<what>') into a dict, if one is given."""
+    """Stage times [s] into a dict, if one is given: wall ('<stage>_s') and the calling
+    thread's CPU ('<stage>_cpu_s': on a shared machine the wall clock mostly measures the
+    wait for a core), and counts ('n_<what>')."""
 
     def __init__(self, timings: dict | None) -> None:
         self.timings = timings
         self.start = time.perf_counter()
+        self.start_cpu = time.thread_time()
 
     @contextmanager
     def __call__(self, stage: str) -> Iterator[None]:
-        begin = time.perf_counter()
+        begin, begin_cpu = time.perf_counter(), time.thread_time()
         try:
             yield
         finally:
             if self.timings is not None:
-                key = f'{stage}_s'
-                self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - begin
+                for key, spent in ((f'{stage}_s', time.perf_counter() - begin),
+                                   (f'{stage}_cpu_s', time.thread_time() - begin_cpu)):
+                    self.timings[key] = self.timings.get(key, 0.0) + spent
 
     def count(self, what: str, value: int) -> None:
         if self.timings is not None:
@@ -87,6 +91,7 @@ class _Clock:
         if self.timings is not None:
             self.timings['n_handles'] = len(handles)
             self.timings['total_s'] = time.perf_counter() - self.start
+            self.timings['total_cpu_s'] = time.thread_time() - self.start_cpu
         return handles
 
 
@@ -101,10 +106,10 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         config: the detector's parameters; the defaults if None.
         rng: the random source of the sampling; a Generator seeded with config.seed if None,
             so that the same cloud gives the same handles.
-        timings: if given, filled with each stage's time ('<stage>_s' [s], and 'total_s')
-            and counts ('n_input', 'n_cropped', 'n_table_near', 'n_objects',
-            'n_voxels', 'n_clusters', 'n_samples', 'n_curved', 'n_shells', 'n_clear',
-            'n_handles').
+        timings: if given, filled with each stage's wall and CPU time ('<stage>_s' and
+            '<stage>_cpu_s' [s], and 'total_s', 'total_cpu_s') and counts ('n_input',
+            'n_cropped', 'n_table_near', 'n_objects', 'n_voxels', 'n_clusters', 'n_samples',
+            'n_curved', 'n_shells', 'n_clear', 'n_handles').
         viewpoint: the camera's position (3,) [m] in base_link; config.viewpoint if None.
             It sets the depth noise the thresholds allow for and the view angles.
 

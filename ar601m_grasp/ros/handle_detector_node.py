@@ -33,6 +33,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ar601m_grasp.errors import GraspError, InvalidInputError
 from ar601m_grasp.perception import HandleDetectorConfig, detect_handles
+from ar601m_grasp.perception.allocator import retain_freed_memory
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.ros.conversions import msg_to_cloud
 from ar601m_grasp.ros.handle_msgs import handles_to_markers, handles_to_msg
@@ -182,4 +183,5 @@ class HandleDetectorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run ar601m_grasp handle_detector``: spin the node until Ctrl-C."""
+    retain_freed_memory()  # a frame's temporaries are reused, not faulted in again
     return run_node(HandleDetectorNode, args)
