@@ -28,6 +28,7 @@ from ar601m_grasp.perception.cloud import (
     cap_points,
     check_some_finite,
     voxel_downsample,
+    voxel_downsample_rows,
     workspace_mask,
 )
 from ar601m_grasp.perception.config import HandleDetectorConfig
@@ -145,21 +146,21 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             iterations=config.table_ransac_iterations, sample_points=config.table_ransac_points,
             max_tilt_deg=config.table_max_tilt_deg, min_fraction=config.table_min_fraction,
             rng=rng)
-        # Only the workspace's points from here on: on a real frame half of them.
+        # Only the workspace's points from here on: on a real frame half of them. Objects
+        # and table stay (3, N) rows: the voxel grid reads them so, without a transposed copy.
         kept = _rows(columns, inside)
         if table is None:
-            objects, table_points = np.ascontiguousarray(kept.T, dtype=np.float64), np.empty(
-                (0, 3))
+            objects, table_rows = kept.astype(np.float64), np.empty((3, 0), dtype=np.float32)
         else:
             height = table.height_of_columns(kept)
-            objects = _points(kept, (height >= config.object_min_height)
-                              & (height <= config.object_max_height))
-            table_points = _table_near(kept, np.abs(height) <= config.table_distance, objects,
-                                       config.table_margin)
-    clock.count('table_near', len(table_points))
-    clock.count('objects', len(objects))
+            objects = _rows(kept, (height >= config.object_min_height)
+                            & (height <= config.object_max_height)).astype(np.float64)
+            table_rows = _table_near(kept, np.abs(height) <= config.table_distance, objects,
+                                     config.table_margin)
+    clock.count('table_near', table_rows.shape[1])
+    clock.count('objects', objects.shape[1])
     with clock('voxel'):
-        grid = voxel_downsample(objects, config.voxel_size)
+        grid = voxel_downsample_rows(objects, config.voxel_size)
         if len(grid.points) > config.max_object_voxels:
             keep = np.sort(rng.choice(len(grid.points), config.max_object_voxels,
                                       replace=False))
@@ -172,7 +173,7 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                                  min_points=config.cluster_min_points)
         on_object = labels >= 0
         object_points, object_labels = grid.points[on_object], labels[on_object]
-        table_grid = _table_nearby(object_points, object_labels, table_points, config)
+        table_grid = _table_nearby(object_points, object_labels, table_rows, config)
         # The scale levels hold the table near the objects too: fits only gather their own
         # cluster's points, the clearance test counts the table's.
         base_points = np.concatenate([object_points, table_grid.points])
@@ -307,41 +308,39 @@ def _rows(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.stack([row[mask] for row in columns])
 
 
-def _points(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """The masked points of (3, N) rows as (M, 3) float64."""
-    return np.ascontiguousarray(_rows(columns, mask).T, dtype=np.float64)
-
-
 def _table_near(columns: np.ndarray, on_table: np.ndarray, objects: np.ndarray,
                 margin: float) -> np.ndarray:
     """The table points (mask on_table over (3, N) rows) within margin [m] (xy) of all
-    objects, as (M, 3)."""
-    if len(objects) == 0:
-        return np.empty((0, 3))
-    lo, hi = objects[:, :2].min(axis=0) - margin, objects[:, :2].max(axis=0) + margin
+    objects ((3, M) rows), as (3, K) rows of the input's type."""
+    if objects.shape[1] == 0:
+        return np.empty((3, 0), dtype=columns.dtype)
+    lo, hi = objects[:2].min(axis=1) - margin, objects[:2].max(axis=1) + margin
     near = on_table & (columns[0] >= lo[0]) & (columns[0] <= hi[0])
     near &= (columns[1] >= lo[1]) & (columns[1] <= hi[1])
-    return _points(columns, near)
+    return _rows(columns, near)
 
 
-def _table_nearby(points, labels, table_points, config) -> VoxelGrid:
-    """The table points within table_margin (xy) of each object's box, on the voxel grid.
+def _table_nearby(points, labels, table_rows, config) -> VoxelGrid:
+    """The table points ((3, N) rows) within table_margin (xy) of each object's box, on the
+    voxel grid.
 
     The raw table points are selected first and only those are put on the grid: the table
-    round a whole scene's objects is most of a real frame (90,000 points on mOSD).
+    round a whole scene's objects is most of a real frame (90,000 points on mOSD). The
+    comparisons read the float32 rows against float64 bounds: numpy compares in float64,
+    as on the rows converted first.
     """
-    if len(table_points) == 0 or len(points) == 0:
+    if table_rows.shape[1] == 0 or len(points) == 0:
         return voxel_downsample(np.empty((0, 3)), config.voxel_size)
     order = np.argsort(labels, kind='stable')
     starts = np.flatnonzero(np.r_[True, np.diff(labels[order]) != 0])
     xy = points[order, :2]
     lo = np.minimum.reduceat(xy, starts, axis=0) - config.table_margin
     hi = np.maximum.reduceat(xy, starts, axis=0) + config.table_margin
-    tx, ty = np.ascontiguousarray(table_points[:, 0]), np.ascontiguousarray(table_points[:, 1])
-    near = np.zeros(len(table_points), dtype=bool)
+    tx, ty = table_rows[0], table_rows[1]
+    near = np.zeros(table_rows.shape[1], dtype=bool)
     for (x0, y0), (x1, y1) in zip(lo, hi, strict=True):
         near |= (tx >= x0) & (tx <= x1) & (ty >= y0) & (ty <= y1)
-    return voxel_downsample(table_points[near], config.voxel_size)
+    return voxel_downsample_rows(_rows(table_rows, near).astype(np.float64), config.voxel_size)
 
 
 def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,

@@ -89,10 +89,14 @@ def gather(level: ScaleLevel, centres: np.ndarray, labels: np.ndarray, *,
     dist, index = level.tree.query(centres, k=k, distance_upper_bound=level.radius)
     if k == 1:
         dist, index = dist[:, None], index[:, None]
-    found = np.isfinite(dist)
-    index = np.where(found, index, 0)
-    same = found & (level.labels[index] == labels[:, None])
-    local = (level.points[index] - centres[:, None, :]) / level.radius
-    local[~same] = 0.0
+    # A missing neighbour has index len(points): take's clip reads the last point for it,
+    # and found drops it. In-place arithmetic and zeroing by a product (0 x a coordinate is
+    # +-0) instead of a masked assignment: a third less time, the same values.
+    found = index < len(level.points)
+    same = found & (np.take(level.labels, index, mode='clip') == labels[:, None])
+    local = np.take(level.points, index, axis=0, mode='clip')
+    local -= centres[:, None, :]
+    local /= level.radius
+    local *= same[..., None]
     weights = same.astype(np.float64)
-    return Neighbourhoods(local, weights, same.sum(axis=1), level.radius)
+    return Neighbourhoods(local, weights, np.count_nonzero(same, axis=1), level.radius)
