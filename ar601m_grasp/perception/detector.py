@@ -42,6 +42,7 @@ from ar601m_grasp.perception.handles import (
 )
 from ar601m_grasp.perception.neighbourhoods import (
     TABLE_LABEL,
+    Neighbourhoods,
     build_level,
     gather,
     level_radii,
@@ -404,24 +405,33 @@ def _second_pass(samples, labels, curvature_radius, base_points, base_labels, ba
                         config.scale_level_ratio)
     wanted = np.clip(config.adaptive_scale * curvature_radius, radii[0], radii[-1])
     choice = np.argmin(np.abs(np.log(wanted[:, None] / radii[None, :])), axis=1)
-    levels, shells = [], []
+    levels, parts, members = [], [], []
     finer = (base_points, base_labels, base_weights, config.voxel_size)
     for index in range(int(choice.max()) + 1 if len(choice) else 0):
         level = build_level(*finer[:3], radius=float(radii[index]),
                             points_per_radius=config.points_per_radius, min_voxel=finer[3])
         finer = (level.points, level.labels, level.weights, level.voxel)
-        mine = choice == index
-        if not mine.any():
+        mine = np.flatnonzero(choice == index)
+        if len(mine) == 0:
             continue
-        near = gather(level, samples[mine], labels[mine], max_neighbours=config.max_neighbours)
-        patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
-        fitted = fit_shells(near, patches, samples[mine], labels[mine])
-        good = (patches.curvature_valid & (near.count >= config.min_neighbours)
-                & (fitted.radius >= config.target_radius_min)
-                & (fitted.radius <= config.target_radius_max)
-                & (fitted.rms <= max_rms[mine]))
+        parts.append(gather(level, samples[mine], labels[mine],
+                            max_neighbours=config.max_neighbours))
         levels.append(level)
-        shells.append(fitted.take(good))
+        members.append(mine)
+    if not parts:
+        return [], []
+    # Every level's fits in one call (each fit is its neighbourhood's alone).
+    near = Neighbourhoods.concatenate(parts)
+    order = np.concatenate(members)
+    patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
+    fitted = fit_shells(near, patches, samples[order], labels[order])
+    good = (patches.curvature_valid & (near.count >= config.min_neighbours)
+            & (fitted.radius >= config.target_radius_min)
+            & (fitted.radius <= config.target_radius_max)
+            & (fitted.rms <= max_rms[order]))
+    ends = np.cumsum([len(mine) for mine in members])
+    shells = [fitted.take(np.flatnonzero(good[end - len(mine):end]) + end - len(mine))
+              for mine, end in zip(members, ends, strict=True)]
     return levels, shells
 
 

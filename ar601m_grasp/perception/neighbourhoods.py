@@ -69,16 +69,33 @@ def level_radii(radius_min: float, radius_max: float, ratio: float) -> np.ndarra
 
 @dataclass(frozen=True)
 class Neighbourhoods:
-    """Padded neighbourhoods of S centres on one level.
+    """Padded neighbourhoods of S centres on one level, or on several (concatenate).
 
     local (S, K, 3): (point - centre) / radius, zero where padded; weights (S, K): 1 for a
-    point, 0 for padding; count (S,): points per neighbourhood; radius [m] of the level.
+    point, 0 for padding; count (S,): points per neighbourhood; radius [m] of the level, or
+    (S,) the level of each neighbourhood.
     """
 
     local: np.ndarray
     weights: np.ndarray
     count: np.ndarray
-    radius: float
+    radius: float | np.ndarray
+
+    @staticmethod
+    def concatenate(parts: list[Neighbourhoods]) -> Neighbourhoods:
+        """The neighbourhoods of several levels as one batch (radius (S,)): the fits that
+        follow are per neighbourhood, and one call for all levels pays numpy's per-call
+        cost once (it is most of a small level's time)."""
+        k = max(p.local.shape[1] for p in parts)
+        pad = [k - p.local.shape[1] for p in parts]  # a level with fewer than K points
+        return Neighbourhoods(
+            np.concatenate([np.pad(p.local, ((0, 0), (0, n), (0, 0))) if n else p.local
+                            for p, n in zip(parts, pad, strict=True)]),
+            np.concatenate([np.pad(p.weights, ((0, 0), (0, n))) if n else p.weights
+                            for p, n in zip(parts, pad, strict=True)]),
+            np.concatenate([p.count for p in parts]),
+            np.concatenate([np.full(len(p.count), p.radius, dtype=np.float64)
+                            for p in parts]))
 
 
 def gather(level: ScaleLevel, centres: np.ndarray, labels: np.ndarray, *,

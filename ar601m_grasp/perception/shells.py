@@ -133,10 +133,10 @@ def fit_shells(neighbourhoods: Neighbourhoods, patches: SurfacePatches, centres:
     u = np.einsum('ski,si->sk', q, e1)
     v = np.einsum('ski,si->sk', q, e2)
     cu, cv, radius, rms = fit_circles_taubin(u, v, w)
-    rho = neighbourhoods.radius
-    center = centres + rho * (cu[:, None] * e1 + cv[:, None] * e2)
-    return ShellArray(center, axis, radius * rho, np.full(len(radius), rho), rms * rho,
-                      neighbourhoods.count, clusters)
+    rho = np.broadcast_to(np.asarray(neighbourhoods.radius, dtype=np.float64), radius.shape)
+    center = centres + rho[:, None] * (cu[:, None] * e1 + cv[:, None] * e2)
+    return ShellArray(center, axis, radius * rho, rho, rms * rho, neighbourhoods.count,
+                      clusters)
 
 
 def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
@@ -224,11 +224,15 @@ def _shell_points(shells: ShellArray, level: ScaleLevel, rule: _ClearanceRule
     reach = np.hypot(shells.radius + rule.reach, shells.half_length)
     pairs = cKDTree(shells.center).sparse_distance_matrix(
         level.tree, float(reach.max()), output_type='ndarray')
-    pairs = pairs[pairs['v'] <= reach[pairs['i']]]
-    shell, index = pairs['i'].astype(np.int64), pairs['j'].astype(np.int64)
-    d = level.points[index] - shells.center[shell]
+    # The fields one by one: selecting them is cheaper than selecting the structured rows.
+    shell, index, distance = pairs['i'], pairs['j'], pairs['v']
+    near = distance <= reach[shell]
+    shell, index, distance = shell[near].astype(np.int64), index[near].astype(np.int64), \
+        distance[near]
+    d = level.points[index]
+    d -= shells.center[shell]
     axial = np.einsum('ij,ij->i', d, shells.axis[shell])
-    radial = np.sqrt(np.maximum(pairs['v'] ** 2 - axial**2, 0.0))
+    radial = np.sqrt(np.maximum(distance**2 - axial**2, 0.0))
     excess = radial - shells.radius[shell]
     # Points beyond the widest ring never count: dropped once, not at every growth step.
     keep = (np.abs(axial) <= shells.half_length[shell]) & (excess <= rule.reach)
