@@ -51,8 +51,7 @@ from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
 from ar601m_grasp.perception.sensor import depth_sigma
 from ar601m_grasp.perception.shells import (
     ShellArray,
-    clearance,
-    clearance_with_exemption,
+    clearance_of_levels,
     fit_shells,
 )
 from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
@@ -199,19 +198,16 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             base_labels, base_weights, config, camera)
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
-        strict_parts, exempt_parts = [], []
         upright_cos = math.cos(math.radians(config.clearance_upright_deg))
-        for level_l, shells_l in zip(levels, shells_by_level, strict=True):
-            if table is None:
-                clear, _, _ = clearance(shells_l, level_l, **_clearance_rule(config))
-            else:
-                upright = np.abs(shells_l.axis @ table.normal) >= upright_cos
-                clear, exempt = clearance_with_exemption(
-                    shells_l, level_l, table_exempt=upright, **_clearance_rule(config))
-                exempt_parts.append(shells_l.take(exempt & ~clear))
-            strict_parts.append(shells_l.take(clear))
-        shells = ShellArray.concatenate(strict_parts)
-        exempt_shells = ShellArray.concatenate(exempt_parts)
+        upright = None if table is None else [
+            np.abs(shells_l.axis @ table.normal) >= upright_cos for shells_l in shells_by_level]
+        clear, exempt = clearance_of_levels(shells_by_level, levels,
+                                            table_exempt_by_level=upright,
+                                            **_clearance_rule(config))
+        shells = ShellArray.concatenate([s.take(c) for s, c in zip(shells_by_level, clear,
+                                                                    strict=True)])
+        exempt_shells = ShellArray.concatenate([] if exempt is None else [
+            s.take(e & ~c) for s, e, c in zip(shells_by_level, exempt, clear, strict=True)])
     clock.count('clear', len(shells))
     with clock('align'):
         handles = _cylinder_handles(shells, object_points, object_labels, config, camera, rng)

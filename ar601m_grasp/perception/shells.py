@@ -177,6 +177,42 @@ def clearance_with_exemption(shells: ShellArray, level: ScaleLevel, *, gap: floa
     return clear, exempt
 
 
+def clearance_of_levels(shells_by_level: list[ShellArray], levels: list[ScaleLevel], *,
+                        gap: float, step: float, max_growth: float, max_gap_points: int,
+                        min_inner_points: int,
+                        table_exempt_by_level: list[np.ndarray] | None = None
+                        ) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+    """clearance_with_exemption on each level's shells (clearance() if
+    table_exempt_by_level is None), counted for all levels at once: (clear per level,
+    clear with the exemption per level, or None). The counts are each shell's own, so they
+    are those of a call per level; one call pays numpy's per-call cost of the growth steps
+    once instead of once per level."""
+    rule = _ClearanceRule(gap, step, max_growth, max_gap_points, min_inner_points)
+    found = [_shell_points(s, level, rule) for s, level in zip(shells_by_level, levels,
+                                                               strict=True)]
+    sizes = [len(s) for s in shells_by_level]
+    starts = np.cumsum([0, *sizes])
+    shell = np.concatenate([np.zeros(0, dtype=np.int64),
+                            *(f[0] + start for f, start in zip(found, starts, strict=False))])
+    excess = np.concatenate([np.zeros(0), *(f[1] for f in found)])
+    on_table = np.concatenate([np.zeros(0, dtype=bool), *(f[2] for f in found)])
+    total = int(starts[-1])
+    clear, _, _ = rule.apply(shell, excess, total)
+
+    def split(values: np.ndarray) -> list[np.ndarray]:
+        return [values[a:b] for a, b in zip(starts[:-1], starts[1:], strict=True)]
+
+    if table_exempt_by_level is None:
+        return split(clear), None
+    table_exempt = np.concatenate([np.zeros(0, dtype=bool), *table_exempt_by_level])
+    exempt = clear.copy()
+    if table_exempt.any():
+        mine = table_exempt[shell] & ~on_table
+        exempt_clear, _, _ = rule.apply(shell[mine], excess[mine], total)
+        exempt[table_exempt] = exempt_clear[table_exempt]
+    return split(clear), split(exempt)
+
+
 @dataclass(frozen=True)
 class _ClearanceRule:
     """clearance()'s thresholds: ring width [m], growth step and maximum [m], counts."""
