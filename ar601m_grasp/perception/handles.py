@@ -223,7 +223,8 @@ def fit_cylinder(points: np.ndarray, point: np.ndarray, axis: np.ndarray, radius
         s = along[inliers]
         # d(dist)/d(point shift e_k) = -u.e_k; d(dist)/d(axis tilt e_k) = -s u.e_k.
         # d(residual)/d(radius) = -1; d(residual)/d(taper) = -s.
-        columns = [-u @ e1, -u @ e2, -s * (u @ e1), -s * (u @ e2), -np.ones(len(s))]
+        u1, u2 = u @ e1, u @ e2
+        columns = [-u1, -u2, -s * u1, -s * u2, -np.ones(len(s))]
         if fit_taper:
             columns.append(-s)
         J = np.column_stack(columns)

@@ -113,18 +113,22 @@ def cluster_points(points: np.ndarray, *, distance: float, min_neighbours: int,
     if n == 0:
         return labels
     pairs = build_tree(points).query_pairs(distance, output_type='ndarray')
-    degree = np.bincount(pairs.ravel(), minlength=n) + 1
+    # The pairs' two columns, contiguous: each is read several times below.
+    first, second = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    degree = np.bincount(first, minlength=n) + np.bincount(second, minlength=n) + 1
     core = degree >= min_neighbours
-    both = core[pairs[:, 0]] & core[pairs[:, 1]]
-    edges = pairs[both]
-    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    core_first, core_second = core[first], core[second]
+    both = core_first & core_second
+    graph = coo_matrix((np.ones(np.count_nonzero(both)), (first[both], second[both])),
+                       shape=(n, n))
     _, component = connected_components(graph, directed=False)
     labels[core] = component[core]
     # Border points join the core neighbour of smallest label (deterministic).
     border = np.full(n, np.iinfo(np.int64).max)
-    for a, b in ((0, 1), (1, 0)):
-        link = core[pairs[:, a]] & ~core[pairs[:, b]]
-        np.minimum.at(border, pairs[link, b], component[pairs[link, a]])
+    for core_a, core_b, a, b in ((core_first, core_second, first, second),
+                                 (core_second, core_first, second, first)):
+        link = core_a & ~core_b
+        np.minimum.at(border, b[link], component[a[link]])
     attach = ~core & (border < np.iinfo(np.int64).max)
     labels[attach] = border[attach]
     # Relabel by size, largest first; ties by the lowest point index.
