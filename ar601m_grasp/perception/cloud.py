@@ -56,12 +56,18 @@ def workspace_mask(columns: np.ndarray, *, lower, upper, max_range: float) -> np
     lo = np.asarray(lower, dtype=float)
     hi = np.asarray(upper, dtype=float)
     x, y, z = columns
-    inside = (x >= lo[0]) & (x <= hi[0])
-    inside &= (y >= lo[1]) & (y <= hi[1])
-    inside &= (z >= lo[2]) & (z <= hi[2])
+    # In place: one mask and one squared range, not a temporary per comparison and term.
+    inside = x >= lo[0]
+    for row, axis in ((x, 0), (y, 1), (z, 2)):
+        if axis:
+            inside &= row >= lo[axis]
+        inside &= row <= hi[axis]
     corners = np.array(np.meshgrid(*zip(lo, hi, strict=True))).reshape(3, -1).T
     if np.max(np.einsum('ij,ij->i', corners, corners)) > max_range**2:
-        inside &= x * x + y * y + z * z <= max_range**2
+        squared = x * x
+        squared += y * y
+        squared += z * z
+        inside &= squared <= max_range**2
     return inside
 
 
