@@ -271,8 +271,10 @@ def test_timings_record_each_stage_and_the_point_counts():
     stages = ['crop', 'table', 'voxel', 'cluster', 'quadric1', 'quadric2', 'clearance',
               'align', 'refine', 'box']
     for stage in stages:
-        assert timings[f'{stage}_s'] >= 0.0
+        assert timings[f'{stage}_s'] >= 0.0 and timings[f'{stage}_cpu_s'] >= 0.0
     assert sum(timings[f'{s}_s'] for s in stages) <= timings['total_s'] + 1e-6
+    assert sum(timings[f'{s}_cpu_s'] for s in stages) <= timings['total_cpu_s'] + 1e-6
+    assert 0.0 < timings['total_cpu_s']
     assert timings['n_input'] == 640 * 480
     assert timings['n_input'] >= timings['n_cropped'] > timings['n_objects'] > 0
     assert timings['n_objects'] >= timings['n_voxels'] > 0

@@ -8,9 +8,15 @@ import pytest
 
 from ar601m_grasp.experiments import synthetic
 from ar601m_grasp.perception.boxes import box_surface_distance, fit_upright_box
-from ar601m_grasp.perception.cloud import voxel_downsample, workspace_mask
+from ar601m_grasp.perception.cloud import voxel_downsample, voxel_downsample_rows, workspace_mask
 from ar601m_grasp.perception.handles import align_shells, canonical_axis, fit_cylinder
-from ar601m_grasp.perception.neighbourhoods import ScaleLevel, level_radii
+from ar601m_grasp.perception.neighbourhoods import (
+    Neighbourhoods,
+    ScaleLevel,
+    build_level,
+    gather,
+    level_radii,
+)
 from ar601m_grasp.perception.quadric import (
     _N_TENSOR,
     fit_quadrics_taubin,
@@ -18,7 +24,12 @@ from ar601m_grasp.perception.quadric import (
     monomials,
     surface_patches,
 )
-from ar601m_grasp.perception.shells import ShellArray, clearance, fit_circles_taubin
+from ar601m_grasp.perception.shells import (
+    ShellArray,
+    clearance,
+    fit_circles_taubin,
+    fit_shells,
+)
 from ar601m_grasp.perception.table import (
     TablePlane,
     cluster_on_grid,
@@ -343,3 +354,44 @@ def test_look_at_points_the_optical_axis_at_the_target():
     np.testing.assert_allclose(T[:3, 2], direction)
     np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-12)
     assert T[2, 1] < 0  # image y (down) points downwards
+
+
+def test_voxel_grid_of_rows_is_the_grid_of_the_points():
+    rng = _rng(11)
+    points = rng.uniform(-0.2, 0.2, (3000, 3))
+    labels = rng.integers(0, 4, 3000)
+    of_points = voxel_downsample(points, 0.01, labels)
+    of_rows = voxel_downsample_rows(np.ascontiguousarray(points.T), 0.01, labels)
+    for name in ('points', 'labels', 'counts', 'index'):
+        assert np.array_equal(getattr(of_points, name), getattr(of_rows, name))
+    assert len(voxel_downsample_rows(np.empty((3, 0)), 0.01).points) == 0
+
+
+def test_levels_fitted_in_one_batch_give_each_levels_own_shells():
+    # The detector's second pass joins the levels' neighbourhoods into one batch: a shell
+    # must not depend on which other neighbourhoods share its call, and a level with fewer
+    # points than max_neighbours is padded.
+    rng = _rng(12)
+    points = _cylinder_points(0.03, 0.2, 0.002, rng)
+    labels = np.zeros(len(points), dtype=np.int64)
+    parts, fitted = [], []
+    for radius, count in ((0.02, len(points)), (0.04, len(points)), (0.03, 40)):
+        level = build_level(points[:count], labels[:count], np.ones(count), radius=radius,
+                            points_per_radius=4.5, min_voxel=0.003)
+        centres = level.points[rng.choice(len(level.points), 7, replace=False)]
+        near = gather(level, centres, np.zeros(7, dtype=np.int64), max_neighbours=64)
+        patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
+        fitted.append(fit_shells(near, patches, centres, np.zeros(7, dtype=np.int64)))
+        parts.append((near, centres))
+    assert parts[2][0].local.shape[1] < 64  # the padded level
+    batch = Neighbourhoods.concatenate([near for near, _ in parts])
+    centres = np.concatenate([c for _, c in parts])
+    shells = fit_shells(batch, surface_patches(fit_quadrics_taubin(batch.local, batch.weights)),
+                        centres, np.zeros(len(centres), dtype=np.int64))
+    alone = ShellArray.concatenate(fitted)
+    for name in ('center', 'axis', 'radius', 'half_length', 'rms', 'num_points'):
+        np.testing.assert_allclose(getattr(shells, name), getattr(alone, name), rtol=1e-9,
+                                   atol=1e-12, err_msg=name)
+    for name in ('center', 'radius', 'half_length'):  # unpadded levels: the same bits
+        assert np.array_equal(getattr(shells, name)[:14], getattr(alone, name)[:14])
+    np.testing.assert_allclose(shells.radius[:14], 0.03, atol=0.002)

@@ -15,7 +15,12 @@ from ar601m_grasp.perception.detector import _sample_per_cluster
 from ar601m_grasp.perception.handles import SILHOUETTE_MARGIN, silhouette_radius
 from ar601m_grasp.perception.neighbourhoods import TABLE_LABEL, build_level
 from ar601m_grasp.perception.sensor import depth_sigma
-from ar601m_grasp.perception.shells import ShellArray, clearance, clearance_with_exemption
+from ar601m_grasp.perception.shells import (
+    ShellArray,
+    clearance,
+    clearance_of_levels,
+    clearance_with_exemption,
+)
 
 UP = np.array([0.0, 0.0, 1.0])
 CAMERA = np.array([-0.5, 0.0, 0.4])
@@ -172,3 +177,35 @@ def test_the_viewpoint_is_checked_and_defaults_to_the_config():
     off = dataclasses.replace(config, refine_silhouette=False)
     cylinder = [h for h in detect_handles(cloud, off) if h.kind == 'cylinder'][0]
     assert abs(cylinder.radius - 0.03) <= 0.002  # synthetic fits need no silhouette
+
+
+def test_all_levels_counted_at_once_give_each_levels_own_clearance():
+    # The detector counts every level's shells in one pass (clearance_of_levels); each level
+    # must get what clearance_with_exemption (and clearance, without a table) gives it alone.
+    shells, level = _ring_scene()
+    tilt = np.array([math.sin(0.9), 0.0, math.cos(0.9)])
+    many = ShellArray(np.repeat(shells.center, 6, axis=0) + np.linspace(0, 0.01, 6)[:, None],
+                      np.array([UP, UP, UP, tilt, tilt, tilt]),
+                      np.array([0.031, 0.034, 0.028, 0.031, 0.034, 0.028]),
+                      np.full(6, 0.03), np.full(6, 0.001), np.full(6, 50),
+                      np.zeros(6, dtype=np.int64))
+    coarse = build_level(level.points, level.labels, level.weights, radius=0.045,
+                         points_per_radius=4.5, min_voxel=0.005)
+    parts, levels = [many.take(np.arange(4)), many.take(np.arange(4, 6)), shells], \
+        [level, coarse, level]
+    exempt = [np.array([True, True, False, False]), np.array([False, True]),
+              np.array([True])]
+    kwargs = dict(gap=0.008, step=0.002, max_growth=0.004, max_gap_points=4,
+                  min_inner_points=40)
+    clear, clear_exempt = clearance_of_levels(parts, levels, table_exempt_by_level=exempt,
+                                              **kwargs)
+    assert clear_exempt is not None
+    for part, lvl, mask, c, e in zip(parts, levels, exempt, clear, clear_exempt, strict=True):
+        alone, alone_exempt = clearance_with_exemption(part, lvl, table_exempt=mask, **kwargs)
+        assert np.array_equal(c, alone) and np.array_equal(e, alone_exempt)
+    assert any(e.any() and not c.all() for c, e in zip(clear, clear_exempt, strict=True))
+    plain, none = clearance_of_levels(parts, levels, **kwargs)
+    assert none is None
+    for part, lvl, c in zip(parts, levels, plain, strict=True):
+        assert np.array_equal(c, clearance(part, lvl, **kwargs)[0])
+    assert clearance_of_levels([], [], **kwargs) == ([], None)
