@@ -9,16 +9,17 @@ calling thread's CPU time (time.thread_time: other jobs on a shared machine stre
 clock, which is given beside it). The process keeps freed memory for the next frame as the
 handle_detector node does (perception.allocator; --default-allocator: glibc's defaults).
 
-    .venv/bin/python bench/perception.py [--runs 11] [--profile 25] [--against ../main]
-        [--default-allocator]
+    .venv/bin/python bench/perception.py [--runs 11] [--profile 25] [--default-allocator]
+        [--against ../main [--scans learn33 learn38]]
 
 --profile N: instead of the tables, cProfile the frame's runs on the thread's CPU clock
 (time.thread_time, so that waiting for a core on a shared machine does not count) and
 print the N functions with the most CPU time of their own, per frame.
---against CHECKOUT: instead of the tables, the detector of another checkout (its
-ar601m_grasp copied under another name) and this one called alternately on the frame in one
-process, median CPU time of each: both see the same contention, so their ratio holds on a
-busy machine where the absolute times do not.
+--against CHECKOUT [--scans learn33 ...]: instead of the tables, the detector of another
+checkout (its ar601m_grasp copied under another name) and this one called alternately on the
+frame (and on the real tuning scans named) in one process, median CPU time of each and
+whether their handles agree: both see the same contention, so their ratio holds on a busy
+machine where the absolute times do not.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ import statistics  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from functools import partial  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -128,22 +130,57 @@ def import_other(checkout: Path, into: Path):
     return importlib.import_module(f'{OTHER_PACKAGE}.perception')
 
 
-def compare(cloud: np.ndarray, checkout: Path, runs: int) -> tuple[float, float]:
-    """Median CPU times [s] (other, this) of runs alternate calls after the warm-up."""
+DIGITS = 6  # handles compared to 1e-6 (m, rad, score), as bench_clouds.py does
+
+
+def _rounded(handles) -> list:
+    return [(h.kind, h.cluster_id, round(h.score, DIGITS), *np.round(h.center, DIGITS).tolist(),
+             *np.round(h.axis, DIGITS).tolist(), round(h.radius, DIGITS),
+             round(h.extent, DIGITS)) for h in handles]
+
+
+def compare(frames: list[tuple[str, np.ndarray, np.ndarray | None]], checkout: Path,
+            runs: int) -> list[tuple[str, float, float, bool]]:
+    """Per frame (name, cloud, viewpoint or None): median CPU times [s] of the other
+    checkout's detector and this one's over runs alternate calls after the warm-up, and
+    whether the two gave the same handles."""
+    rows = []
     with tempfile.TemporaryDirectory() as folder:
         other = import_other(checkout, Path(folder))
-        calls = (lambda: other.detect_handles(cloud, other.HandleDetectorConfig()),
-                 lambda: detect_handles(cloud, HandleDetectorConfig()))
-        for _ in range(WARMUP):
-            for call in calls:
-                call()
-        cpu: tuple[list[float], list[float]] = ([], [])
-        for _ in range(runs):
-            for times, call in zip(cpu, calls, strict=True):
-                start = time.thread_time()
-                call()
-                times.append(time.thread_time() - start)
-    return statistics.median(cpu[0]), statistics.median(cpu[1])
+        for name, cloud, viewpoint in frames:
+            calls = (partial(other.detect_handles, cloud, other.HandleDetectorConfig(),
+                             viewpoint=viewpoint),
+                     partial(detect_handles, cloud, HandleDetectorConfig(), viewpoint=viewpoint))
+            found = [call() for call in calls]
+            for _ in range(WARMUP - 1):
+                for call in calls:
+                    call()
+            cpu: tuple[list[float], list[float]] = ([], [])
+            for _ in range(runs):
+                for times, call in zip(cpu, calls, strict=True):
+                    start = time.thread_time()
+                    call()
+                    times.append(time.thread_time() - start)
+            rows.append((name, statistics.median(cpu[0]), statistics.median(cpu[1]),
+                         _rounded(found[0]) == _rounded(found[1])))
+    return rows
+
+
+def real_frames(names: list[str]) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+    """The named tuning scans levelled as bench/real_scans.py does, with their cameras."""
+    import real_scans
+
+    unknown = sorted(set(names) - set(real_scans.TUNING))
+    if unknown:
+        raise SystemExit(f'--scans {" ".join(unknown)}: valid are the tuning scans '
+                         f'{", ".join(real_scans.TUNING)} (the held-out ones are for '
+                         'bench/real_scans.py --set held-out only)')
+    config = HandleDetectorConfig()
+    frames = []
+    for name in names:
+        scan = real_scans.load(name, real_scans.DATA_DIR, config)
+        frames.append((name, scan.cloud_base, scan.camera_base))
+    return frames
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -157,7 +194,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument('--default-allocator', action='store_true',
                         help="glibc's default malloc settings instead of the node's "
                         '(retain_freed_memory)')
+    parser.add_argument('--scans', nargs='+', metavar='NAME',
+                        help='with --against: the real tuning scans to compare on too '
+                        '(learn33 ... learn40, levelled as bench/real_scans.py does)')
     args = parser.parse_args(argv)
+    if args.scans and args.against is None:
+        parser.error('--scans compares two checkouts: give --against CHECKOUT too')
     if args.runs < 1 or (args.profile is not None and args.profile < 1):
         parser.error(f'--runs and --profile take a count >= 1, got {args.runs} and '
                      f'{args.profile}')
@@ -171,10 +213,16 @@ def main(argv: list[str] | None = None) -> None:
         return
     if args.against is not None:
         load = os.getloadavg()[0]
-        other, this = compare(frame, args.against, args.runs)
-        print(f'CPU per frame, median of {args.runs} alternate calls: {args.against} '
-              f'{1e3 * other:.1f} ms, this checkout {1e3 * this:.1f} ms (ratio '
-              f'{this / other:.3f}); load average {load:.1f} -> {os.getloadavg()[0]:.1f}')
+        frames = [('synthetic', frame, None), *real_frames(args.scans or [])]
+        print(f'CPU per frame [ms], median of {args.runs} alternate calls, '
+              f'{allocator} allocator:')
+        print()
+        print(f'| frame | {args.against} | this checkout | ratio | same handles |')
+        print('|---|---:|---:|---:|---|')
+        for name, other, this, same in compare(frames, args.against, args.runs):
+            print(f'| {name} | {1e3 * other:.1f} | {1e3 * this:.1f} | {this / other:.3f} | '
+                  f'{"yes" if same else "NO"} |')
+        print(f'\nload average {load:.1f} -> {os.getloadavg()[0]:.1f}')
         return
     medians, counts, handles = measure(frame, config, args.runs)
 
