@@ -28,6 +28,7 @@ from ar601m_grasp.perception.cloud import (
     cap_points,
     check_some_finite,
     voxel_downsample,
+    voxel_downsample_rows,
     workspace_mask,
 )
 from ar601m_grasp.perception.config import HandleDetectorConfig
@@ -41,6 +42,7 @@ from ar601m_grasp.perception.handles import (
 )
 from ar601m_grasp.perception.neighbourhoods import (
     TABLE_LABEL,
+    Neighbourhoods,
     build_level,
     gather,
     level_radii,
@@ -49,8 +51,7 @@ from ar601m_grasp.perception.quadric import fit_quadrics_taubin, surface_patches
 from ar601m_grasp.perception.sensor import depth_sigma
 from ar601m_grasp.perception.shells import (
     ShellArray,
-    clearance,
-    clearance_with_exemption,
+    clearance_of_levels,
     fit_shells,
 )
 from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table_plane
@@ -63,21 +64,25 @@ FOOTPRINT_TOLERANCE = 0.3
 
 
 class _Clock:
-    """Stage times [s] ('<stage>_s') and counts ('n_<what>') into a dict, if one is given."""
+    """Stage times [s] into a dict, if one is given: wall ('<stage>_s') and the calling
+    thread's CPU ('<stage>_cpu_s': on a shared machine the wall clock mostly measures the
+    wait for a core), and counts ('n_<what>')."""
 
     def __init__(self, timings: dict | None) -> None:
         self.timings = timings
         self.start = time.perf_counter()
+        self.start_cpu = time.thread_time()
 
     @contextmanager
     def __call__(self, stage: str) -> Iterator[None]:
-        begin = time.perf_counter()
+        begin, begin_cpu = time.perf_counter(), time.thread_time()
         try:
             yield
         finally:
             if self.timings is not None:
-                key = f'{stage}_s'
-                self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - begin
+                for key, spent in ((f'{stage}_s', time.perf_counter() - begin),
+                                   (f'{stage}_cpu_s', time.thread_time() - begin_cpu)):
+                    self.timings[key] = self.timings.get(key, 0.0) + spent
 
     def count(self, what: str, value: int) -> None:
         if self.timings is not None:
@@ -87,6 +92,7 @@ class _Clock:
         if self.timings is not None:
             self.timings['n_handles'] = len(handles)
             self.timings['total_s'] = time.perf_counter() - self.start
+            self.timings['total_cpu_s'] = time.thread_time() - self.start_cpu
         return handles
 
 
@@ -101,10 +107,10 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         config: the detector's parameters; the defaults if None.
         rng: the random source of the sampling; a Generator seeded with config.seed if None,
             so that the same cloud gives the same handles.
-        timings: if given, filled with each stage's time ('<stage>_s' [s], and 'total_s')
-            and counts ('n_input', 'n_cropped', 'n_table_near', 'n_objects',
-            'n_voxels', 'n_clusters', 'n_samples', 'n_curved', 'n_shells', 'n_clear',
-            'n_handles').
+        timings: if given, filled with each stage's wall and CPU time ('<stage>_s' and
+            '<stage>_cpu_s' [s], and 'total_s', 'total_cpu_s') and counts ('n_input',
+            'n_cropped', 'n_table_near', 'n_objects', 'n_voxels', 'n_clusters', 'n_samples',
+            'n_curved', 'n_shells', 'n_clear', 'n_handles').
         viewpoint: the camera's position (3,) [m] in base_link; config.viewpoint if None.
             It sets the depth noise the thresholds allow for and the view angles.
 
@@ -140,21 +146,21 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             iterations=config.table_ransac_iterations, sample_points=config.table_ransac_points,
             max_tilt_deg=config.table_max_tilt_deg, min_fraction=config.table_min_fraction,
             rng=rng)
-        # Only the workspace's points from here on: on a real frame half of them.
+        # Only the workspace's points from here on: on a real frame half of them. Objects
+        # and table stay (3, N) rows: the voxel grid reads them so, without a transposed copy.
         kept = _rows(columns, inside)
         if table is None:
-            objects, table_points = np.ascontiguousarray(kept.T, dtype=np.float64), np.empty(
-                (0, 3))
+            objects, table_rows = kept.astype(np.float64), np.empty((3, 0), dtype=np.float32)
         else:
             height = table.height_of_columns(kept)
-            objects = _points(kept, (height >= config.object_min_height)
-                              & (height <= config.object_max_height))
-            table_points = _table_near(kept, np.abs(height) <= config.table_distance, objects,
-                                       config.table_margin)
-    clock.count('table_near', len(table_points))
-    clock.count('objects', len(objects))
+            objects = _rows(kept, (height >= config.object_min_height)
+                            & (height <= config.object_max_height)).astype(np.float64)
+            table_rows = _table_near(kept, np.abs(height) <= config.table_distance, objects,
+                                     config.table_margin)
+    clock.count('table_near', table_rows.shape[1])
+    clock.count('objects', objects.shape[1])
     with clock('voxel'):
-        grid = voxel_downsample(objects, config.voxel_size)
+        grid = voxel_downsample_rows(objects, config.voxel_size)
         if len(grid.points) > config.max_object_voxels:
             keep = np.sort(rng.choice(len(grid.points), config.max_object_voxels,
                                       replace=False))
@@ -167,7 +173,7 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
                                  min_points=config.cluster_min_points)
         on_object = labels >= 0
         object_points, object_labels = grid.points[on_object], labels[on_object]
-        table_grid = _table_nearby(object_points, object_labels, table_points, config)
+        table_grid = _table_nearby(object_points, object_labels, table_rows, config)
         # The scale levels hold the table near the objects too: fits only gather their own
         # cluster's points, the clearance test counts the table's.
         base_points = np.concatenate([object_points, table_grid.points])
@@ -192,19 +198,16 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
             base_labels, base_weights, config, camera)
     clock.count('shells', sum(len(s) for s in shells_by_level))
     with clock('clearance'):
-        strict_parts, exempt_parts = [], []
         upright_cos = math.cos(math.radians(config.clearance_upright_deg))
-        for level_l, shells_l in zip(levels, shells_by_level, strict=True):
-            if table is None:
-                clear, _, _ = clearance(shells_l, level_l, **_clearance_rule(config))
-            else:
-                upright = np.abs(shells_l.axis @ table.normal) >= upright_cos
-                clear, exempt = clearance_with_exemption(
-                    shells_l, level_l, table_exempt=upright, **_clearance_rule(config))
-                exempt_parts.append(shells_l.take(exempt & ~clear))
-            strict_parts.append(shells_l.take(clear))
-        shells = ShellArray.concatenate(strict_parts)
-        exempt_shells = ShellArray.concatenate(exempt_parts)
+        upright = None if table is None else [
+            np.abs(shells_l.axis @ table.normal) >= upright_cos for shells_l in shells_by_level]
+        clear, exempt = clearance_of_levels(shells_by_level, levels,
+                                            table_exempt_by_level=upright,
+                                            **_clearance_rule(config))
+        shells = ShellArray.concatenate([s.take(c) for s, c in zip(shells_by_level, clear,
+                                                                    strict=True)])
+        exempt_shells = ShellArray.concatenate([] if exempt is None else [
+            s.take(e & ~c) for s, e, c in zip(shells_by_level, exempt, clear, strict=True)])
     clock.count('clear', len(shells))
     with clock('align'):
         handles = _cylinder_handles(shells, object_points, object_labels, config, camera, rng)
@@ -302,41 +305,39 @@ def _rows(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.stack([row[mask] for row in columns])
 
 
-def _points(columns: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """The masked points of (3, N) rows as (M, 3) float64."""
-    return np.ascontiguousarray(_rows(columns, mask).T, dtype=np.float64)
-
-
 def _table_near(columns: np.ndarray, on_table: np.ndarray, objects: np.ndarray,
                 margin: float) -> np.ndarray:
     """The table points (mask on_table over (3, N) rows) within margin [m] (xy) of all
-    objects, as (M, 3)."""
-    if len(objects) == 0:
-        return np.empty((0, 3))
-    lo, hi = objects[:, :2].min(axis=0) - margin, objects[:, :2].max(axis=0) + margin
+    objects ((3, M) rows), as (3, K) rows of the input's type."""
+    if objects.shape[1] == 0:
+        return np.empty((3, 0), dtype=columns.dtype)
+    lo, hi = objects[:2].min(axis=1) - margin, objects[:2].max(axis=1) + margin
     near = on_table & (columns[0] >= lo[0]) & (columns[0] <= hi[0])
     near &= (columns[1] >= lo[1]) & (columns[1] <= hi[1])
-    return _points(columns, near)
+    return _rows(columns, near)
 
 
-def _table_nearby(points, labels, table_points, config) -> VoxelGrid:
-    """The table points within table_margin (xy) of each object's box, on the voxel grid.
+def _table_nearby(points, labels, table_rows, config) -> VoxelGrid:
+    """The table points ((3, N) rows) within table_margin (xy) of each object's box, on the
+    voxel grid.
 
     The raw table points are selected first and only those are put on the grid: the table
-    round a whole scene's objects is most of a real frame (90,000 points on mOSD).
+    round a whole scene's objects is most of a real frame (90,000 points on mOSD). The
+    comparisons read the float32 rows against float64 bounds: numpy compares in float64,
+    as on the rows converted first.
     """
-    if len(table_points) == 0 or len(points) == 0:
+    if table_rows.shape[1] == 0 or len(points) == 0:
         return voxel_downsample(np.empty((0, 3)), config.voxel_size)
     order = np.argsort(labels, kind='stable')
     starts = np.flatnonzero(np.r_[True, np.diff(labels[order]) != 0])
     xy = points[order, :2]
     lo = np.minimum.reduceat(xy, starts, axis=0) - config.table_margin
     hi = np.maximum.reduceat(xy, starts, axis=0) + config.table_margin
-    tx, ty = np.ascontiguousarray(table_points[:, 0]), np.ascontiguousarray(table_points[:, 1])
-    near = np.zeros(len(table_points), dtype=bool)
+    tx, ty = table_rows[0], table_rows[1]
+    near = np.zeros(table_rows.shape[1], dtype=bool)
     for (x0, y0), (x1, y1) in zip(lo, hi, strict=True):
         near |= (tx >= x0) & (tx <= x1) & (ty >= y0) & (ty <= y1)
-    return voxel_downsample(table_points[near], config.voxel_size)
+    return voxel_downsample_rows(_rows(table_rows, near).astype(np.float64), config.voxel_size)
 
 
 def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDetectorConfig,
@@ -400,24 +401,33 @@ def _second_pass(samples, labels, curvature_radius, base_points, base_labels, ba
                         config.scale_level_ratio)
     wanted = np.clip(config.adaptive_scale * curvature_radius, radii[0], radii[-1])
     choice = np.argmin(np.abs(np.log(wanted[:, None] / radii[None, :])), axis=1)
-    levels, shells = [], []
+    levels, parts, members = [], [], []
     finer = (base_points, base_labels, base_weights, config.voxel_size)
     for index in range(int(choice.max()) + 1 if len(choice) else 0):
         level = build_level(*finer[:3], radius=float(radii[index]),
                             points_per_radius=config.points_per_radius, min_voxel=finer[3])
         finer = (level.points, level.labels, level.weights, level.voxel)
-        mine = choice == index
-        if not mine.any():
+        mine = np.flatnonzero(choice == index)
+        if len(mine) == 0:
             continue
-        near = gather(level, samples[mine], labels[mine], max_neighbours=config.max_neighbours)
-        patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
-        fitted = fit_shells(near, patches, samples[mine], labels[mine])
-        good = (patches.curvature_valid & (near.count >= config.min_neighbours)
-                & (fitted.radius >= config.target_radius_min)
-                & (fitted.radius <= config.target_radius_max)
-                & (fitted.rms <= max_rms[mine]))
+        parts.append(gather(level, samples[mine], labels[mine],
+                            max_neighbours=config.max_neighbours))
         levels.append(level)
-        shells.append(fitted.take(good))
+        members.append(mine)
+    if not parts:
+        return [], []
+    # Every level's fits in one call (each fit is its neighbourhood's alone).
+    near = Neighbourhoods.concatenate(parts)
+    order = np.concatenate(members)
+    patches = surface_patches(fit_quadrics_taubin(near.local, near.weights))
+    fitted = fit_shells(near, patches, samples[order], labels[order])
+    good = (patches.curvature_valid & (near.count >= config.min_neighbours)
+            & (fitted.radius >= config.target_radius_min)
+            & (fitted.radius <= config.target_radius_max)
+            & (fitted.rms <= max_rms[order]))
+    ends = np.cumsum([len(mine) for mine in members])
+    shells = [fitted.take(np.flatnonzero(good[end - len(mine):end]) + end - len(mine))
+              for mine, end in zip(members, ends, strict=True)]
     return levels, shells
 
 

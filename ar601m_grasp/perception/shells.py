@@ -133,10 +133,10 @@ def fit_shells(neighbourhoods: Neighbourhoods, patches: SurfacePatches, centres:
     u = np.einsum('ski,si->sk', q, e1)
     v = np.einsum('ski,si->sk', q, e2)
     cu, cv, radius, rms = fit_circles_taubin(u, v, w)
-    rho = neighbourhoods.radius
-    center = centres + rho * (cu[:, None] * e1 + cv[:, None] * e2)
-    return ShellArray(center, axis, radius * rho, np.full(len(radius), rho), rms * rho,
-                      neighbourhoods.count, clusters)
+    rho = np.broadcast_to(np.asarray(neighbourhoods.radius, dtype=np.float64), radius.shape)
+    center = centres + rho[:, None] * (cu[:, None] * e1 + cv[:, None] * e2)
+    return ShellArray(center, axis, radius * rho, rho, rms * rho, neighbourhoods.count,
+                      clusters)
 
 
 def clearance(shells: ShellArray, level: ScaleLevel, *, gap: float, step: float,
@@ -175,6 +175,42 @@ def clearance_with_exemption(shells: ShellArray, level: ScaleLevel, *, gap: floa
         exempt_clear, _, _ = rule.apply(shell[mine], excess[mine], len(shells))
         exempt[table_exempt] = exempt_clear[table_exempt]
     return clear, exempt
+
+
+def clearance_of_levels(shells_by_level: list[ShellArray], levels: list[ScaleLevel], *,
+                        gap: float, step: float, max_growth: float, max_gap_points: int,
+                        min_inner_points: int,
+                        table_exempt_by_level: list[np.ndarray] | None = None
+                        ) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+    """clearance_with_exemption on each level's shells (clearance() if
+    table_exempt_by_level is None), counted for all levels at once: (clear per level,
+    clear with the exemption per level, or None). The counts are each shell's own, so they
+    are those of a call per level; one call pays numpy's per-call cost of the growth steps
+    once instead of once per level."""
+    rule = _ClearanceRule(gap, step, max_growth, max_gap_points, min_inner_points)
+    found = [_shell_points(s, level, rule) for s, level in zip(shells_by_level, levels,
+                                                               strict=True)]
+    sizes = [len(s) for s in shells_by_level]
+    starts = np.cumsum([0, *sizes])
+    shell = np.concatenate([np.zeros(0, dtype=np.int64),
+                            *(f[0] + start for f, start in zip(found, starts, strict=False))])
+    excess = np.concatenate([np.zeros(0), *(f[1] for f in found)])
+    on_table = np.concatenate([np.zeros(0, dtype=bool), *(f[2] for f in found)])
+    total = int(starts[-1])
+    clear, _, _ = rule.apply(shell, excess, total)
+
+    def split(values: np.ndarray) -> list[np.ndarray]:
+        return [values[a:b] for a, b in zip(starts[:-1], starts[1:], strict=True)]
+
+    if table_exempt_by_level is None:
+        return split(clear), None
+    table_exempt = np.concatenate([np.zeros(0, dtype=bool), *table_exempt_by_level])
+    exempt = clear.copy()
+    if table_exempt.any():
+        mine = table_exempt[shell] & ~on_table
+        exempt_clear, _, _ = rule.apply(shell[mine], excess[mine], total)
+        exempt[table_exempt] = exempt_clear[table_exempt]
+    return split(clear), split(exempt)
 
 
 @dataclass(frozen=True)
@@ -224,11 +260,15 @@ def _shell_points(shells: ShellArray, level: ScaleLevel, rule: _ClearanceRule
     reach = np.hypot(shells.radius + rule.reach, shells.half_length)
     pairs = cKDTree(shells.center).sparse_distance_matrix(
         level.tree, float(reach.max()), output_type='ndarray')
-    pairs = pairs[pairs['v'] <= reach[pairs['i']]]
-    shell, index = pairs['i'].astype(np.int64), pairs['j'].astype(np.int64)
-    d = level.points[index] - shells.center[shell]
+    # The fields one by one: selecting them is cheaper than selecting the structured rows.
+    shell, index, distance = pairs['i'], pairs['j'], pairs['v']
+    near = distance <= reach[shell]
+    shell, index, distance = shell[near].astype(np.int64), index[near].astype(np.int64), \
+        distance[near]
+    d = level.points[index]
+    d -= shells.center[shell]
     axial = np.einsum('ij,ij->i', d, shells.axis[shell])
-    radial = np.sqrt(np.maximum(pairs['v'] ** 2 - axial**2, 0.0))
+    radial = np.sqrt(np.maximum(distance**2 - axial**2, 0.0))
     excess = radial - shells.radius[shell]
     # Points beyond the widest ring never count: dropped once, not at every growth step.
     keep = (np.abs(axial) <= shells.half_length[shell]) & (excess <= rule.reach)
