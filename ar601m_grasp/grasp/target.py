@@ -30,9 +30,10 @@ from ar601m_grasp.grasp.candidates import (
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, preshape, solve_fingers, solve_pinch
 from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.reach import ArmReach
 from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, Surface, standing_on, surface_from_handle
-from ar601m_grasp.robot.ik import IkSolver
+from ar601m_grasp.robot.ik import IkResult, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 
 _MAX_MARGIN = 0.5  # a joint in the middle of its range is half its range from either limit
@@ -95,7 +96,8 @@ def paper_displacement(hand: HandKinematics, q_arm: np.ndarray, A: np.ndarray
 def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.ndarray, *,
                         config: HandTargetConfig, finger_config: FingerSolverConfig,
                         ik: IkSolver | None = None, seeds: SeedTable | None = None,
-                        validity: ArmValidity | None = None) -> HandTarget:
+                        validity: ArmValidity | None = None,
+                        ik_memo: IkMemo | None = None) -> HandTarget:
     """Candidate palm poses for a handle, IK-checked and ranked; the best one first.
 
     Args:
@@ -107,6 +109,10 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
         seeds: the IK seed table (default: ``seed_table(hand, config)``, cached on the hand).
         validity: if given, a candidate is reachable only with collision-free IK solutions
             of its target and pre-grasp (each seed is tried until one is); else IK alone.
+        ik_memo: descents already made, with its solver (then ``ik`` is not used): shared by
+            calls for one handle with the same IK settings (another preshape's candidates
+            are the same palm poses, their descents from the same seeds the same; only the
+            collision verdicts differ).
     Raises:
         InvalidInputError: a bad handle or configuration (HandleTooLargeError /
             HandleTooSmallError if the pinch cannot take the diameter).
@@ -136,14 +142,21 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '
             'approach from below, from beyond the object or put the hand into the table '
             f'(table top z = {config.table_height} m)')
-    ik = ik or IkSolver(model, config=config.ik_config())
     table = seeds or seed_table(hand, config)
     seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm,
                                                 k=config.seed_neighbours)
     near = np.flatnonzero(seed_distance <= config.seed_gate)
+    # Poses no arm configuration reaches are dropped before IK (about half of those IK used
+    # to fail on, each after one to five descents); the test never drops a reachable one.
+    reach = arm_reach(hand)
+    gated = len(near)
+    if reach is not None:
+        near = near[reach.possible(candidates.T_base_palm[near])]
+    memo = ik_memo if ik_memo is not None else IkMemo(
+        ik or IkSolver(model, config=config.ik_config()))
     order = near[np.argsort(seed_distance[near]
                             - config.seed_prior_weight * candidates.prior[near], kind='stable')]
-    checked, reachable = _check_candidates(candidates, order, seeds_q, q, ik, config, model,
+    checked, reachable = _check_candidates(candidates, order, seeds_q, q, memo, config, model,
                                            validity)
     if not reachable and config.retry_seed_neighbours > config.seed_neighbours:
         # The second pass: the further samples only (and no current configuration again);
@@ -151,13 +164,13 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
         # more for 400 candidates.
         _, further = table.nearest_many(candidates.T_base_palm, k=config.retry_seed_neighbours)
         checked, reachable = _check_candidates(
-            candidates, order, further[:, config.seed_neighbours:], None, ik, config, model,
+            candidates, order, further[:, config.seed_neighbours:], None, memo, config, model,
             validity)
     checked.sort(key=lambda c: (not c.reachable, -c.score))
     summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '
                f'({considered} orientations, {considered - len(candidates)} filtered out by '
-               f'direction or table, {len(candidates) - len(near)} far from every sampled '
-               'arm pose)')
+               f'direction or table, {len(candidates) - gated} far from every sampled '
+               f'arm pose, {gated - len(near)} beyond the reach of the arm)')
     if not reachable:
         raise UnreachableError(f'no palm orientation reaches the handle at '
                                f'{np.round(A, 3).tolist()}: {summary}')
@@ -180,7 +193,7 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
 
 
 def _check_candidates(candidates: CandidateSet, order: np.ndarray, seeds_q: np.ndarray,
-                      q_current: np.ndarray | None, ik: IkSolver, config: HandTargetConfig,
+                      q_current: np.ndarray | None, ik: IkMemo, config: HandTargetConfig,
                       model: RobotModel, validity: ArmValidity | None
                       ) -> tuple[list[TargetCandidate], int]:
     """IK-check candidates in ``order`` from their seeds (N, k, n_arm) [rad] and then
@@ -235,6 +248,32 @@ def default_palm_pose(hand: HandKinematics, handle: HandleLike | Surface, *,
     return np.array(candidates[0].T_base_palm)
 
 
+class IkMemo:
+    """Bounded IK descents (``IkSolver.descend``) remembered by target pose and seed: a
+    descent is a function of the two (no time budget, no randomness), so the same pair gives
+    the same answer and need not be descended again."""
+
+    def __init__(self, ik: IkSolver) -> None:
+        self.ik = ik
+        self.descents = 0
+        self._results: dict[tuple[bytes, bytes], IkResult] = {}
+
+    def descend(self, T_target: np.ndarray, seed: np.ndarray) -> IkResult:
+        """``ik.descend(T_target, seed)``, from memory when that pair was descended before."""
+        key = (np.ascontiguousarray(T_target, dtype=np.float64).tobytes(),
+               np.ascontiguousarray(seed, dtype=np.float64).tobytes())
+        result = self._results.get(key)
+        if result is None:
+            result = self._results[key] = self.ik.descend(T_target, seed)
+            self.descents += 1
+        return result
+
+
+def arm_reach(hand: HandKinematics) -> ArmReach | None:
+    """The hand's arm reach test (``grasp.reach``), built once and cached on the hand."""
+    return hand.cached('arm reach', lambda: ArmReach.from_model(hand.model))
+
+
 def seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
     """The hand's IK seed table for these settings, built once and cached on the hand."""
     key = ('seeds', config.seed_samples, config.seed_rotation_scale, config.seed_rng)
@@ -243,7 +282,7 @@ def seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
         seed=config.seed_rng))
 
 
-def _check_ik(candidate: TargetCandidate, ik: IkSolver, table_seeds: np.ndarray,
+def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
               q_current: np.ndarray | None, config: HandTargetConfig, model: RobotModel,
               validity: ArmValidity | None) -> TargetCandidate:
     """The candidate with its IK verdict: one bounded descent to the target from each of the

@@ -13,10 +13,11 @@ from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
-from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
+from ar601m_grasp.grasp.target import ArmValidity, HandTarget, IkMemo, compute_hand_target
 from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+from ar601m_grasp.robot.ik import IkConfig, IkSolver
 
 
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
@@ -32,6 +33,9 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     """
     surface = surface_from_handle(handle, taper_threshold=finger_config.taper_threshold)
     failures = []
+    # The configs' candidates are mostly the same palm poses from the same seed tables: a
+    # descent made for one is not made again for the next (only its collision verdicts are).
+    memos: dict[IkConfig, IkMemo] = {}
     for config in configs:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
@@ -41,9 +45,14 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
         validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
                                pregrasp=scene.state_checker(CollisionMode.TRANSIT))
         try:
+            ik_config = config.ik_config()
+            if ik_config not in memos:
+                memos[ik_config] = IkMemo(IkSolver(hand.model, config=ik_config))
+            memo = memos[ik_config]
             return compute_hand_target(hand, handle, q_arm, config=config,
                                        finger_config=finger_config, validity=validity,
-                                       seeds=collision_free_seed_table(hand, config))
+                                       seeds=collision_free_seed_table(hand, config),
+                                       ik=memo.ik, ik_memo=memo)
         except UnreachableError as exc:
             failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
     raise UnreachableError('; '.join(failures))

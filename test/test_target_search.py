@@ -1,0 +1,127 @@
+"""The hand target's search: the reach test before IK, the memory of descents, and that neither
+changes the answer."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
+from ar601m_grasp.grasp.hand import HandKinematics
+from ar601m_grasp.grasp.reach import ArmReach
+from ar601m_grasp.grasp.target import IkMemo, arm_reach, compute_hand_target
+from ar601m_grasp.perception.handles import Handle
+from ar601m_grasp.pipeline.config import TARGET_SEED_NEIGHBOURS
+from ar601m_grasp.robot.ik import IkConfig, IkSolver
+from ar601m_grasp.robot.workspace import BatchedForwardKinematics
+from ar601m_grasp.scene import TABLE_TOP_Z_M
+
+FINGERS = FingerSolverConfig()
+
+
+def cylinder(center, axis, diameter, extent) -> Handle:
+    return Handle(kind='cylinder', center=np.asarray(center, float),
+                  axis=np.asarray(axis, float), radius=diameter / 2.0, extent=extent,
+                  score=1.0, shells=None, cluster_id=0, num_points=100)
+
+
+LADLE = cylinder((0.40, -0.25, TABLE_TOP_Z_M + 0.04), (0, 1, 0), 0.018, 0.20)
+# On a shelf, as in test_hand_target (upright handles are reached ~0.13 m above the table).
+SHELF_BOTTLE = cylinder((0.30, -0.30, 0.0), (0, 0, 1), 0.065, 0.14)
+
+
+@pytest.fixture(scope='module')
+def hand(robot_model):
+    return HandKinematics.from_model(robot_model)
+
+
+@pytest.fixture(scope='module')
+def reach(robot_model):
+    test = ArmReach.from_model(robot_model)
+    assert test is not None, 'the shipped arm has a spherical shoulder and wrist'
+    return test
+
+
+def _poses(model, q):
+    position, rotation = BatchedForwardKinematics(model)(q)
+    T = np.tile(np.eye(4), (len(q), 1, 1))
+    T[:, :3, :3], T[:, :3, 3] = rotation, position
+    return T
+
+
+def test_every_pose_the_arm_takes_passes(robot_model, reach):
+    rng = np.random.default_rng(3)
+    q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(2000, robot_model.n_arm))
+    assert reach.possible(_poses(robot_model, q)).all()
+
+
+def test_poses_it_rejects_have_no_ik_solution(robot_model, reach):
+    # Reachable positions with random orientations: the test rejects some, and IK with
+    # restarts finds none of those.
+    rng = np.random.default_rng(5)
+    q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(400, robot_model.n_arm))
+    T = _poses(robot_model, q)
+    axes = rng.normal(size=(len(T), 3))
+    angles = rng.uniform(0.5, np.pi, size=len(T))
+    from scipy.spatial.transform import Rotation
+    T[:, :3, :3] = Rotation.from_rotvec(
+        axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]).as_matrix() \
+        @ T[:, :3, :3]
+    possible = reach.possible(T)
+    rejected = np.flatnonzero(~possible)
+    assert 0.1 * len(T) < len(rejected) < len(T)
+    ik = IkSolver(robot_model, config=IkConfig(max_attempts=30, time_budget=10.0))
+    for i in rejected[:15]:
+        assert not ik.solve(T[i], rng=np.random.default_rng(int(i))).success
+    far = np.eye(4)
+    far[:3, 3] = (1.5, -0.2, 0.0)
+    assert not reach.possible(far[None])[0]
+
+
+def test_the_memory_descends_each_pair_once(robot_model):
+    ik = IkSolver(robot_model)
+    memo = IkMemo(ik)
+    rng = np.random.default_rng(1)
+    q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper)
+    T = _poses(robot_model, q[None])[0]
+    seed = np.clip(q + 0.2, robot_model.arm_lower, robot_model.arm_upper)
+    first = memo.descend(T, seed)
+    again = memo.descend(T.copy(), seed.copy())
+    assert memo.descents == 1 and again is first
+    direct = ik.descend(T, seed)
+    assert direct.success == first.success
+    assert np.array_equal(direct.q, first.q)
+    memo.descend(T, seed + 0.01)
+    assert memo.descents == 2
+
+
+@pytest.mark.parametrize('handle', [LADLE, SHELF_BOTTLE], ids=['ladle', 'bottle'])
+def test_the_reach_test_and_the_memory_keep_the_answer(hand, handle, monkeypatch):
+    # The pipeline's seeds, every candidate near a sampled pose checked (no stop at the first
+    # few reachable ones), so that the reach test's drops would show.
+    config = replace(HandTargetConfig(), seed_neighbours=TARGET_SEED_NEIGHBOURS,
+                     max_reachable=0, max_ik_checks=0, check_fingers=False)
+    q = np.clip(np.array([0.6, 0.0, 0.0, 1.2, 0.0, 0.0, 0.0]), hand.model.arm_lower,
+                hand.model.arm_upper)
+    memo = IkMemo(IkSolver(hand.model, config=config.ik_config()))
+    fast = compute_hand_target(hand, handle, q, config=config, finger_config=FINGERS,
+                               ik_memo=memo)
+    made = memo.descents
+    # The same call again descends nothing new, and gives the same candidates.
+    again = compute_hand_target(hand, handle, q, config=config, finger_config=FINGERS,
+                                ik_memo=memo)
+    assert memo.descents == made
+    assert [c.reachable for c in again.candidates] == [c.reachable for c in fast.candidates]
+    # Without the reach test (a model without the structure) and without memory: the same
+    # reachable candidates in the same order, with the same solutions.
+    assert arm_reach(hand) is not None
+    monkeypatch.setattr('ar601m_grasp.grasp.target.arm_reach', lambda hand: None)
+    slow = compute_hand_target(hand, handle, q, config=config, finger_config=FINGERS)
+    reachable_fast = [c for c in fast.candidates if c.reachable]
+    reachable_slow = [c for c in slow.candidates if c.reachable]
+    assert reachable_fast, 'the case must have reachable candidates'
+    assert len(reachable_fast) == len(reachable_slow)
+    for a, b in zip(reachable_fast, reachable_slow):
+        assert np.array_equal(a.T_base_palm, b.T_base_palm)
+        assert np.array_equal(a.q_target, b.q_target)
+    assert len(fast.candidates) < len(slow.candidates)
