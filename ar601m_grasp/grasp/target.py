@@ -143,34 +143,40 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             'approach from below, from beyond the object or put the hand into the table '
             f'(table top z = {config.table_height} m)')
     table = seeds or seed_table(hand, config)
-    seed_distance, seeds_q = table.nearest_many(candidates.T_base_palm,
-                                                k=config.seed_neighbours)
-    near = np.flatnonzero(seed_distance <= config.seed_gate)
     # Poses no arm configuration reaches are dropped before IK (about half of those IK used
-    # to fail on, each after one to five descents); the test never drops a reachable one.
+    # to fail on, each after one to five descents) and before the seed query; the test never
+    # drops a reachable one.
     reach = arm_reach(hand)
-    gated = len(near)
-    if reach is not None:
-        near = near[reach.possible(candidates.T_base_palm[near])]
+    possible = (np.arange(len(candidates)) if reach is None
+                else np.flatnonzero(reach.possible(candidates.T_base_palm)))
+    seed_distance = np.full(len(candidates), np.inf)
+    seeds_q = np.zeros((len(candidates), config.seed_neighbours, model.n_arm))
+    if len(possible):
+        seed_distance[possible], seeds_q[possible] = table.nearest_many(
+            candidates.T_base_palm[possible], k=config.seed_neighbours)
+    near = np.flatnonzero(seed_distance <= config.seed_gate)
     memo = ik_memo if ik_memo is not None else IkMemo(
         ik or IkSolver(model, config=config.ik_config()))
     order = near[np.argsort(seed_distance[near]
                             - config.seed_prior_weight * candidates.prior[near], kind='stable')]
     checked, reachable = _check_candidates(candidates, order, seeds_q, q, memo, config, model,
                                            validity)
-    if not reachable and config.retry_seed_neighbours > config.seed_neighbours:
+    if not reachable and config.retry_seed_neighbours > config.seed_neighbours and len(order):
         # The second pass: the further samples only (and no current configuration again);
-        # queried only now: the first pass mostly succeeds, and the wider query costs ~5 ms
-        # more for 400 candidates.
-        _, further = table.nearest_many(candidates.T_base_palm, k=config.retry_seed_neighbours)
-        checked, reachable = _check_candidates(
-            candidates, order, further[:, config.seed_neighbours:], None, memo, config, model,
-            validity)
+        # queried only now, for the candidates of the first: the first pass mostly succeeds,
+        # and the wider query costs ~5 ms more for 400 candidates.
+        further = np.zeros((len(candidates), config.retry_seed_neighbours - config.seed_neighbours,
+                            model.n_arm))
+        further[order] = table.nearest_many(candidates.T_base_palm[order],
+                                            k=config.retry_seed_neighbours)[1][
+                                                :, config.seed_neighbours:]
+        checked, reachable = _check_candidates(candidates, order, further, None, memo, config,
+                                               model, validity)
     checked.sort(key=lambda c: (not c.reachable, -c.score))
     summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '
                f'({considered} orientations, {considered - len(candidates)} filtered out by '
-               f'direction or table, {len(candidates) - gated} far from every sampled '
-               f'arm pose, {gated - len(near)} beyond the reach of the arm)')
+               f'direction or table, {len(candidates) - len(possible)} beyond the reach of '
+               f'the arm, {len(possible) - len(near)} far from every sampled arm pose)')
     if not reachable:
         raise UnreachableError(f'no palm orientation reaches the handle at '
                                f'{np.round(A, 3).tolist()}: {summary}')
