@@ -21,7 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+# --checkout DIR runs another checkout's package (e.g. a baseline worktree) with this script;
+# read before the imports below, which it decides.
+_CHECKOUT = (sys.argv[sys.argv.index('--checkout') + 1] if '--checkout' in sys.argv[:-1]
+             else str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, _CHECKOUT)
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 from ar601m_grasp.pipeline import HandleSelection, LocalSolvers, PipelineConfig  # noqa: E402
@@ -57,6 +61,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--objects', default=','.join(OBJECT_NAMES))
     parser.add_argument('--repeats', type=int, default=4, help='per object, the first a warm-up')
+    parser.add_argument('--checkout', default=_CHECKOUT,
+                        help='the checkout whose package runs [this one]')
     args = parser.parse_args()
     solvers, config = LocalSolvers(), PipelineConfig()
     every = []
