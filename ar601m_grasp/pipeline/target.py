@@ -39,11 +39,7 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     for config in configs:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
-        scene = scene_for(shape)
-        scene = scene.with_object(scene_object_from_handle(handle,
-                                                           floor=table_top(scene.config)))
-        validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
-                               pregrasp=scene.state_checker(CollisionMode.TRANSIT))
+        validity = _scene_validity(handle, shape, scene_for)
         try:
             ik_config = config.ik_config()
             if ik_config not in memos:
@@ -56,6 +52,25 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
         except UnreachableError as exc:
             failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
     raise UnreachableError('; '.join(failures))
+
+
+def _scene_validity(handle: HandleLike, shape: np.ndarray,
+                    scene_for: Callable[[np.ndarray], PlanningScene]) -> ArmValidity:
+    """The IK checks' collision tests in ``scene_for(shape)`` with the handle as the object,
+    the scene built on the first test: where the reach test leaves no candidate (the ladle's
+    wide preshape, every time) no scene, and no planner for that shape, is built (~3 ms)."""
+    tests: list[ArmValidity] = []
+
+    def built() -> ArmValidity:
+        if not tests:
+            scene = scene_for(shape)
+            scene = scene.with_object(scene_object_from_handle(handle,
+                                                               floor=table_top(scene.config)))
+            tests.append(ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
+                                     pregrasp=scene.state_checker(CollisionMode.TRANSIT)))
+        return tests[0]
+
+    return ArmValidity(grasp=lambda q: built().grasp(q), pregrasp=lambda q: built().pregrasp(q))
 
 
 def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
