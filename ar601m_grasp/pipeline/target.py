@@ -58,8 +58,19 @@ def _scene_validity(handle: HandleLike, shape: np.ndarray,
                     scene_for: Callable[[np.ndarray], PlanningScene]) -> ArmValidity:
     """The IK checks' collision tests in ``scene_for(shape)`` with the handle as the object,
     the scene built on the first test: where the reach test leaves no candidate (the ladle's
-    wide preshape, every time) no scene, and no planner for that shape, is built (~3 ms)."""
+    wide preshape, every time) no scene, and no planner for that shape, is built (~3 ms).
+    The pre-grasp test remembers its verdicts: it screens the seed-table samples, and
+    neighbouring candidates share their nearest samples (the cup: ~140 tests a target).
+    """
     tests: list[ArmValidity] = []
+    verdicts: dict[tuple[float, ...], bool] = {}
+
+    def pregrasp(q: Sequence[float]) -> bool:
+        key = tuple(q)
+        verdict = verdicts.get(key)
+        if verdict is None:
+            verdict = verdicts[key] = built().pregrasp(q)
+        return verdict
 
     def built() -> ArmValidity:
         if not tests:
@@ -70,7 +81,7 @@ def _scene_validity(handle: HandleLike, shape: np.ndarray,
                                      pregrasp=scene.state_checker(CollisionMode.TRANSIT)))
         return tests[0]
 
-    return ArmValidity(grasp=lambda q: built().grasp(q), pregrasp=lambda q: built().pregrasp(q))
+    return ArmValidity(grasp=lambda q: built().grasp(q), pregrasp=pregrasp)
 
 
 def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
