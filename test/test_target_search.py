@@ -125,3 +125,36 @@ def test_the_reach_test_and_the_memory_keep_the_answer(hand, handle, monkeypatch
         assert np.array_equal(a.T_base_palm, b.T_base_palm)
         assert np.array_equal(a.q_target, b.q_target)
     assert len(fast.candidates) < len(slow.candidates)
+
+
+# A soda can's handle as detected at raw draw 200 (0.347, -0.313): a short upright cylinder.
+SODA_CAN = Handle(kind='cylinder', center=np.array([0.347, -0.313, -0.060]),
+                  axis=np.array([0.0, 0.0, 1.0]), radius=0.0333, extent=0.033, score=1.0,
+                  shells=None, cluster_id=0, num_points=485, object_span=(-0.0586, 0.0488))
+
+
+@pytest.fixture(scope='module')
+def solvers():
+    from ar601m_grasp.pipeline.solvers import LocalSolvers
+
+    return LocalSolvers()
+
+
+def test_a_shorter_pregrasp_is_tried_when_no_pose_reaches_the_full_one(solvers):
+    from ar601m_grasp.errors import InvalidInputError, UnreachableError
+    from ar601m_grasp.pipeline.config import PREGRASP_DISTANCE_M
+    from ar601m_grasp.pipeline.target import checked_hand_target
+
+    q = np.zeros(solvers.model.n_arm)
+    kwargs = dict(configs=solvers.target_configs, finger_config=solvers.finger_config,
+                  scene_for=lambda shape: solvers.planner_for(shape).scene)
+    with pytest.raises(UnreachableError, match=f'pre-grasp {PREGRASP_DISTANCE_M} m back'):
+        checked_hand_target(solvers.hand, SODA_CAN, q, **kwargs)
+    short = 0.05
+    target = checked_hand_target(solvers.hand, SODA_CAN, q, short_pregrasp=short, **kwargs)
+    best = target.best
+    assert best.reachable
+    back = np.asarray(best.T_base_palm)[:3, 3] - np.asarray(best.T_base_pregrasp)[:3, 3]
+    assert np.isclose(np.linalg.norm(back), short)
+    with pytest.raises(InvalidInputError, match='short_pregrasp'):
+        checked_hand_target(solvers.hand, SODA_CAN, q, short_pregrasp=-0.01, **kwargs)

@@ -4,10 +4,11 @@ with a narrower preshape tried when the first finds no pose."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
-from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.errors import InvalidInputError, UnreachableError
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
@@ -22,10 +23,17 @@ from ar601m_grasp.robot.ik import IkConfig, IkSolver
 
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
                         configs: Sequence[HandTargetConfig], finger_config: FingerSolverConfig,
-                        scene_for: Callable[[np.ndarray], PlanningScene]) -> HandTarget:
+                        scene_for: Callable[[np.ndarray], PlanningScene],
+                        short_pregrasp: float | None = None) -> HandTarget:
     """compute_hand_target with the first of ``configs`` that finds a pose, its IK solutions
     checked in ``scene_for(preshape)`` (the planner's scene with the hand in that config's
     preshape (5,) [rad]) with the handle as the object.
+
+    ``short_pregrasp`` [m]: when no config finds a pose, each is tried again with its
+    pre-grasp this far back along the approach (where that is shorter than its own). Measured
+    on the soda can (raw draws 200 and 201): IK reached the palm targets but no pre-grasp
+    0.12 m back (the wrist's yaw and the forearm's roll at their limits); 0.04-0.06 m back
+    was reached, and with 0.05 m both trials lifted and held the can.
 
     Raises:
         UnreachableError: no config finds a pose (the message gives each one's reason).
@@ -36,7 +44,13 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     # The configs' candidates are mostly the same palm poses from the same seed tables: a
     # descent made for one is not made again for the next (only its collision verdicts are).
     memos: dict[IkConfig, IkMemo] = {}
-    for config in configs:
+    if short_pregrasp is not None and not 0.0 <= short_pregrasp:
+        raise InvalidInputError(f'short_pregrasp must be >= 0 m (or None: no second try), '
+                                f'got {short_pregrasp}')
+    shorter = [] if short_pregrasp is None else [
+        replace(config, pregrasp_distance=short_pregrasp) for config in configs
+        if short_pregrasp < config.pregrasp_distance]
+    for config in [*configs, *shorter]:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
         validity = _scene_validity(handle, shape, scene_for)
@@ -50,7 +64,8 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
                                        seeds=collision_free_seed_table(hand, config),
                                        ik=memo.ik, ik_memo=memo)
         except UnreachableError as exc:
-            failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
+            failures.append(f'(preshape clearance {config.preshape_clearance} m, pre-grasp '
+                            f'{config.pregrasp_distance} m back) {exc}')
     raise UnreachableError('; '.join(failures))
 
 
