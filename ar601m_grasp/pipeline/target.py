@@ -4,27 +4,36 @@ with a narrower preshape tried when the first finds no pose."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
-from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.errors import InvalidInputError, UnreachableError
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
-from ar601m_grasp.grasp.target import ArmValidity, HandTarget, compute_hand_target
+from ar601m_grasp.grasp.target import ArmValidity, HandTarget, IkMemo, compute_hand_target
 from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+from ar601m_grasp.robot.ik import IkConfig, IkSolver
 
 
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
                         configs: Sequence[HandTargetConfig], finger_config: FingerSolverConfig,
-                        scene_for: Callable[[np.ndarray], PlanningScene]) -> HandTarget:
+                        scene_for: Callable[[np.ndarray], PlanningScene],
+                        short_pregrasp: float | None = None) -> HandTarget:
     """compute_hand_target with the first of ``configs`` that finds a pose, its IK solutions
     checked in ``scene_for(preshape)`` (the planner's scene with the hand in that config's
     preshape (5,) [rad]) with the handle as the object.
+
+    ``short_pregrasp`` [m]: when no config finds a pose, each is tried again with its
+    pre-grasp this far back along the approach (where that is shorter than its own). Measured
+    on the soda can (raw draws 200 and 201): IK reached the palm targets but no pre-grasp
+    0.12 m back (the wrist's yaw and the forearm's roll at their limits); 0.04-0.06 m back
+    was reached, and with 0.05 m both trials lifted and held the can.
 
     Raises:
         UnreachableError: no config finds a pose (the message gives each one's reason).
@@ -32,21 +41,62 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     """
     surface = surface_from_handle(handle, taper_threshold=finger_config.taper_threshold)
     failures = []
-    for config in configs:
+    # The configs' candidates are mostly the same palm poses from the same seed tables: a
+    # descent made for one is not made again for the next (only its collision verdicts are).
+    memos: dict[IkConfig, IkMemo] = {}
+    if short_pregrasp is not None and not 0.0 <= short_pregrasp:
+        raise InvalidInputError(f'short_pregrasp must be >= 0 m (or None: no second try), '
+                                f'got {short_pregrasp}')
+    shorter = [] if short_pregrasp is None else [
+        replace(config, pregrasp_distance=short_pregrasp) for config in configs
+        if short_pregrasp < config.pregrasp_distance]
+    for config in [*configs, *shorter]:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
-        scene = scene_for(shape)
-        scene = scene.with_object(scene_object_from_handle(handle,
-                                                           floor=table_top(scene.config)))
-        validity = ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
-                               pregrasp=scene.state_checker(CollisionMode.TRANSIT))
+        validity = _scene_validity(handle, shape, scene_for)
         try:
+            ik_config = config.ik_config()
+            if ik_config not in memos:
+                memos[ik_config] = IkMemo(IkSolver(hand.model, config=ik_config))
+            memo = memos[ik_config]
             return compute_hand_target(hand, handle, q_arm, config=config,
                                        finger_config=finger_config, validity=validity,
-                                       seeds=collision_free_seed_table(hand, config))
+                                       seeds=collision_free_seed_table(hand, config),
+                                       ik=memo.ik, ik_memo=memo)
         except UnreachableError as exc:
-            failures.append(f'(preshape clearance {config.preshape_clearance} m) {exc}')
+            failures.append(f'(preshape clearance {config.preshape_clearance} m, pre-grasp '
+                            f'{config.pregrasp_distance} m back) {exc}')
     raise UnreachableError('; '.join(failures))
+
+
+def _scene_validity(handle: HandleLike, shape: np.ndarray,
+                    scene_for: Callable[[np.ndarray], PlanningScene]) -> ArmValidity:
+    """The IK checks' collision tests in ``scene_for(shape)`` with the handle as the object,
+    the scene built on the first test: where the reach test leaves no candidate (the ladle's
+    wide preshape, every time) no scene, and no planner for that shape, is built (~3 ms).
+    The pre-grasp test remembers its verdicts: it screens the seed-table samples, and
+    neighbouring candidates share their nearest samples (the cup: ~140 tests a target).
+    """
+    tests: list[ArmValidity] = []
+    verdicts: dict[tuple[float, ...], bool] = {}
+
+    def pregrasp(q: Sequence[float]) -> bool:
+        key = tuple(q)
+        verdict = verdicts.get(key)
+        if verdict is None:
+            verdict = verdicts[key] = built().pregrasp(q)
+        return verdict
+
+    def built() -> ArmValidity:
+        if not tests:
+            scene = scene_for(shape)
+            scene = scene.with_object(scene_object_from_handle(handle,
+                                                               floor=table_top(scene.config)))
+            tests.append(ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
+                                     pregrasp=scene.state_checker(CollisionMode.TRANSIT)))
+        return tests[0]
+
+    return ArmValidity(grasp=lambda q: built().grasp(q), pregrasp=pregrasp)
 
 
 def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
