@@ -3,7 +3,6 @@ batched edge validator of RRTConnect, the memo of collision pairs, the IK on the
 
 import numpy as np
 import pytest
-import toppra.solverwrapper
 
 from ar601m_grasp.planning import (
     CollisionMode,
@@ -126,9 +125,3 @@ def test_ik_arm_model_places_every_frame_as_the_full_model(robot_model):
             np.testing.assert_allclose(data.oMf[arm.getFrameId(frame)].homogeneous,
                                        expected[frame], atol=1e-12)
 
-
-def test_toppra_solver_lookup_is_cached():
-    """The quiet lookup returns toppra's answer, once computed; seidel is always there."""
-    first = toppra.solverwrapper.available_solvers(output_msg=False)
-    assert ('seidel', True) in first
-    assert toppra.solverwrapper.available_solvers(output_msg=False) is first

@@ -4,7 +4,10 @@ consistency of positions, velocities and accelerations, near time-optimality."""
 import numpy as np
 import pytest
 import toppra.algorithm
+import toppra.constraint
+import toppra.interpolator
 
+import ar601m_grasp.planning.timing as timing
 from ar601m_grasp.errors import InvalidInputError
 from ar601m_grasp.planning import (
     SmoothPath,
@@ -160,26 +163,74 @@ def test_coarse_grid_is_near_the_fine_grid(timer, kind):
 
 
 @pytest.mark.parametrize('failure', ['no solution', 'stall', 'near stall'])
-def test_a_failed_or_stalled_toppra_profile_is_replaced(timer, monkeypatch, failure):
-    """When TOPP-RA finds nothing, or a profile with ds/dt = 0 (or ~0, as on the bottle
-    transit) inside the path, the conservative trapezoid times the path: valid, and a few
-    times the optimum at worst, never a crawl."""
+def test_a_failed_or_stalled_profile_is_replaced(timer, monkeypatch, failure):
+    """When the profile finds nothing, or one with ds/dt = 0 (or ~0, as TOPP-RA gave on the
+    bottle transit) over a grid interval, the conservative trapezoid times the path: valid,
+    and a few times the optimum at worst, never a crawl."""
     path = SmoothPath(BOTTLE_TRANSIT, 'cubic')
     optimal = timer.time(path, grid_points=FINE_GRID).duration
-    solve = toppra.algorithm.TOPPRA.compute_parameterization
+    solve = timing.reachability_profile
 
-    def broken(self, sd_start, sd_end, return_data=False):
+    def broken(*args, **kwargs):
         if failure == 'no solution':
-            return None, None, None
-        sdd, sd, v = solve(self, sd_start, sd_end)
-        sd = sd.copy()
-        sd[len(sd) // 2] = 0.0 if failure == 'stall' else 3e-4
-        return sdd, sd, v
+            return None
+        sd = solve(*args, **kwargs).copy()
+        middle = len(sd) // 2
+        sd[middle:middle + 2] = 0.0 if failure == 'stall' else 3e-4
+        return sd
 
-    monkeypatch.setattr(toppra.algorithm.TOPPRA, 'compute_parameterization', broken)
+    monkeypatch.setattr(timing, 'reachability_profile', broken)
     trajectory = timer.time(path)
     assert_valid_rest_to_rest(trajectory, BOTTLE_TRANSIT)
     assert 0.99 * optimal <= trajectory.duration <= 5.0 * optimal
+
+
+class _ToppraPath(toppra.interpolator.AbstractGeometricPath):
+    """toppra's view of one of our splines (the reference solver below)."""
+
+    def __init__(self, path):
+        self._path = path
+
+    def __call__(self, s, order=0):
+        return self._path.spline()(s, order)
+
+    @property
+    def dof(self):
+        return self._path.waypoints.shape[1]
+
+    @property
+    def path_interval(self):
+        return np.array([0.0, self._path.length])
+
+
+@pytest.mark.parametrize('kind', ['cubic', 'pchip'])
+def test_the_profile_is_toppras(kind):
+    """The closed-form reachability passes give the path speeds of toppra's TOPP-RA (LP per
+    stage, the same 'interpolation' discretisation) on the same grid and end speeds, and
+    the limits hold at both ends of every grid interval."""
+    constraints = [toppra.constraint.JointVelocityConstraint(np.column_stack([-VMAX, VMAX])),
+                   toppra.constraint.JointAccelerationConstraint(np.column_stack([-AMAX, AMAX]))]
+    for waypoints in random_paths(8, seed=11 if kind == 'cubic' else 12) + [BOTTLE_TRANSIT]:
+        path = SmoothPath(waypoints, kind)
+        grid = np.linspace(0.0, path.length, 40)
+        spline = path.spline()
+        tangents, curvatures, steps = spline(grid, 1), spline(grid, 2), np.diff(grid)
+        for ends in ((0.0, 0.0), (0.3, 0.2)):
+            ours = timing.reachability_profile(tangents, curvatures, steps,
+                                               velocity_limits=VMAX, acceleration_limits=AMAX,
+                                               end_speeds=ends)
+            algorithm = toppra.algorithm.TOPPRA(constraints, _ToppraPath(path), gridpoints=grid)
+            _, reference, _ = algorithm.compute_parameterization(*ends)
+            if reference is None:
+                assert ours is None
+                continue
+            np.testing.assert_allclose(ours, reference, rtol=1e-3, atol=1e-3)
+            x = ours ** 2
+            u = np.diff(x) / (2.0 * steps)
+            for end in (slice(None, -1), slice(1, None)):
+                acceleration = curvatures[end] * x[end, None] + tangents[end] * u[:, None]
+                assert np.all(np.abs(acceleration) <= AMAX * (1.0 + 1e-9))
+            assert np.all(np.abs(tangents) * ours[:, None] <= VMAX * (1.0 + 1e-9))
 
 
 def test_a_point_stays_at_rest(timer):

@@ -1,40 +1,42 @@
 """Smooth, time-parameterised joint trajectories: a spline through the waypoints (cubic, or
-shape-preserving PCHIP), timed by TOPP-RA (the ``toppra`` library) within joint velocity and
-acceleration limits.
+shape-preserving PCHIP), timed time-optimally within joint velocity and acceleration limits.
 
-TOPP-RA enforces the limits at its grid points only; between them a spline's accelerations
-can exceed them (a PCHIP's d2q/ds2 steps at its knots). So its grid holds the knots, and is
-refined where a sample exceeds the limits by more than REFINE_TOLERANCE; where any sample
-still exceeds a limit, time is stretched uniformly (velocities scale by 1/r, accelerations by
-1/r^2) and the motion resampled, until every sample is within the limits: the limits hold at
-every returned sample.
+The timing is TOPP-RA (Pham and Pham 2018, "A new approach to time-optimal path
+parameterization based on reachability analysis") on a grid of path positions s_i, with
+x = (ds/dt)^2 and a constant path acceleration u = d2s/dt2 over each grid interval
+(x_{i+1} = x_i + 2 (s_{i+1} - s_i) u_i). For the box limits of a joint arm the stage
+problems are one-dimensional and have closed forms: at s_i each joint bounds u between two
+lines in x, so the controllable sets are intervals [0, beta_i] found by one backward pass of
+elementwise minima, and the greedy forward pass picks the largest reachable x. The whole
+algorithm is a few numpy expressions per grid point (toppra, the library, solves each stage
+as an LP in Python: about 2 ms for 40 points; this, about a tenth; the test compares both).
+
+The limits hold at the grid points; between them a spline's accelerations can exceed them
+(a PCHIP's d2q/ds2 steps at its knots). So the grid holds the knots, and is refined where a
+sample exceeds the limits by more than REFINE_TOLERANCE; where any sample still exceeds a
+limit, time is stretched uniformly (velocities scale by 1/r, accelerations by 1/r^2) and the
+motion resampled, until every sample is within the limits: the limits hold at every returned
+sample.
 
 The cubic spline is clamped: its tangent dq/ds vanishes at both ends, so the joints are at
-rest there at any path speed ds/dt. Asking TOPP-RA for ds/dt = 0 at such an end as well made
-the problem degenerate: near the end dq/ds -> 0 while d2q/ds2 does not, and on a coarse grid
-(whose constraints hold at both ends of each interval, of one path acceleration) TOPP-RA's
-greedy forward pass could take a grid point near the end at the top of its controllable set,
-from where the next one was reachable only at ds/dt ~ 0 (one bottle transit: 3e-4 rad/s at
-the penultimate grid point, 565 s for the last grid interval of a 2 s motion). An end with
-zero tangent is therefore given the largest path speed the acceleration limits allow there.
-A profile that TOPP-RA fails to find, or that stalls, or is slower than a conservative
-trapezoidal time scaling of the path, is replaced by that trapezoid.
+rest there at any path speed ds/dt. Asking for ds/dt = 0 at such an end as well made the
+problem degenerate: near the end dq/ds -> 0 while d2q/ds2 does not, and on a coarse grid a
+greedy forward pass could reach a grid point near the end from where the next one was
+reachable only at ds/dt ~ 0 (one bottle transit: 3e-4 rad/s at the penultimate grid point,
+565 s for the last grid interval of a 2 s motion). An end with zero tangent is therefore
+given the largest path speed the acceleration limits allow there. A profile that stalls, or
+is slower than a conservative trapezoidal time scaling of the path, is replaced by that
+trapezoid.
 """
 
 from __future__ import annotations
 
-import functools
 import itertools
 from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-import toppra
-import toppra.algorithm
-import toppra.constraint
-import toppra.interpolator
-import toppra.solverwrapper
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
 
 from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
 from ar601m_grasp.robot.trajectory import Trajectory
@@ -49,11 +51,13 @@ MAX_STRETCHES = 8
 FINE_SAMPLING = 4
 DEFAULT_GRID_POINTS = 40
 # A path tangent |dq/ds| below this at an end counts as zero (the clamped cubic's is 0 to
-# rounding): the joints are at rest there at any path speed [rad/rad].
+# rounding): the joints are at rest there at any path speed [rad/rad]. Inside the path a
+# joint with a tangent this small is bound by its curvature alone (its acceleration is
+# d2q/ds2 (ds/dt)^2, whatever d2s/dt2).
 REST_TANGENT = 1e-9
 # Fraction of the largest squared path speed the acceleration limits allow at a rest end that
-# TOPP-RA is given: exactly on that bound, its feasibility test fails by rounding (seen on
-# random paths).
+# the profile starts or ends with: exactly on that bound, rounding makes the first grid
+# interval infeasible.
 END_SPEED_FRACTION = 0.99
 # The fallback trapezoid gives this share of each joint's acceleration limit to the path's
 # curvature (d2q/ds2 (ds/dt)^2), the rest to the path acceleration (dq/ds d2s/dt2).
@@ -61,8 +65,8 @@ FALLBACK_CURVATURE_SHARE = 0.5
 # The fallback bounds |dq/ds| and |d2q/ds2| from this many samples along the path (and its
 # knots); the stretch below catches what falls between them.
 FALLBACK_SAMPLES = 64
-# TOPP-RA's grid is refined where a sample exceeds the limits by more than this factor (of
-# time stretch), at most MAX_REFINEMENTS times (each one more TOPP-RA run, ~2 ms for 40 points).
+# The grid is refined where a sample exceeds the limits by more than this factor (of time
+# stretch), at most MAX_REFINEMENTS times (each one more pass of the profile).
 REFINE_TOLERANCE = 0.1
 MAX_REFINEMENTS = 1
 # PCHIP's d2q/ds2 steps at its knots: grid points go this fraction of a grid step either side.
@@ -73,65 +77,10 @@ SplineKind = Literal['cubic', 'pchip']
 SPLINE_BOUNDARY = 'clamped'  # zero tangent at both ends: the motion starts and ends at rest
 
 
-def _cache_solver_lookup() -> None:
-    """Make toppra's lookup of its optional LP solvers happen once per process.
-
-    ``toppra.algorithm.TOPPRA()`` calls ``available_solvers``, which asks importlib for
-    qpoases and cvxpy on every call: ~1 ms, a fifth of a TOPP-RA run of ours (measured in
-    docs/speed.md). What is installed does not change while the process runs. The quiet
-    lookup (the only one toppra makes) is cached; a printing one still prints.
-    """
-    original = toppra.solverwrapper.available_solvers
-    if getattr(original, 'cached_by_ar601m_grasp', False):
-        return
-    quiet = functools.cache(lambda: original(output_msg=False))
-
-    def available_solvers(output_msg: bool = True):
-        return original(output_msg=True) if output_msg else quiet()
-
-    available_solvers.cached_by_ar601m_grasp = True  # type: ignore[attr-defined]
-    toppra.solverwrapper.available_solvers = available_solvers
-
-
-_cache_solver_lookup()
-
-
-@functools.lru_cache(maxsize=8)
-def _box_constraints(vmax: tuple[float, ...], amax: tuple[float, ...]) -> tuple:
-    """toppra's joint velocity and acceleration constraints for the limits [rad/s],
-    [rad/s^2], built once per limits: toppra's constructors format their arrays into log
-    messages, which costs about 1.5 ms each time (a planner per hand shape is built per
-    handle). They hold only the limits, which toppra reads."""
-    v, a = np.array(vmax), np.array(amax)
-    return (toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
-            toppra.constraint.JointAccelerationConstraint(np.column_stack([-a, a])))
-
-
 def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     array = check_finite(name, value, shape=shape).copy()
     array.setflags(write=False)
     return array
-
-
-class _PchipPath(toppra.interpolator.AbstractGeometricPath):
-    """toppra's view of a scipy PCHIP interpolant: per joint monotone between waypoints."""
-
-    def __init__(self, s: np.ndarray, waypoints: np.ndarray) -> None:
-        self._s = s
-        self._pchip = PchipInterpolator(s, waypoints, axis=0)
-        self._derivatives = (self._pchip, self._pchip.derivative(1), self._pchip.derivative(2))
-        self._dof = waypoints.shape[1]
-
-    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-        return self._derivatives[order](path_positions)
-
-    @property
-    def dof(self) -> int:
-        return self._dof
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([self._s[0], self._s[-1]])
 
 
 class SmoothPath:
@@ -158,12 +107,11 @@ class SmoothPath:
         chords = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         self.s = np.concatenate([[0.0], np.cumsum(chords)])
         self.length = float(self.s[-1])
-        self._spline: toppra.interpolator.AbstractGeometricPath | None = None
+        self._spline: PPoly | None = None
         if len(self.waypoints) > 1 and kind == 'cubic':
-            self._spline = toppra.SplineInterpolator(self.s, self.waypoints,
-                                                     bc_type=SPLINE_BOUNDARY)
+            self._spline = CubicSpline(self.s, self.waypoints, axis=0, bc_type=SPLINE_BOUNDARY)
         elif len(self.waypoints) > 1:
-            self._spline = _PchipPath(self.s, self.waypoints)
+            self._spline = PchipInterpolator(self.s, self.waypoints, axis=0)
 
     @property
     def is_point(self) -> bool:
@@ -197,8 +145,9 @@ class SmoothPath:
                                    len(fine) - 1))
         return fine[keep]
 
-    def spline(self) -> toppra.interpolator.AbstractGeometricPath:
-        """The toppra geometric path (raises for a path without motion)."""
+    def spline(self) -> PPoly:
+        """The piecewise cubic q(s) (scipy; ``spline(s, k)`` is its k-th derivative) (raises
+        for a path without motion)."""
         if self._spline is None:
             raise InvalidInputError('a path of one point has no spline')
         return self._spline
@@ -208,18 +157,13 @@ class TrajectoryTimer:
     """Times paths from rest to rest within joint limits (n,): velocity [rad/s] and
     acceleration [rad/s^2], symmetric; samples every ``sample_period`` [s].
 
-    ``grid_points``: TOPP-RA's grid along a path (its default proposes ~100 and takes about
-    10 ms here; 40 take about 3 ms and give motions a few per cent slower).
+    ``grid_points``: the profile's grid along a path (more: closer to time-optimal, slower;
+    40 give motions a few per cent slower than a 10 times finer grid).
 
     The motion follows the path exactly: q(t) = path(s(t)), s piecewise quadratic in t
-    (the model of toppra's ParametrizeConstAccel), so what was checked for collisions is what
-    is executed.
-    (ParametrizeSpline re-fits the joints with a spline in time, which strays off the path
-    between grid points and overshot a joint limit here.) Accelerations are continuous along
-    each grid interval and may step at grid points.
-
-    The constraint objects are built once: toppra's constructors format their arrays into
-    log messages, which costs about 1.5 ms each time.
+    (constant path acceleration between grid points), so what was checked for collisions is
+    what is executed. Accelerations are continuous along each grid interval and may step at
+    grid points.
     """
 
     def __init__(self, *, joint_names: Sequence[str], velocity_limits: np.ndarray,
@@ -240,17 +184,15 @@ class TrajectoryTimer:
             raise InvalidInputError(f'grid_points must be >= 2, got {grid_points}')
         self.sample_period = float(sample_period)
         self.grid_points = int(grid_points)
-        vmax, amax = self.velocity_limits, self.acceleration_limits
-        self._constraints = list(_box_constraints(tuple(vmax.tolist()), tuple(amax.tolist())))
 
     def time(self, path: SmoothPath, *, grid_points: int | None = None) -> Trajectory:
         """The time-optimal motion along ``path`` from rest to rest, sampled every
         ``sample_period`` (the last sample at the end), within the limits at every sample.
 
-        ``grid_points``: TOPP-RA's uniform grid (default: the timer's); the path's knots are
-        added to it, and it is refined where the sampled motion exceeds the limits. TOPP-RA's
-        profile is used unless it fails, stalls (ds/dt = 0 inside the path) or is slower than
-        the conservative trapezoid of ``_trapezoid_profile``, which then is used.
+        ``grid_points``: the profile's uniform grid (default: the timer's); the path's knots
+        are added to it, and it is refined where the sampled motion exceeds the limits. The
+        time-optimal profile is used unless it stalls (ds/dt = 0 over a grid interval) or is
+        slower than the conservative trapezoid of ``_trapezoid_profile``, which then is used.
 
         Raises:
             PlanningError: the sampled motion still exceeds the limits after ``MAX_STRETCHES``
@@ -264,7 +206,7 @@ class TrajectoryTimer:
         count = self.grid_points if grid_points is None else max(2, int(grid_points))
         spline = path.spline()
         fallback = self._trapezoid_profile(spline, path.length, path.s)
-        found = self._toppra_profile(path, count)
+        found = self._optimal_profile(path, count)
         profile = fallback if found is None or fallback.duration < found[0] else found[1]
         stretch = 1.0
         for _ in range(MAX_STRETCHES):
@@ -289,19 +231,19 @@ class TrajectoryTimer:
         return np.maximum((np.abs(velocities) / self.velocity_limits).max(axis=1),
                           np.sqrt((np.abs(accelerations) / self.acceleration_limits).max(axis=1)))
 
-    def _toppra_profile(self, path: SmoothPath,
-                        count: int) -> tuple[float, _ConstantAcceleration] | None:
-        """TOPP-RA's s(t) along ``path`` and its duration once stretched to the limits at its
-        samples [s], or None if TOPP-RA fails or stalls.
+    def _optimal_profile(self, path: SmoothPath,
+                         count: int) -> tuple[float, _ConstantAcceleration] | None:
+        """The time-optimal s(t) along ``path`` and its duration once stretched to the limits
+        at its samples [s], or None if it stalls.
 
         The grid: ``count`` uniform points, and the knots, where a cubic's |d2q/ds2| peaks
         (either side of each for PCHIP, whose d2q/ds2 steps there). Where a sample between
         grid points exceeds the limits by more than REFINE_TOLERANCE (which would stretch
-        the whole motion), the grid intervals holding such samples are halved and TOPP-RA run
-        again, up to MAX_REFINEMENTS times, keeping the fastest once stretched. At an end
-        where the tangent vanishes the path speed is left free up to what the acceleration
-        limits allow (see the module docstring); should TOPP-RA fail so, it is asked again
-        for rest in s.
+        the whole motion), the grid intervals holding such samples are halved and the profile
+        found again, up to MAX_REFINEMENTS times, keeping the fastest once stretched. At an
+        end where the tangent vanishes the path speed is left free up to what the
+        acceleration limits allow (see the module docstring); should the profile stall so,
+        rest in s, and then the plain uniform grid, are tried.
         """
         spline, length = path.spline(), path.length
         step = length / (count - 1)
@@ -316,27 +258,28 @@ class TrajectoryTimer:
         grids = [np.union1d(uniform[keep], knots), uniform] if len(knots) else [uniform]
         free_ends = (self._rest_end_speed(spline, 0.0), self._rest_end_speed(spline, length))
         ends = [free_ends, (0.0, 0.0)] if any(free_ends) else [free_ends]
-        # toppra's LP solver now and then declares a path uncontrollable that a slightly
-        # different grid is not: rest in s, and the plain uniform grid, are tried next.
         for grid, end_speeds in itertools.product(grids, ends):
             found = self._refined(spline, grid, end_speeds)
             if found is not None:
                 return found
         return None
 
-    def _refined(self, spline: toppra.interpolator.AbstractGeometricPath, grid: np.ndarray,
+    def _refined(self, spline: PPoly, grid: np.ndarray,
                  ends: tuple[float, float]) -> tuple[float, _ConstantAcceleration] | None:
-        """TOPP-RA's profile on ``grid`` from and to the path speeds ``ends`` [rad/s], refined,
-        and its stretched duration [s] (see _toppra_profile); None if TOPP-RA fails or stalls
-        on ``grid``."""
+        """The profile on ``grid`` from and to the path speeds ``ends`` [rad/s], refined, and
+        its stretched duration [s] (see _optimal_profile); None if it stalls on ``grid``."""
         best: tuple[float, _ConstantAcceleration] | None = None
         for _ in range(MAX_REFINEMENTS + 1):
-            algorithm = toppra.algorithm.TOPPRA(self._constraints, spline, gridpoints=grid)
-            _, sd, _ = algorithm.compute_parameterization(*ends)
-            # A stop inside the path (ds/dt = 0) is no optimum here but a failed solve.
-            if sd is None or not np.all(np.isfinite(sd)) or not np.all(sd[1:-1] > 0.0):
+            sd = reachability_profile(spline(grid, 1), spline(grid, 2), np.diff(grid),
+                                      velocity_limits=self.velocity_limits,
+                                      acceleration_limits=self.acceleration_limits,
+                                      end_speeds=ends)
+            # A grid interval with ds/dt = 0 at both ends never ends: a failed solve. (One
+            # point at 0 is a momentary stop that the greedy pass can make where the path
+            # bends sharply near a rest end: the bottle transit of the tests does.)
+            if sd is None or not np.all(sd[:-1] + sd[1:] > 0.0):
                 break
-            profile = _ConstantAcceleration(grid, np.maximum(sd, 0.0))
+            profile = _ConstantAcceleration(grid, sd)
             times = _sample_times(profile.duration, self.sample_period)
             s, velocities, accelerations = _evaluate(spline, profile, times)
             excess = self._excess(velocities, accelerations)
@@ -351,7 +294,7 @@ class TrajectoryTimer:
             grid = np.union1d(grid, 0.5 * (grid[pieces] + grid[pieces + 1]))
         return best
 
-    def _rest_end_speed(self, spline: toppra.interpolator.AbstractGeometricPath,
+    def _rest_end_speed(self, spline: PPoly,
                         s: float) -> float:
         """The path speed ds/dt [rad/s] allowed at the end ``s`` [rad]: 0 where the tangent
         dq/ds is nonzero; where it vanishes, the largest speed with |d2q/ds2| (ds/dt)^2
@@ -365,7 +308,7 @@ class TrajectoryTimer:
         x_max = float(np.min(self.acceleration_limits[curved] / curvature[curved]))
         return float(np.sqrt(END_SPEED_FRACTION * x_max))
 
-    def _trapezoid_profile(self, spline: toppra.interpolator.AbstractGeometricPath,
+    def _trapezoid_profile(self, spline: PPoly,
                            length: float, knots: np.ndarray) -> _ConstantAcceleration:
         """A conservative s(t) from rest to rest: constant path acceleration up to a cruise
         path speed, then constant deceleration, with bounds that hold along the whole path:
@@ -391,7 +334,7 @@ class TrajectoryTimer:
                                      np.array([0.0, speed, speed, 0.0]))
 
 
-def _evaluate(spline: toppra.interpolator.AbstractGeometricPath,
+def _evaluate(spline: PPoly,
               profile: _ConstantAcceleration, times: np.ndarray, stretch: float = 1.0
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Path positions s (K,) [rad], joint velocities and accelerations (K, n) of ``profile``
@@ -404,10 +347,93 @@ def _evaluate(spline: toppra.interpolator.AbstractGeometricPath,
     return s, velocities, accelerations
 
 
+def reachability_profile(tangents: np.ndarray, curvatures: np.ndarray, steps: np.ndarray, *,
+                         velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
+                         end_speeds: tuple[float, float] = (0.0, 0.0)) -> np.ndarray | None:
+    """The time-optimal path speeds ds/dt (N,) [rad/s] at N grid points, or None if no
+    motion from the path speed ``end_speeds[0]`` to ``end_speeds[1]`` [rad/s] exists.
+
+    TOPP-RA with constant path acceleration u_i over each grid interval (see the module
+    docstring): x = (ds/dt)^2, x_{i+1} = x_i + 2 h_i u_i, |q'_j| sqrt(x) <= v_j at every grid
+    point, and |q''_j x + q'_j u_i| <= a_j at both ends of each interval (toppra's
+    'interpolation' scheme: at the far end, in terms of x_i, a row of tangent
+    q'_j + 2 h_i q''_j and curvature q''_j).
+
+    Args:
+        tangents: dq/ds at the grid points (N, n) [rad/rad].
+        curvatures: d2q/ds2 at the grid points (N, n) [rad/rad^2].
+        steps: the grid intervals h_i = s_{i+1} - s_i (N - 1,) [rad], > 0.
+        velocity_limits, acceleration_limits: (n,) [rad/s], [rad/s^2], > 0.
+        end_speeds: the path speeds at the first and the last grid point.
+    """
+    h = steps[:, None]
+    # The acceleration rows of interval i (2n; the last grid point's own n rows alone).
+    row_tangents = np.vstack([np.hstack([tangents[:-1], tangents[1:] + 2.0 * h * curvatures[1:]]),
+                              np.hstack([tangents[-1:], tangents[-1:]])])
+    row_curvatures = np.vstack([np.hstack([curvatures[:-1], curvatures[1:]]),
+                                np.hstack([curvatures[-1:], curvatures[-1:]])])
+    limits = np.concatenate([acceleration_limits, acceleration_limits])
+    tangent_size = np.abs(row_tangents)
+    moving = tangent_size > REST_TANGENT
+    with np.errstate(divide='ignore', invalid='ignore'):
+        # x bound by the velocity limits, and by the curvature of rows with no tangent.
+        speed = np.abs(tangents)
+        x_limit = np.where(speed > REST_TANGENT, (velocity_limits / speed) ** 2,
+                           np.inf).min(axis=1)
+        curvature_size = np.abs(row_curvatures)
+        still = ~moving & (curvature_size > 0.0)
+        x_limit = np.minimum(x_limit, np.where(still, limits / curvature_size,
+                                               np.inf).min(axis=1))
+        # A row bounds u to [-c + d x, c + d x]; a row with no tangent, not at all.
+        c = np.where(moving, limits / tangent_size, np.inf)
+        d = np.where(moving, -row_curvatures / np.where(moving, row_tangents, 1.0), 0.0)
+        # Those intervals meet where, for every pair of rows, -c_j + d_j x <= c_k + d_k x.
+        slope = d[:, :, None] - d[:, None, :]
+        pair = np.where(slope > 0.0, (c[:, :, None] + c[:, None, :]) / slope, np.inf)
+        x_limit = np.minimum(x_limit, pair.min(axis=(1, 2)))
+        # Backward pass, the controllable sets [lo_i, hi_i]: from x_i the next x_i + 2 h u lies
+        # in [lo_{i+1}, hi_{i+1}] for some feasible u iff for every row
+        # lo_{i+1} - 2 h c <= e x <= hi_{i+1} + 2 h c, where e = 1 + 2 h d.
+        e = 1.0 + 2.0 * h * d[:-1]
+        rising = moving[:-1] & (e > 0.0)
+        falling = moving[:-1] & (e < 0.0)
+        size = np.abs(np.where(rising | falling, e, 1.0))
+        rise_offsets = np.where(rising, 2.0 * h * c[:-1] / size, np.inf)
+        rise_gains = np.where(rising, 1.0 / size, 0.0)
+        fall_offsets = np.where(falling, 2.0 * h * c[:-1] / size, np.inf)
+        fall_gains = np.where(falling, 1.0 / size, 0.0)
+    count = len(x_limit)
+    end_start, end_last = end_speeds[0] ** 2, end_speeds[1] ** 2
+    if end_last > x_limit[-1]:
+        return None
+    # The passes are sequential: plain floats over each interval's rows (a numpy call per
+    # grid point costs more than its arithmetic). Rows that do not bound hold inf and 0.
+    lo, hi = [0.0] * count, [0.0] * count
+    lo[-1] = hi[-1] = end_last
+    for i, ra, rg, fa, fg, bound in zip(range(count - 2, -1, -1), rise_offsets[::-1].tolist(),
+                                        rise_gains[::-1].tolist(), fall_offsets[::-1].tolist(),
+                                        fall_gains[::-1].tolist(), x_limit[-2::-1].tolist()):
+        low, high = lo[i + 1], hi[i + 1]
+        hi[i] = min(bound, *[o + g * high for o, g in zip(ra, rg)],
+                    *[o - g * low for o, g in zip(fa, fg)])
+        lo[i] = max(0.0, *[g * low - o for o, g in zip(ra, rg)])
+        if lo[i] > hi[i]:
+            return None
+    if not lo[0] <= end_start <= hi[0]:
+        return None
+    # Forward pass: the largest next x reachable with a feasible u, within the sets.
+    x = [0.0] * count
+    x[0] = now = end_start
+    for i, c_row, d_row, twice in zip(range(count - 1), c.tolist(), d.tolist(),
+                                      (2.0 * steps).tolist()):
+        upper = min([ci + di * now for ci, di in zip(c_row, d_row)])
+        x[i + 1] = now = max(lo[i + 1], min(hi[i + 1], now + twice * upper))
+    return np.sqrt(x)
+
+
 class _ConstantAcceleration:
-    """The path parameter s(t) of TOPP-RA's solution: between grid points s_i the path
-    acceleration is constant, (sd_{i+1}^2 - sd_i^2) / (2 (s_{i+1} - s_i)) (the model of
-    toppra's ParametrizeConstAccel, evaluated here without its per-sample Python loop)."""
+    """The path parameter s(t) of a profile: between grid points s_i the path acceleration
+    is constant, (sd_{i+1}^2 - sd_i^2) / (2 (s_{i+1} - s_i))."""
 
     def __init__(self, grid: np.ndarray, sd: np.ndarray) -> None:
         ds = np.diff(grid)
