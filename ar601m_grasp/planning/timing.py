@@ -402,6 +402,9 @@ def reachability_profile(tangents: np.ndarray, curvatures: np.ndarray, steps: np
         rise_gains = np.where(rising, 1.0 / size, 0.0)
         fall_offsets = np.where(falling, 2.0 * h * c[:-1] / size, np.inf)
         fall_gains = np.where(falling, 1.0 / size, 0.0)
+        # While lo_{i+1} = 0 (everywhere but before a moving end) lo_i = 0 too (the offsets
+        # are positive) and the falling rows' bound is fixed.
+        at_rest = np.minimum(x_limit[:-1], fall_offsets.min(axis=1))
     count = len(x_limit)
     end_start, end_last = end_speeds[0] ** 2, end_speeds[1] ** 2
     if end_last > x_limit[-1]:
@@ -410,10 +413,14 @@ def reachability_profile(tangents: np.ndarray, curvatures: np.ndarray, steps: np
     # grid point costs more than its arithmetic). Rows that do not bound hold inf and 0.
     lo, hi = [0.0] * count, [0.0] * count
     lo[-1] = hi[-1] = end_last
-    for i, ra, rg, fa, fg, bound in zip(range(count - 2, -1, -1), rise_offsets[::-1].tolist(),
-                                        rise_gains[::-1].tolist(), fall_offsets[::-1].tolist(),
-                                        fall_gains[::-1].tolist(), x_limit[-2::-1].tolist()):
+    for i, ra, rg, fa, fg, bound, rest in zip(
+            range(count - 2, -1, -1), rise_offsets[::-1].tolist(), rise_gains[::-1].tolist(),
+            fall_offsets[::-1].tolist(), fall_gains[::-1].tolist(), x_limit[-2::-1].tolist(),
+            at_rest[::-1].tolist()):
         low, high = lo[i + 1], hi[i + 1]
+        if low == 0.0:
+            hi[i] = min(rest, *[o + g * high for o, g in zip(ra, rg)])
+            continue
         hi[i] = min(bound, *[o + g * high for o, g in zip(ra, rg)],
                     *[o - g * low for o, g in zip(fa, fg)])
         lo[i] = max(0.0, *[g * low - o for o, g in zip(ra, rg)])
