@@ -7,7 +7,9 @@ ladle's, 18 mm thick) taken from above at a random azimuth, or a standing one (2
 from the side. A problem counts as reachable when, for some of a few hand orientations, the
 grasp, the pre-grasp (6 cm back) and the lifted pose (10 cm up) have collision-free IK
 solutions (budget 10 ms each); draws without one are redrawn (and counted). Every plan starts
-from the arm hanging beside the table and ends with the lift.
+from the arm hanging beside the table and ends with the lift. The grasp pose's IK solution
+found in the draw is the plan's IK seed, as the pipeline passes its hand target's collision-
+free solution (``--no-seeds``: the planner solves the goals from scratch).
 
 Printed as markdown: success rate at the timeout, median and 95th percentile planning time
 (wall time of the whole plan_to_pose: IK goals, RRTConnect, shortcutting, straight approach
@@ -66,12 +68,15 @@ CHECKER_SAMPLES = 5000
 
 @dataclass(frozen=True)
 class Problem:
-    """A reach problem: start joints, palm grasp pose and the object, and how it is grasped."""
+    """A reach problem: start joints, palm grasp pose and the object, how it is grasped, and
+    the collision-free IK solution of the grasp pose that the draw found (what a hand target
+    hands the planner: the pipeline passes its candidate's ``q_target`` as ``ik_seeds``)."""
 
     start: np.ndarray
     T_target: np.ndarray
     target_object: SceneObject
     kind: str
+    q_grasp: np.ndarray
 
 
 def hand_axes(planner: ArmPlanner) -> np.ndarray:
@@ -98,8 +103,10 @@ def grasp_pose(planner: ArmPlanner, R_palm_G: np.ndarray, center: np.ndarray,
     return T
 
 
-def reachable(planner: ArmPlanner, ik: IkSolver, T: np.ndarray, obj: SceneObject) -> bool:
-    """Grasp, pre-grasp and lifted pose all have collision-free IK solutions."""
+def reachable(planner: ArmPlanner, ik: IkSolver, T: np.ndarray,
+              obj: SceneObject) -> np.ndarray | None:
+    """The grasp pose's IK solution if grasp, pre-grasp and lifted pose all have
+    collision-free ones, else None."""
     scene = planner.scene.with_object(obj)
     T_pre = T.copy()
     T_pre[:3, 3] -= planner.config.approach_distance * (T[:3, :3] @ planner.palm_normal)
@@ -107,11 +114,13 @@ def reachable(planner: ArmPlanner, ik: IkSolver, T: np.ndarray, obj: SceneObject
     T_lift[2, 3] += LIFT
     checks = ((T, CollisionMode.APPROACH), (T_pre, CollisionMode.TRANSIT),
               (T_lift, CollisionMode.LIFT))
+    solutions = []
     for pose, mode in checks:
         result = ik.solve(pose)
         if not result.success or not scene.is_valid(result.q, mode):
-            return False
-    return True
+            return None
+        solutions.append(result.q)
+    return solutions[0]
 
 
 def make_problems(planner: ArmPlanner, count: int, seed: int) -> tuple[list[Problem], int]:
@@ -140,8 +149,9 @@ def make_problems(planner: ArmPlanner, count: int, seed: int) -> tuple[list[Prob
                 y_axis = np.array([0.0, 0.0, -1.0])
             obj = SceneObject.cylinder(center, axis, spec['radius'], spec['length'])
             T = grasp_pose(planner, R_palm_G, center, y_axis, normal)
-            if reachable(planner, ik, T, obj):
-                problems.append(Problem(start, T, obj, kind))
+            q_grasp = reachable(planner, ik, T, obj)
+            if q_grasp is not None:
+                problems.append(Problem(start, T, obj, kind, q_grasp))
                 break
     return problems, draws
 
@@ -164,11 +174,17 @@ def checker_rate(planner: ArmPlanner, seed: int) -> tuple[float, float]:
 STAGES = ('ik', 'rrt', 'simplify', 'cartesian', 'smoothing')
 
 
-def plan_one(planner: ArmPlanner, problem: Problem, timeout: float) -> dict:
+def plan(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool):
+    """``problem`` planned (with the grasp's IK solution as a seed if ``seeded``)."""
+    return planner.plan_to_pose(problem.start, problem.T_target, lift_height=LIFT,
+                                timeout=timeout, target_object=problem.target_object,
+                                ik_seeds=(problem.q_grasp,) if seeded else ())
+
+
+def plan_one(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool) -> dict:
     """One plan's figures: success, wall and CPU (thread) time [s], stages [s], checks."""
     cpu = time.thread_time()
-    result = planner.plan_to_pose(problem.start, problem.T_target, lift_height=LIFT,
-                                  timeout=timeout, target_object=problem.target_object)
+    result = plan(planner, problem, timeout, seeded)
     return {'success': result.success, 'wall': result.planning_time,
             'cpu': time.thread_time() - cpu, 'checks': result.collision_checks,
             'stages': {name: result.timings[name] for name in STAGES},
@@ -178,27 +194,28 @@ def plan_one(planner: ArmPlanner, problem: Problem, timeout: float) -> dict:
 def save_problems(problems: list[Problem], path: Path) -> None:
     """The problems as plain arrays (a worker of other code reads them)."""
     rows = [(p.start, p.T_target, p.target_object.kind, np.array(p.target_object.center),
-             np.array(p.target_object.rotation), np.array(p.target_object.size), p.kind)
-            for p in problems]
+             np.array(p.target_object.rotation), np.array(p.target_object.size), p.kind,
+             p.q_grasp) for p in problems]
     path.write_bytes(pickle.dumps(rows))
 
 
 def load_problems(path: Path) -> list[Problem]:
-    return [Problem(start, T, SceneObject(kind, center, rotation, size), problem_kind)
-            for start, T, kind, center, rotation, size, problem_kind
+    return [Problem(start, T, SceneObject(kind, center, rotation, size), problem_kind, q_grasp)
+            for start, T, kind, center, rotation, size, problem_kind, q_grasp
             in pickle.loads(path.read_bytes())]
 
 
-def worker(problems_file: Path, timeout: float) -> None:
+def worker(problems_file: Path, timeout: float, seeded: bool) -> None:
     """Plan the problems whose indices arrive on stdin, one JSON line out per problem."""
     planner = ArmPlanner(RobotModel(), SceneConfig(), PlannerConfig(timeout=timeout))
     problems = load_problems(problems_file)
     print(json.dumps({'ready': True}), flush=True)
     for line in sys.stdin:
-        print(json.dumps(plan_one(planner, problems[int(line)], timeout)), flush=True)
+        print(json.dumps(plan_one(planner, problems[int(line)], timeout, seeded)), flush=True)
 
 
-def compare(baseline: Path, problems: list[Problem], timeout: float) -> dict[str, list[dict]]:
+def compare(baseline: Path, problems: list[Problem], timeout: float,
+            seeded: bool) -> dict[str, list[dict]]:
     """Each problem planned by a worker on ``baseline``'s code and one on this checkout's,
     alternately (which goes first alternates too)."""
     results: dict[str, list[dict]] = {'baseline': [], 'this': []}
@@ -209,7 +226,7 @@ def compare(baseline: Path, problems: list[Problem], timeout: float) -> dict[str
         for name, root in (('baseline', baseline), ('this', HERE)):
             workers[name] = subprocess.Popen(
                 [sys.executable, __file__, '--worker', str(root), str(problems_file),
-                 '--timeout', str(timeout)],
+                 '--timeout', str(timeout)] + ([] if seeded else ['--no-seeds']),
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         try:
             for process in workers.values():
@@ -247,11 +264,12 @@ def summary(runs: list[dict]) -> dict[str, float]:
 
 
 def print_comparison(baseline: Path, results: dict[str, list[dict]], problems: list[Problem],
-                     timeout: float) -> None:
+                     timeout: float, seeded: bool) -> None:
     base, this = summary(results['baseline']), summary(results['this'])
     count = len(problems)
     print(f'## Arm planning, baseline ({baseline}) and this checkout ({HERE}), alternately: '
-          f'{count} problems, {timeout:g} s timeout\n')
+          f'{count} problems, {timeout:g} s timeout, '
+          + ("seeded with the grasp's IK solution\n" if seeded else 'no IK seeds\n'))
     print('| metric | baseline | this | this / baseline |')
     print('|---|---:|---:|---:|')
     for key in base:
@@ -278,10 +296,13 @@ def main() -> None:
     parser.add_argument('--timeout', type=float, default=1.0, help='per plan [s]')
     parser.add_argument('--baseline', type=Path, default=None, metavar='ROOT',
                         help='another checkout to compare with, alternately')
+    parser.add_argument('--no-seeds', action='store_true',
+                        help="plan without the grasp's IK solution as a seed (from scratch)")
     parser.add_argument('--worker', nargs=2, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    seeded = not args.no_seeds
     if args.worker is not None:
-        worker(Path(args.worker[1]), args.timeout)
+        worker(Path(args.worker[1]), args.timeout, seeded)
         return
 
     model = RobotModel()
@@ -290,17 +311,15 @@ def main() -> None:
     problems, draws = make_problems(planner, args.problems, args.seed)
     setup_seconds = time.perf_counter() - began
     if args.baseline is not None:
-        print_comparison(args.baseline, compare(args.baseline, problems, args.timeout),
-                         problems, args.timeout)
+        print_comparison(args.baseline, compare(args.baseline, problems, args.timeout, seeded),
+                         problems, args.timeout, seeded)
         return
     rate, cost_us = checker_rate(planner, args.seed)
 
     results, cpu = [], []
     for problem in problems:
         cpu_began = time.process_time()
-        results.append(planner.plan_to_pose(problem.start, problem.T_target, lift_height=LIFT,
-                                            timeout=args.timeout,
-                                            target_object=problem.target_object))
+        results.append(plan(planner, problem, args.timeout, seeded))
         cpu.append(time.process_time() - cpu_began)
     ok = [r for r in results if r.success]
     wall_ms = np.array([r.planning_time for r in results]) * 1e3
@@ -311,7 +330,8 @@ def main() -> None:
     kinds = {kind: sum(p.kind == kind for p in problems) for kind in ('lying', 'standing')}
 
     print(f'## Arm planning: {len(problems)} reachable table-top problems '
-          f'(seed {args.seed}; {draws} draws, {kinds["lying"]} lying handles from above, '
+          f'(seed {args.seed}; ' + ('IK seeded; ' if seeded else 'no IK seeds; ')
+          + f'{draws} draws, {kinds["lying"]} lying handles from above, '
           f'{kinds["standing"]} standing from the side; set up in {setup_seconds:.1f} s)\n')
     print('| metric | value | target |')
     print('|---|---|---|')

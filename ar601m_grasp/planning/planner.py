@@ -151,7 +151,8 @@ class ArmPlanner:
                 stops by it; smoothing a found path (a few ms) completes after it.
             target_object: the object to be grasped, as seen (padded in transit).
             ik_seeds: arm configurations (n_arm,) [rad] near a solution of the grasp pose
-                (e.g. the hand target's collision-free one): the IK starts from them first.
+                (e.g. the hand target's collision-free one): the IK starts from them first,
+                and their solutions' approaches and lifts are tried before any other.
         Returns:
             A PlanResult; success False with a message when no plan was found.
         Raises:
@@ -249,11 +250,12 @@ class ArmPlanner:
         """Feasible goals, nearest to the start first; raises when there are none.
 
         IK of the grasp pose (the tightest spot: hand at the object, near the table) from the
-        given seeds, the start, then random seeds. Each batch of ``ik_candidates`` distinct
-        solutions valid for the approach is tried nearest to the start first: the approach
-        traced backwards from the grasp to the pre-grasp (which must be valid in transit),
-        then the lift. The search stops when ``goal_candidates`` are feasible or
-        ``ik_attempts`` (plus one per given seed) solves are spent.
+        given seeds, the start, then random seeds. The given seeds' solutions are tried first,
+        by themselves; then each batch of ``ik_candidates`` distinct solutions valid for the
+        approach is tried nearest to the start first: the approach traced backwards from the
+        grasp to the pre-grasp (which must be valid in transit), then the lift. The search
+        stops when ``goal_candidates`` are feasible or ``ik_attempts`` (plus one per given
+        seed) solves are spent.
         """
         config = self.config
         rng = np.random.default_rng(config.seed)
@@ -284,7 +286,10 @@ class ArmPlanner:
                     reasons.append('grasp in ' + scene.describe_collision(
                         result.q, CollisionMode.APPROACH))
             timings['ik'] += time.perf_counter() - stage
-            if len(batch) < config.ik_candidates and \
+            # The caller's seeds (a hand target's own solution) are tried on their own first:
+            # when one gives a feasible approach and lift, no solve from scratch is made.
+            seeded = attempt == len(ik_seeds) - 1 and bool(batch)
+            if len(batch) < config.ik_candidates and not seeded and \
                     attempt < config.ik_attempts + len(ik_seeds) - 1:
                 continue
             stage = time.perf_counter()

@@ -91,6 +91,46 @@ class _CheckCounter:
         self.count = 0
 
 
+class _SharedPool:
+    """One broad-phase manager pool (one thread) of a scene's geometry, shared by its batch
+    checkers: building a pool costs ~150 us and a plan uses six (three modes, full and
+    scaled paddings); switching its paddings and active pairs to another checker's costs a
+    few microseconds (one call for the margins, one per pair whose activity differs)."""
+
+    def __init__(self, model: pin.Model, geometry_model: pin.GeometryModel) -> None:
+        self.pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
+            model, geometry_model, 1)
+        self.data = self.pool.getGeometryData(0)
+        self.geometry_model = geometry_model
+        self.active = np.ones(len(geometry_model.collisionPairs), dtype=bool)
+        # Which checker's paddings and pairs are set: a token, not the checker (which holds
+        # this pool: a reference back would make a cycle, and coal's data would wait for the
+        # cyclic collector).
+        self.owner = -1
+        self._tokens = itertools.count()
+
+    def token(self) -> int:
+        """A new checker's token for ``select``."""
+        return next(self._tokens)
+
+    def select(self, owner: int, margins: np.ndarray, active: np.ndarray) -> None:
+        """Set the margins (a symmetric matrix over the geometries [m]) and active pairs (a
+        mask over the collision pairs) of the checker ``owner`` (its token), unless they are
+        set already."""
+        if self.owner is owner:
+            return
+        data = self.data
+        data.setSecurityMargins(self.geometry_model, margins, True, False)
+        for k in np.flatnonzero(active != self.active).tolist():
+            if active[k]:
+                data.activateCollisionPair(k)
+            else:
+                data.deactivateCollisionPair(k)
+        self.active = active.copy()
+        self.pool.update(data)
+        self.owner = owner
+
+
 class BatchChecker:
     """Collision tests of many arm configurations in one compiled call.
 
@@ -99,30 +139,32 @@ class BatchChecker:
     state checked through ``PlanningScene.state_checker`` costs ~14 us, ~4 us of it coal's;
     here the Python overhead is paid once per batch). The same pairs, paddings and broad
     phase as ``state_checker``, so the same answers (compared on random states in the tests).
-    Joint limits are not tested. It holds no reference to a scene or planner.
+    The pool is the scene's (``_SharedPool``), set to this checker's paddings and pairs
+    before each call. Joint limits are not tested. It holds no reference to a scene or
+    planner.
     """
 
-    def __init__(self, model: pin.Model, geometry_model: pin.GeometryModel,
-                 margins: Sequence[float], active: Sequence[bool],
+    def __init__(self, shared: _SharedPool, margins: Sequence[float], active: Sequence[bool],
                  counter: _CheckCounter) -> None:
-        self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
-            model, geometry_model, 1)
-        data = self._pool.getGeometryData(0)
-        for k, (margin, on) in enumerate(zip(margins, active)):
-            data.collisionRequests[k].security_margin = margin
-            if not on:
-                data.deactivateCollisionPair(k)
-        self._pool.update(data)
+        geometry_model = shared.geometry_model
+        self._margins = np.zeros((len(geometry_model.geometryObjects),) * 2)
+        for pair, margin in zip(geometry_model.collisionPairs, margins):
+            self._margins[pair.first, pair.second] = margin
+            self._margins[pair.second, pair.first] = margin
+        self._active = np.array(active, dtype=bool)
+        self._shared = shared
+        self._token = shared.token()
         self._counter = counter
-        self.n = model.nq
 
     def first_collision(self, states: np.ndarray) -> int | None:
         """The index of the first of ``states`` (M, n) [rad] in collision, or None; the
         states after it are not tested."""
         if len(states) == 0:
             return None
+        shared = self._shared
+        shared.select(self._token, self._margins, self._active)
         columns = np.asfortranarray(np.asarray(states, dtype=np.float64).T)
-        hits = np.asarray(pin.computeCollisionsInParallel(1, self._pool, columns, True, True))
+        hits = np.asarray(pin.computeCollisionsInParallel(1, shared.pool, columns, True, True))
         first = int(np.argmax(hits)) if hits.any() else None
         self._counter.count += len(states) if first is None else first + 1
         return first
@@ -209,6 +251,7 @@ class PlanningScene:
         # Made on first use (a scene per plan uses one or two of the three modes here).
         self._geometry_data: dict[CollisionMode, pin.GeometryData] = {}
         self._batch_checkers: dict[tuple[CollisionMode, float], BatchChecker] = {}
+        self._shared_pool: _SharedPool | None = None
 
     # --- queries -----------------------------------------------------------------------------
     def is_valid(self, q_arm: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT) -> bool:
@@ -285,8 +328,10 @@ class PlanningScene:
         if checker is None:
             if not 0.0 < padding_scale <= 1.0:
                 raise InvalidInputError(f'padding_scale must be in (0, 1], got {padding_scale}')
+            if self._shared_pool is None:
+                self._shared_pool = _SharedPool(self.pin_model, self.geometry_model)
             checker = self._batch_checkers[key] = BatchChecker(
-                self.pin_model, self.geometry_model,
+                self._shared_pool,
                 [pair.padding * padding_scale for pair in self.pairs],
                 [mode in pair.modes for pair in self.pairs], self._check_counter)
         return checker
