@@ -12,11 +12,12 @@ from __future__ import annotations
 import math
 import time
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
 from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
-from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
+from ar601m_grasp.planning.scene import CollisionMode, PlanningScene, densify_with_owner
 from ar601m_grasp.robot.ik import IkSolver
 
 # The seeded step solver: iterations before falling back to the full IK, and its damping
@@ -84,8 +85,7 @@ class _StepSolver:
         position_tolerance = self.position_tolerance
         orientation_tolerance = self.orientation_tolerance
         jacobians, place, log6 = pin.computeJointJacobians, pin.updateFramePlacement, pin.log6
-        frame_jacobian, local, solve = pin.getFrameJacobian, pin.ReferenceFrame.LOCAL, \
-            np.linalg.solve
+        frame_jacobian, local, llt = pin.getFrameJacobian, pin.ReferenceFrame.LOCAL, eigenpy.LLT
         for _ in range(STEP_ITERATIONS):
             jacobians(model, data, q)  # forward kinematics included
             current = place(model, data, frame_id)
@@ -97,7 +97,8 @@ class _StepSolver:
                     and math.sqrt(float(angular @ angular)) <= orientation_tolerance):
                 return q
             J = frame_jacobian(model, data, frame_id, local)
-            step = J.T @ solve(J @ J.T + damped, error)
+            # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
+            step = J.T @ llt(J @ J.T + damped).solve(error)
             q = np.minimum(np.maximum(q + step, lower), upper)
         return None
 
@@ -131,6 +132,7 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
     poses = interpolate_poses(T_from, T_to, step=step, rotation_step=rotation_step)
     stepper = _StepSolver(ik, scene)
     waypoints = [q_start]
+    made = [0]  # the interpolation step each waypoint reaches
     for k, T in enumerate(poses[1:], start=1):
         remaining = deadline - time.perf_counter()
         if remaining <= 0.0:
@@ -146,6 +148,8 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
                 gone = float(np.linalg.norm(poses[k - 1][:3, 3] - T_from[:3, 3]))
                 if min_distance is not None and gone >= min_distance:
                     break  # far enough: the motion ends where the branch does
+                # A collision before this step is what a step-by-step check met first.
+                _check_collisions(scene, waypoints, made, poses, T_from, mode, resolution)
             if not result.success:
                 raise PlanningError(
                     f'{mode.value}: no IK solution {travelled * 1e3:.0f} mm along the straight '
@@ -157,14 +161,28 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
                     f'{max_joint_jump} rad) {travelled * 1e3:.0f} mm along the straight '
                     'motion: a singularity or a joint limit is in the way')
             steps = [result.q]
-        bad = scene.first_invalid(np.stack([waypoints[-1], *steps]), mode,
-                                  resolution=resolution)
-        if bad is not None:
-            raise PlanningError(
-                f'{mode.value}: {scene.describe_collision(bad, mode)} '
-                f'{travelled * 1e3:.0f} mm along the straight motion')
         waypoints.extend(steps)
+        made.extend([k] * len(steps))
+    # All segments in one batch (the straight motions are rarely in collision: a check per
+    # step cost a call per step).
+    _check_collisions(scene, waypoints, made, poses, T_from, mode, resolution)
     return np.array(waypoints)
+
+
+def _check_collisions(scene: PlanningScene, waypoints: list[np.ndarray], made: list[int],
+                      poses: np.ndarray, T_from: np.ndarray, mode: CollisionMode,
+                      resolution: float) -> None:
+    """Raise PlanningError at the first collision on the polyline ``waypoints`` (checked every
+    ``resolution`` [rad]), naming how far along the straight motion its step lies."""
+    path = np.array(waypoints)
+    dense, owner = densify_with_owner(path, resolution)
+    bad = scene.first_invalid_index(dense, mode)
+    if bad is None:
+        return
+    k = made[int(owner[bad])]
+    travelled = float(np.linalg.norm(poses[k][:3, 3] - T_from[:3, 3]))
+    raise PlanningError(f'{mode.value}: {scene.describe_collision(dense[bad], mode)} '
+                        f'{travelled * 1e3:.0f} mm along the straight motion')
 
 
 def _follow(stepper: _StepSolver, q: np.ndarray, T_from: np.ndarray, T_to: np.ndarray,

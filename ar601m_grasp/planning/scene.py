@@ -352,6 +352,15 @@ class PlanningScene:
         """The first of ``states`` (M, n_arm) [rad] outside the limits or in collision (paddings
         times ``padding_scale``), or None."""
         states = check_finite('states', states, shape=(-1, self.model.n_arm))
+        index = self.first_invalid_index(states, mode, padding_scale=padding_scale)
+        return None if index is None else states[index]
+
+    def first_invalid_index(self, states: np.ndarray,
+                            mode: CollisionMode = CollisionMode.TRANSIT, *,
+                            padding_scale: float = 1.0) -> int | None:
+        """The index of the first of ``states`` (M, n_arm) [rad] outside the limits or in
+        collision (paddings times ``padding_scale``), or None; the states are not checked
+        for shape or finiteness (see first_invalid_state)."""
         outside = np.any((states < self.model.arm_lower) | (states > self.model.arm_upper),
                          axis=1)
         # Up to the first state outside the limits: no state after it is tested.
@@ -359,8 +368,8 @@ class PlanningScene:
         first = self.batch_checker(mode, padding_scale=padding_scale).first_collision(
             states[:end])
         if first is not None:
-            return states[first]
-        return states[end] if end < len(states) else None
+            return first
+        return end if end < len(states) else None
 
     @property
     def checks(self) -> int:
@@ -505,14 +514,22 @@ def _pair_memo(urdf: str, mtime_ns: int, size: int, arm_joints: tuple[str, ...],
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:
     """The polyline ``path`` (N, n) sampled so that no joint moves more than ``resolution``
     between consecutive rows; the waypoints are kept. Returns (M, n)."""
+    return densify_with_owner(path, resolution)[0]
+
+
+def densify_with_owner(path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    """``densify(path, resolution)`` and, per row, the index of the waypoint that ends its
+    segment (0 for the first row) (M,)."""
     if not np.isfinite(resolution) or resolution <= 0.0:
         raise InvalidInputError(f'resolution must be > 0 rad, got {resolution}')
     path = np.asarray(path, dtype=float)
     if len(path) < 2:
-        return path.copy()
-    rows = [path[:1]]
-    for a, b in itertools.pairwise(path):
-        steps = max(1, int(np.ceil(np.abs(b - a).max() / resolution)))
-        fractions = np.arange(1, steps + 1)[:, None] / steps
-        rows.append(a + fractions * (b - a))
-    return np.vstack(rows)
+        return path.copy(), np.zeros(len(path), dtype=int)
+    deltas = np.diff(path, axis=0)
+    counts = np.maximum(1, np.ceil(np.abs(deltas).max(axis=1) / resolution).astype(int))
+    segment = np.repeat(np.arange(len(deltas)), counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    fractions = (np.arange(len(segment)) - starts + 1) / np.repeat(counts, counts)
+    rows = path[segment] + fractions[:, None] * deltas[segment]
+    return (np.vstack([path[:1], rows]),
+            np.concatenate([[0], segment + 1]))
