@@ -1,6 +1,8 @@
 """The planner's fast paths give the answers of the slow ones: batched collision checks, the
 batched edge validator of RRTConnect, the memo of collision pairs, the IK on the arm model."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -10,9 +12,10 @@ from ar601m_grasp.planning import (
     PlanningScene,
     SceneConfig,
     SceneObject,
+    densify,
 )
 from ar601m_grasp.planning import CollisionTableConfig as TableConfig
-from ar601m_grasp.planning.rrt import _bisection_order
+from ar601m_grasp.planning.rrt import _bisection_order, edge_states
 from ar601m_grasp.robot.arm_model import shared_arm_model
 
 TABLE = TableConfig()
@@ -125,3 +128,44 @@ def test_ik_arm_model_places_every_frame_as_the_full_model(robot_model):
             np.testing.assert_allclose(data.oMf[arm.getFrameId(frame)].homogeneous,
                                        expected[frame], atol=1e-12)
 
+
+
+def test_a_free_straight_edge_skips_the_search(scene, robot_model):
+    """Goals whose straight edge from the start is free (OMPL's states for it, in one batch)
+    are reached by that edge, the first such goal; a blocked one is searched for."""
+    lower, upper = robot_model.arm_lower, robot_model.arm_upper
+    check = scene.state_checker(CollisionMode.TRANSIT)
+    batch = scene.batch_checker(CollisionMode.TRANSIT)
+    planner = JointSpacePlanner(lower, upper, check, resolution=0.04, planner_range=2.0,
+                                motion_valid=batch.all_free)
+    rng = np.random.default_rng(5)
+    free = [q for q in (robot_model.random_arm_configuration(rng) for _ in range(400))
+            if check(q)]
+    direct = blocked = None
+    for a, b in itertools.combinations(free[:40], 2):
+        edge = densify(np.stack([a, b]), 0.01)
+        clear = batch.all_free(edge)
+        if clear and direct is None:
+            direct = (a, b)
+        if not clear and blocked is None:
+            blocked = (a, b)
+    assert direct is not None and blocked is not None
+    start, goal = direct
+    path = planner.plan(start, np.stack([blocked[1], goal]) if not batch.all_free(
+        densify(np.stack([start, blocked[1]]), 0.01)) else goal[None, :], timeout=5.0,
+        simplify_time=1.0, seed=3)
+    np.testing.assert_array_equal(path.waypoints, np.stack([start, goal]))
+    assert path.planning_time == 0.0
+    start, goal = blocked
+    path = planner.plan(start, goal[None, :], timeout=5.0, simplify_time=1.0, seed=3)
+    assert len(path.waypoints) > 2
+    assert batch.all_free(densify(path.waypoints, 0.04))
+
+
+@pytest.mark.parametrize('count', [1, 2, 7, 50])
+def test_edge_states_are_ompls_interpolation_in_bisection_order(count):
+    a, b = np.linspace(-1.0, 1.0, 7), np.linspace(0.5, -0.3, 7)
+    states = edge_states(a, b, count)
+    expected = a + (b - a) * (_bisection_order(count)[:, None] / count)
+    np.testing.assert_allclose(states, expected, atol=1e-15)
+    np.testing.assert_array_equal(states[0], b)

@@ -10,6 +10,7 @@ collision checks are the edges' of RRTConnect and the shortcutting).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -60,19 +61,32 @@ class _BatchMotionValidator(ob.MotionValidator):
         self._n = n
         self._motion_valid = motion_valid
         self._index = range(n)
-        self._orders: dict[int, np.ndarray] = {}  # test order of the steps, by step count
 
     def checkMotion(self, s1: ob.State, s2: ob.State) -> bool:  # noqa: N802 (OMPL's name)
         # At least the end state, as OMPL's validator (which tests it first) does.
         count = max(1, int(self._space.validSegmentCount(s1, s2)))
         a = np.array([s1[i] for i in self._index])
         b = np.array([s2[i] for i in self._index])
-        order = self._orders.get(count)
-        if order is None:
-            order = self._orders[count] = _bisection_order(count)
-        states = a + (b - a) * (order[:, None] / count)
-        states[order == count] = b
-        return bool(self._motion_valid(states))
+        return bool(self._motion_valid(edge_states(a, b, count)))
+
+
+def edge_states(a: np.ndarray, b: np.ndarray, count: int) -> np.ndarray:
+    """The states (count, n) [rad] OMPL's discrete motion validator tests on the edge from
+    ``a`` to ``b`` (n,) in ``count`` pieces, in its order (``_bisection_order``): the end
+    ``b`` exactly, first."""
+    fractions = _bisection_fractions(count)
+    states = a + (b - a) * fractions
+    states[0] = b
+    return states
+
+
+@functools.lru_cache(maxsize=1024)
+def _bisection_fractions(count: int) -> np.ndarray:
+    """``_bisection_order(count) / count`` as a column (count, 1), made once per count per
+    process (a plan's edges have a few dozen counts; each order cost ~50 us to build)."""
+    fractions = (_bisection_order(count) / count)[:, None]
+    fractions.setflags(write=False)
+    return fractions
 
 
 def _bisection_order(count: int) -> np.ndarray:
@@ -143,6 +157,7 @@ class JointSpacePlanner:
         self._si.setStateValidityChecker(is_valid)
         self._si.setStateValidityCheckingResolution(
             min(1.0, resolution / self._space.getMaximumExtent()))
+        self._motion_valid = motion_valid
         if motion_valid is not None:
             self._si.setMotionValidator(
                 _BatchMotionValidator(self._si, self._space, self.n, motion_valid))
@@ -152,7 +167,8 @@ class JointSpacePlanner:
              simplify_time: float, shortcut_passes: int = 6,
              seed: int | None = None) -> JointPath:
         """A collision-free path from ``start`` (n,) to the nearest reachable row of ``goals``
-        (K, n) [rad], shortcut for ``simplify_time`` [s].
+        (K, n) [rad], shortcut for ``simplify_time`` [s]; with a batch test, the straight edge
+        to the first goal it reaches free, if there is one (no search then).
 
         With ``seed``, the search and the shortcutting sample from ``seed_ompl(seed)``: the
         same call gives the same path as long as neither runs out of time. Without, they
@@ -168,6 +184,11 @@ class JointSpacePlanner:
             raise InvalidInputError('goals must hold at least one configuration')
         if not np.isfinite(timeout) or timeout <= 0.0:
             raise InvalidInputError(f'timeout must be > 0 s, got {timeout}')
+        direct = self._direct(start, goals)
+        if direct is not None:
+            waypoints = np.stack([start, goals[direct]])
+            return JointPath(waypoints=waypoints, goal_index=direct, planning_time=0.0,
+                             simplify_time=0.0)
         problem = ob.ProblemDefinition(self._si)
         problem.addStartState(self._state(start))
         goal_states = ob.GoalStates(self._si)
@@ -200,6 +221,19 @@ class JointSpacePlanner:
         waypoints[0] = start
         return JointPath(waypoints=waypoints, goal_index=goal_index,
                          planning_time=planning_time, simplify_time=simplify_seconds)
+
+    def _direct(self, start: np.ndarray, goals: np.ndarray) -> int | None:
+        """The first of ``goals`` whose straight edge from ``start`` is free (the states
+        OMPL's motion validator would test), or None; only with a batch test: then RRTConnect
+        and the shortcutting would only find that edge at more cost."""
+        if self._motion_valid is None:
+            return None
+        first = self._state(start)
+        for index, goal in enumerate(goals):
+            count = max(1, int(self._space.validSegmentCount(first, self._state(goal))))
+            if self._motion_valid(edge_states(start, goal, count)):
+                return index
+        return None
 
     def _shortcut(self, path: og.PathGeometric, deadline: float, max_passes: int) -> None:
         """Shortcut ``path`` in place until no pass helps, ``max_passes`` passes ran, or
