@@ -103,6 +103,10 @@ class _SharedPool:
         self.data = self.pool.getGeometryData(0)
         self.geometry_model = geometry_model
         self.active = np.ones(len(geometry_model.collisionPairs), dtype=bool)
+        self.count = len(geometry_model.geometryObjects)
+        pairs = geometry_model.collisionPairs
+        self.first = np.array([pair.first for pair in pairs], dtype=int)
+        self.second = np.array([pair.second for pair in pairs], dtype=int)
         # Which checker's paddings and pairs are set: a token, not the checker (which holds
         # this pool: a reference back would make a cycle, and coal's data would wait for the
         # cyclic collector).
@@ -144,13 +148,12 @@ class BatchChecker:
     planner.
     """
 
-    def __init__(self, shared: _SharedPool, margins: Sequence[float], active: Sequence[bool],
+    def __init__(self, shared: _SharedPool, margins: np.ndarray, active: np.ndarray,
                  counter: _CheckCounter) -> None:
-        geometry_model = shared.geometry_model
-        self._margins = np.zeros((len(geometry_model.geometryObjects),) * 2)
-        for pair, margin in zip(geometry_model.collisionPairs, margins):
-            self._margins[pair.first, pair.second] = margin
-            self._margins[pair.second, pair.first] = margin
+        """``margins`` [m] and ``active`` (bool) per collision pair of the pool's geometry."""
+        self._margins = np.zeros((shared.count,) * 2)
+        self._margins[shared.first, shared.second] = margins
+        self._margins[shared.second, shared.first] = margins
         self._active = np.array(active, dtype=bool)
         self._shared = shared
         self._token = shared.token()
@@ -248,6 +251,9 @@ class PlanningScene:
         for pair in self.pairs:
             self.geometry_model.addCollisionPair(pin.CollisionPair(
                 self.body_names.index(pair.first), self.body_names.index(pair.second)))
+        self._pair_paddings = np.array([pair.padding for pair in self.pairs])
+        self._pair_modes = {mode: np.array([mode in pair.modes for pair in self.pairs],
+                                           dtype=bool) for mode in CollisionMode}
         # Made on first use (a scene per plan uses one or two of the three modes here).
         self._geometry_data: dict[CollisionMode, pin.GeometryData] = {}
         self._batch_checkers: dict[tuple[CollisionMode, float], BatchChecker] = {}
@@ -259,9 +265,9 @@ class PlanningScene:
         q_arm = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
         if not self.model.within_limits(q_arm):
             return False
-        self._check_counter.count += 1
-        return not pin.computeCollisions(self.pin_model, self._data, self.geometry_model,
-                                         self._mode_data_of(mode), q_arm, True)
+        # The mode's batch checker: the same pairs and paddings as a GeometryData of the
+        # mode, which cost ~0.3 ms a mode to make, per scene (a scene per plan).
+        return self.batch_checker(mode).first_collision(q_arm[None, :]) is None
 
     def colliding_pairs(self, q_arm: np.ndarray,
                         mode: CollisionMode = CollisionMode.TRANSIT) -> list[tuple[str, str]]:
@@ -331,9 +337,8 @@ class PlanningScene:
             if self._shared_pool is None:
                 self._shared_pool = _SharedPool(self.pin_model, self.geometry_model)
             checker = self._batch_checkers[key] = BatchChecker(
-                self._shared_pool,
-                [pair.padding * padding_scale for pair in self.pairs],
-                [mode in pair.modes for pair in self.pairs], self._check_counter)
+                self._shared_pool, self._pair_paddings * padding_scale,
+                self._pair_modes[mode], self._check_counter)
         return checker
 
     def first_invalid(self, path: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT, *,
