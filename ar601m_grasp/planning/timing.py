@@ -74,6 +74,9 @@ KNOT_OFFSET = 1e-3
 # Grid points closer than this fraction of a uniform step to a knot point are dropped.
 MIN_GRID_GAP = 0.05
 SplineKind = Literal['cubic', 'pchip']
+# A profile's samples: times (K,) [s], s (K,) [rad], joint velocities and accelerations
+# (K, n), and the stretch its worst sample needs (<= 1: none).
+_Samples = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]
 SPLINE_BOUNDARY = 'clamped'  # zero tangent at both ends: the motion starts and ends at rest
 
 
@@ -207,13 +210,20 @@ class TrajectoryTimer:
         spline = path.spline()
         fallback = self._trapezoid_profile(spline, path.length, path.s)
         found = self._optimal_profile(path, count)
-        profile = fallback if found is None or fallback.duration < found[0] else found[1]
+        samples: _Samples | None = None
+        if found is None or fallback.duration < found[0]:
+            profile = fallback
+        else:
+            _, profile, samples = found
         stretch = 1.0
         for _ in range(MAX_STRETCHES):
-            times = _sample_times(stretch * profile.duration, self.sample_period)
-            s, velocities, accelerations = _evaluate(spline, profile, times, stretch)
-            # The samples returned are the samples checked; stretch until all are inside.
-            ratio = float(self._excess(velocities, accelerations).max())
+            if samples is None or stretch != 1.0:
+                times = _sample_times(stretch * profile.duration, self.sample_period)
+                s, velocities, accelerations = _evaluate(spline, profile, times, stretch)
+                # The samples returned are the samples checked; stretch until all are inside.
+                ratio = float(self._excess(velocities, accelerations).max())
+            else:  # the profile's own samples, evaluated while it was found
+                times, s, velocities, accelerations, ratio = samples
             if ratio <= 1.0:
                 break
             stretch *= ratio * (1.0 + STRETCH_MARGIN)
@@ -231,10 +241,10 @@ class TrajectoryTimer:
         return np.maximum((np.abs(velocities) / self.velocity_limits).max(axis=1),
                           np.sqrt((np.abs(accelerations) / self.acceleration_limits).max(axis=1)))
 
-    def _optimal_profile(self, path: SmoothPath,
-                         count: int) -> tuple[float, _ConstantAcceleration] | None:
-        """The time-optimal s(t) along ``path`` and its duration once stretched to the limits
-        at its samples [s], or None if it stalls.
+    def _optimal_profile(self, path: SmoothPath, count: int
+                         ) -> tuple[float, _ConstantAcceleration, _Samples] | None:
+        """The time-optimal s(t) along ``path``, its duration once stretched to the limits
+        at its samples [s] and its unstretched samples, or None if it stalls.
 
         The grid: ``count`` uniform points, and the knots, where a cubic's |d2q/ds2| peaks
         (either side of each for PCHIP, whose d2q/ds2 steps there). Where a sample between
@@ -264,11 +274,11 @@ class TrajectoryTimer:
                 return found
         return None
 
-    def _refined(self, spline: PPoly, grid: np.ndarray,
-                 ends: tuple[float, float]) -> tuple[float, _ConstantAcceleration] | None:
+    def _refined(self, spline: PPoly, grid: np.ndarray, ends: tuple[float, float]
+                 ) -> tuple[float, _ConstantAcceleration, _Samples] | None:
         """The profile on ``grid`` from and to the path speeds ``ends`` [rad/s], refined, and
         its stretched duration [s] (see _optimal_profile); None if it stalls on ``grid``."""
-        best: tuple[float, _ConstantAcceleration] | None = None
+        best: tuple[float, _ConstantAcceleration, _Samples] | None = None
         for _ in range(MAX_REFINEMENTS + 1):
             sd = reachability_profile(spline(grid, 1), spline(grid, 2), np.diff(grid),
                                       velocity_limits=self.velocity_limits,
@@ -283,9 +293,10 @@ class TrajectoryTimer:
             times = _sample_times(profile.duration, self.sample_period)
             s, velocities, accelerations = _evaluate(spline, profile, times)
             excess = self._excess(velocities, accelerations)
-            duration = profile.duration * max(1.0, float(excess.max()))
+            ratio = float(excess.max())
+            duration = profile.duration * max(1.0, ratio)
             if best is None or duration < best[0]:
-                best = (duration, profile)
+                best = (duration, profile, (times, s, velocities, accelerations, ratio))
             over = excess > 1.0 + REFINE_TOLERANCE
             if not over.any():
                 break
