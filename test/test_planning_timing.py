@@ -6,6 +6,7 @@ import pytest
 import toppra.algorithm
 import toppra.constraint
 import toppra.interpolator
+from scipy.interpolate import CubicSpline
 
 import ar601m_grasp.planning.timing as timing
 from ar601m_grasp.errors import InvalidInputError
@@ -285,3 +286,18 @@ def test_bad_inputs_are_rejected(timer):
                                    velocity_limits=VMAX,
                                    acceleration_limits=AMAX, sample_period=PERIOD)
     assert trajectory.duration > 0.0
+
+
+def test_clamped_cubic_is_scipys():
+    """Our clamped cubic spline gives scipy's CubicSpline (clamped) and its first two
+    derivatives, inside the knots and beyond them."""
+    rng = np.random.default_rng(13)
+    for count in (2, 3, 5, 12, 40):
+        values = np.cumsum(rng.uniform(-0.5, 0.5, (count, 7)), axis=0)
+        s = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.8, count - 1))])
+        ours = timing.clamped_cubic(s, values)
+        reference = CubicSpline(s, values, axis=0, bc_type='clamped')
+        x = np.linspace(-0.05, s[-1] + 0.05, 300)
+        for order in range(3):
+            np.testing.assert_allclose(ours(x, order), reference(x, order), atol=1e-9)
+        np.testing.assert_allclose(ours(s[[0, -1]], 1), 0.0, atol=1e-12)

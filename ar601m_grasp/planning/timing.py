@@ -36,7 +36,7 @@ from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
+from scipy.interpolate import PchipInterpolator, PPoly
 
 from ar601m_grasp.errors import InvalidInputError, PlanningError, check_finite
 from ar601m_grasp.robot.trajectory import Trajectory
@@ -77,13 +77,41 @@ SplineKind = Literal['cubic', 'pchip']
 # A profile's samples: times (K,) [s], s (K,) [rad], joint velocities and accelerations
 # (K, n), and the stretch its worst sample needs (<= 1: none).
 _Samples = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]
-SPLINE_BOUNDARY = 'clamped'  # zero tangent at both ends: the motion starts and ends at rest
 
 
 def _frozen(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     array = check_finite(name, value, shape=shape).copy()
     array.setflags(write=False)
     return array
+
+
+def clamped_cubic(s: np.ndarray, values: np.ndarray) -> PPoly:
+    """The C2 cubic spline through ``values`` (m + 1, n) at the increasing knots ``s``
+    (m + 1,), with zero tangent at both ends (the motion starts and ends at rest): scipy's
+    ``CubicSpline(s, values, axis=0, bc_type='clamped')``, a quarter of its cost here (the
+    test compares both). Knot slopes from the tridiagonal C2 conditions, then each piece in
+    Hermite form."""
+    h = np.diff(s)
+    delta = np.diff(values, axis=0) / h[:, None]
+    pieces = len(h)
+    slopes = np.zeros_like(values)
+    if pieces > 1:
+        # Interior knot k: h_k m_{k-1} + 2 (h_{k-1} + h_k) m_k + h_{k-1} m_{k+1}
+        #                = 3 (h_k delta_{k-1} + h_{k-1} delta_k), with m_0 = m_pieces = 0.
+        rows = np.arange(pieces - 1)
+        system = np.zeros((pieces - 1, pieces - 1))
+        system[rows, rows] = 2.0 * (h[:-1] + h[1:])
+        system[rows[1:], rows[:-1]] = h[2:]
+        system[rows[:-1], rows[1:]] = h[:-2]
+        slopes[1:-1] = np.linalg.solve(
+            system, 3.0 * (delta[:-1] * h[1:, None] + delta[1:] * h[:-1, None]))
+    width = h[:, None]
+    coefficients = np.empty((4, pieces, values.shape[1]))
+    coefficients[0] = (slopes[:-1] + slopes[1:] - 2.0 * delta) / width ** 2
+    coefficients[1] = (3.0 * delta - 2.0 * slopes[:-1] - slopes[1:]) / width
+    coefficients[2] = slopes[:-1]
+    coefficients[3] = values[:-1]
+    return PPoly.construct_fast(coefficients, s)
 
 
 class SmoothPath:
@@ -103,8 +131,8 @@ class SmoothPath:
             raise InvalidInputError('a path needs at least one waypoint')
         if kind not in ('cubic', 'pchip'):
             raise InvalidInputError(f"kind must be 'cubic' or 'pchip', got {kind!r}")
-        keep = [0] + [k for k in range(1, len(waypoints))
-                      if np.abs(waypoints[k] - waypoints[k - 1]).max() > DUPLICATE_TOLERANCE]
+        steps = np.abs(np.diff(waypoints, axis=0)).max(axis=1, initial=0.0)
+        keep = np.concatenate([[True], steps > DUPLICATE_TOLERANCE])
         self.kind = kind
         self.waypoints = waypoints[keep]
         chords = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
@@ -112,7 +140,7 @@ class SmoothPath:
         self.length = float(self.s[-1])
         self._spline: PPoly | None = None
         if len(self.waypoints) > 1 and kind == 'cubic':
-            self._spline = CubicSpline(self.s, self.waypoints, axis=0, bc_type=SPLINE_BOUNDARY)
+            self._spline = clamped_cubic(self.s, self.waypoints)
         elif len(self.waypoints) > 1:
             self._spline = PchipInterpolator(self.s, self.waypoints, axis=0)
 
