@@ -294,3 +294,28 @@ def test_an_approach_the_arm_cannot_make_whole_starts_nearer_the_grasp(planner, 
     height = begin[2] - T[2, 3]
     assert PlannerConfig().min_approach_distance - 1e-3 <= height < 0.5
     np.testing.assert_allclose(begin[:2], T[:2, 3], atol=1e-3)  # on the approach line
+
+
+def test_the_callers_ik_solution_is_the_goal_when_feasible(planner, problems, plans):
+    """A seed that solves the grasp pose (a hand target's solution) is tried before any other:
+    the plan grasps with it, even where a solution nearer to the start exists (the unseeded
+    plan's), and its collision-free trajectory ends there."""
+    _, start, T, obj, lift = problems[0]
+    nearest = plans[0].goal_q
+    scene = planner.scene.with_object(obj)
+    rng = np.random.default_rng(21)
+    seeded = []
+    for _ in range(40):
+        result = planner.ik.solve(T, seed=planner.model.random_arm_configuration(rng), rng=rng)
+        q = result.q
+        if not result.success or np.linalg.norm(q - nearest) < planner.config.goal_separation \
+                or not scene.is_valid(q, CollisionMode.APPROACH) \
+                or np.linalg.norm(q - start) <= np.linalg.norm(nearest - start):
+            continue
+        plan = planner.plan_to_pose(start, T, lift_height=lift, target_object=obj,
+                                    ik_seeds=(q,))
+        assert plan.success, plan.message
+        seeded.append(np.abs(plan.goal_q - q).max() < 1e-9)
+        if len(seeded) == 3:
+            break
+    assert seeded and any(seeded), 'no farther collision-free solution was taken as the goal'
