@@ -265,9 +265,12 @@ class PlanningScene:
         q_arm = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
         if not self.model.within_limits(q_arm):
             return False
-        # The mode's batch checker: the same pairs and paddings as a GeometryData of the
-        # mode, which cost ~0.3 ms a mode to make, per scene (a scene per plan).
-        return self.batch_checker(mode).first_collision(q_arm[None, :]) is None
+        # Its own GeometryData per mode, not the batch checker's pool: the hand target tests
+        # many states alternating modes, and switching the pool's paddings costs more than
+        # this (measured: 23 vs 29 us a state, alternating).
+        self._check_counter.count += 1
+        return not pin.computeCollisions(self.pin_model, self._data, self.geometry_model,
+                                         self._mode_data_of(mode), q_arm, True)
 
     def colliding_pairs(self, q_arm: np.ndarray,
                         mode: CollisionMode = CollisionMode.TRANSIT) -> list[tuple[str, str]]:
