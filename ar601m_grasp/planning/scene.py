@@ -91,6 +91,50 @@ class _CheckCounter:
         self.count = 0
 
 
+class _SharedPool:
+    """One broad-phase manager pool (one thread) of a scene's geometry, shared by its batch
+    checkers: building a pool costs ~150 us and a plan uses six (three modes, full and
+    scaled paddings); switching its paddings and active pairs to another checker's costs a
+    few microseconds (one call for the margins, one per pair whose activity differs)."""
+
+    def __init__(self, model: pin.Model, geometry_model: pin.GeometryModel) -> None:
+        self.pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
+            model, geometry_model, 1)
+        self.data = self.pool.getGeometryData(0)
+        self.geometry_model = geometry_model
+        self.active = np.ones(len(geometry_model.collisionPairs), dtype=bool)
+        self.count = len(geometry_model.geometryObjects)
+        pairs = geometry_model.collisionPairs
+        self.first = np.array([pair.first for pair in pairs], dtype=int)
+        self.second = np.array([pair.second for pair in pairs], dtype=int)
+        # Which checker's paddings and pairs are set: a token, not the checker (which holds
+        # this pool: a reference back would make a cycle, and coal's data would wait for the
+        # cyclic collector).
+        self.owner = -1
+        self._tokens = itertools.count()
+
+    def token(self) -> int:
+        """A new checker's token for ``select``."""
+        return next(self._tokens)
+
+    def select(self, owner: int, margins: np.ndarray, active: np.ndarray) -> None:
+        """Set the margins (a symmetric matrix over the geometries [m]) and active pairs (a
+        mask over the collision pairs) of the checker ``owner`` (its token), unless they are
+        set already."""
+        if self.owner is owner:
+            return
+        data = self.data
+        data.setSecurityMargins(self.geometry_model, margins, True, False)
+        for k in np.flatnonzero(active != self.active).tolist():
+            if active[k]:
+                data.activateCollisionPair(k)
+            else:
+                data.deactivateCollisionPair(k)
+        self.active = active.copy()
+        self.pool.update(data)
+        self.owner = owner
+
+
 class BatchChecker:
     """Collision tests of many arm configurations in one compiled call.
 
@@ -99,30 +143,31 @@ class BatchChecker:
     state checked through ``PlanningScene.state_checker`` costs ~14 us, ~4 us of it coal's;
     here the Python overhead is paid once per batch). The same pairs, paddings and broad
     phase as ``state_checker``, so the same answers (compared on random states in the tests).
-    Joint limits are not tested. It holds no reference to a scene or planner.
+    The pool is the scene's (``_SharedPool``), set to this checker's paddings and pairs
+    before each call. Joint limits are not tested. It holds no reference to a scene or
+    planner.
     """
 
-    def __init__(self, model: pin.Model, geometry_model: pin.GeometryModel,
-                 margins: Sequence[float], active: Sequence[bool],
+    def __init__(self, shared: _SharedPool, margins: np.ndarray, active: np.ndarray,
                  counter: _CheckCounter) -> None:
-        self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
-            model, geometry_model, 1)
-        data = self._pool.getGeometryData(0)
-        for k, (margin, on) in enumerate(zip(margins, active)):
-            data.collisionRequests[k].security_margin = margin
-            if not on:
-                data.deactivateCollisionPair(k)
-        self._pool.update(data)
+        """``margins`` [m] and ``active`` (bool) per collision pair of the pool's geometry."""
+        self._margins = np.zeros((shared.count,) * 2)
+        self._margins[shared.first, shared.second] = margins
+        self._margins[shared.second, shared.first] = margins
+        self._active = np.array(active, dtype=bool)
+        self._shared = shared
+        self._token = shared.token()
         self._counter = counter
-        self.n = model.nq
 
     def first_collision(self, states: np.ndarray) -> int | None:
         """The index of the first of ``states`` (M, n) [rad] in collision, or None; the
         states after it are not tested."""
         if len(states) == 0:
             return None
+        shared = self._shared
+        shared.select(self._token, self._margins, self._active)
         columns = np.asfortranarray(np.asarray(states, dtype=np.float64).T)
-        hits = np.asarray(pin.computeCollisionsInParallel(1, self._pool, columns, True, True))
+        hits = np.asarray(pin.computeCollisionsInParallel(1, shared.pool, columns, True, True))
         first = int(np.argmax(hits)) if hits.any() else None
         self._counter.count += len(states) if first is None else first + 1
         return first
@@ -206,9 +251,13 @@ class PlanningScene:
         for pair in self.pairs:
             self.geometry_model.addCollisionPair(pin.CollisionPair(
                 self.body_names.index(pair.first), self.body_names.index(pair.second)))
+        self._pair_paddings = np.array([pair.padding for pair in self.pairs])
+        self._pair_modes = {mode: np.array([mode in pair.modes for pair in self.pairs],
+                                           dtype=bool) for mode in CollisionMode}
         # Made on first use (a scene per plan uses one or two of the three modes here).
         self._geometry_data: dict[CollisionMode, pin.GeometryData] = {}
         self._batch_checkers: dict[tuple[CollisionMode, float], BatchChecker] = {}
+        self._shared_pool: _SharedPool | None = None
 
     # --- queries -----------------------------------------------------------------------------
     def is_valid(self, q_arm: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT) -> bool:
@@ -216,6 +265,9 @@ class PlanningScene:
         q_arm = check_finite('q_arm', q_arm, shape=(self.model.n_arm,))
         if not self.model.within_limits(q_arm):
             return False
+        # Its own GeometryData per mode, not the batch checker's pool: the hand target tests
+        # many states alternating modes, and switching the pool's paddings costs more than
+        # this (measured: 23 vs 29 us a state, alternating).
         self._check_counter.count += 1
         return not pin.computeCollisions(self.pin_model, self._data, self.geometry_model,
                                          self._mode_data_of(mode), q_arm, True)
@@ -285,10 +337,11 @@ class PlanningScene:
         if checker is None:
             if not 0.0 < padding_scale <= 1.0:
                 raise InvalidInputError(f'padding_scale must be in (0, 1], got {padding_scale}')
+            if self._shared_pool is None:
+                self._shared_pool = _SharedPool(self.pin_model, self.geometry_model)
             checker = self._batch_checkers[key] = BatchChecker(
-                self.pin_model, self.geometry_model,
-                [pair.padding * padding_scale for pair in self.pairs],
-                [mode in pair.modes for pair in self.pairs], self._check_counter)
+                self._shared_pool, self._pair_paddings * padding_scale,
+                self._pair_modes[mode], self._check_counter)
         return checker
 
     def first_invalid(self, path: np.ndarray, mode: CollisionMode = CollisionMode.TRANSIT, *,
@@ -307,6 +360,15 @@ class PlanningScene:
         """The first of ``states`` (M, n_arm) [rad] outside the limits or in collision (paddings
         times ``padding_scale``), or None."""
         states = check_finite('states', states, shape=(-1, self.model.n_arm))
+        index = self.first_invalid_index(states, mode, padding_scale=padding_scale)
+        return None if index is None else states[index]
+
+    def first_invalid_index(self, states: np.ndarray,
+                            mode: CollisionMode = CollisionMode.TRANSIT, *,
+                            padding_scale: float = 1.0) -> int | None:
+        """The index of the first of ``states`` (M, n_arm) [rad] outside the limits or in
+        collision (paddings times ``padding_scale``), or None; the states are not checked
+        for shape or finiteness (see first_invalid_state)."""
         outside = np.any((states < self.model.arm_lower) | (states > self.model.arm_upper),
                          axis=1)
         # Up to the first state outside the limits: no state after it is tested.
@@ -314,8 +376,8 @@ class PlanningScene:
         first = self.batch_checker(mode, padding_scale=padding_scale).first_collision(
             states[:end])
         if first is not None:
-            return states[first]
-        return states[end] if end < len(states) else None
+            return first
+        return end if end < len(states) else None
 
     @property
     def checks(self) -> int:
@@ -460,14 +522,22 @@ def _pair_memo(urdf: str, mtime_ns: int, size: int, arm_joints: tuple[str, ...],
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:
     """The polyline ``path`` (N, n) sampled so that no joint moves more than ``resolution``
     between consecutive rows; the waypoints are kept. Returns (M, n)."""
+    return densify_with_owner(path, resolution)[0]
+
+
+def densify_with_owner(path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    """``densify(path, resolution)`` and, per row, the index of the waypoint that ends its
+    segment (0 for the first row) (M,)."""
     if not np.isfinite(resolution) or resolution <= 0.0:
         raise InvalidInputError(f'resolution must be > 0 rad, got {resolution}')
     path = np.asarray(path, dtype=float)
     if len(path) < 2:
-        return path.copy()
-    rows = [path[:1]]
-    for a, b in itertools.pairwise(path):
-        steps = max(1, int(np.ceil(np.abs(b - a).max() / resolution)))
-        fractions = np.arange(1, steps + 1)[:, None] / steps
-        rows.append(a + fractions * (b - a))
-    return np.vstack(rows)
+        return path.copy(), np.zeros(len(path), dtype=int)
+    deltas = np.diff(path, axis=0)
+    counts = np.maximum(1, np.ceil(np.abs(deltas).max(axis=1) / resolution).astype(int))
+    segment = np.repeat(np.arange(len(deltas)), counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    fractions = (np.arange(len(segment)) - starts + 1) / np.repeat(counts, counts)
+    rows = path[segment] + fractions[:, None] * deltas[segment]
+    return (np.vstack([path[:1], rows]),
+            np.concatenate([[0], segment + 1]))
