@@ -203,20 +203,21 @@ def test_random_poses_are_seeded_on_the_table_and_graspable(robot_model, bottle_
     assert again == poses[3]
     assert len({(p.x, p.y) for p in poses}) == len(poses)
     hand = measure_hand_frame(robot_model)
-    height = table.top_z + grasp_spec(info).point[2]
+    heights = [table.top_z + point[2] for point in grasp_spec(info).points]
     for pose in poses:
         check_on_table(info, pose, table)
         assert bottle_region.contains(pose.x, pose.y)
         grasp = find_grasp(info, pose.x, pose.y, pose.yaw, table=table, config=RegionConfig())
         assert grasp is not None, pose
         # Checked independently of the IK: the configuration puts the palm where a side
-        # grasp of the bottle at this pose wants it (B on its axis, pinky down), within the
-        # limits, and the lifted configuration 0.10 m higher.
+        # grasp of the bottle at this pose wants it (B on its axis at one of the region's
+        # heights, pinky down), within the limits, and the lifted configuration 0.10 m higher.
         assert robot_model.within_limits(grasp.q) and robot_model.within_limits(grasp.q_lifted)
         T_palm = robot_model.forward_kinematics(grasp.q)
         np.testing.assert_allclose(T_palm, grasp.T_base_palm, atol=1e-3)
         pinch = T_palm[:3, :3] @ hand.R_palm_grasp @ hand.pinch_grasp + T_palm[:3, 3]
-        np.testing.assert_allclose(pinch, [pose.x, pose.y, height], atol=1e-3)
+        np.testing.assert_allclose(pinch[:2], [pose.x, pose.y], atol=1e-3)
+        assert min(abs(pinch[2] - h) for h in heights) < 1e-3, (pinch, heights)
         y_axis = T_palm[:3, :3] @ hand.R_palm_grasp[:, 1]
         np.testing.assert_allclose(y_axis, [0.0, 0.0, -1.0], atol=1e-3)
         lifted = robot_model.forward_kinematics(grasp.q_lifted)

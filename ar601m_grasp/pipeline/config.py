@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ar601m_grasp.grasp.config import HandTargetConfig
 
@@ -38,6 +38,12 @@ TARGET_AXIAL_MARGIN_M = 0.005
 # pose above the table for the ladle's low handle. So 0.06 m first, 0.03 m when the hand
 # target finds nothing with it.
 PRESHAPE_CLEARANCES_M = (0.06, 0.03)
+# The last try when neither preshape finds a pose: the narrower one with the target's table
+# check at HandTargetConfig's 5 mm. The 15 mm check, on the hand's bounding spheres, drops the
+# oblique poses over a low handle far out: the ladle at x 0.435 m (tuning seed 200) kept 25 of
+# 792 orientations and none reached; with 5 mm 17 reach, and their IK solutions are still
+# checked in the planner's scene (the table padded by 10 mm).
+LAST_TABLE_CLEARANCE_M = 0.005
 
 
 def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
@@ -51,6 +57,13 @@ def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
                             table_clearance=TARGET_TABLE_CLEARANCE_M,
                             axial_margin=TARGET_AXIAL_MARGIN_M,
                             preshape_clearance=preshape_clearance)
+
+
+def pipeline_target_configs() -> tuple[HandTargetConfig, ...]:
+    """The hand target's configs in the order the pipeline tries them until one finds a pose:
+    each of PRESHAPE_CLEARANCES_M, then the last one with LAST_TABLE_CLEARANCE_M."""
+    configs = [pipeline_target_config(c) for c in PRESHAPE_CLEARANCES_M]
+    return (*configs, replace(configs[-1], table_clearance=LAST_TABLE_CLEARANCE_M))
 
 
 @dataclass(frozen=True)

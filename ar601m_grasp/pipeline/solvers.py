@@ -23,7 +23,7 @@ from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import finger_surface
 from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle, HandleDetectorConfig, detect_handles
-from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
+from ar601m_grasp.pipeline.config import pipeline_target_configs
 from ar601m_grasp.pipeline.robot import Cloud
 from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.planning import ArmPlanner
@@ -135,7 +135,7 @@ class LocalSolvers:
     Args:
         model: the robot (default: the shipped AR-601M right arm).
         detector, target, fingers, scene, planner: the stages' configurations (target None:
-            the pipeline's choices, tried with each of PRESHAPE_CLEARANCES_M in turn).
+            the pipeline's choices, config.pipeline_target_configs tried in turn).
         base_frame: the frame clouds must be in.
     """
 
@@ -149,8 +149,7 @@ class LocalSolvers:
         self.model = model or RobotModel()
         self.base_frame = base_frame
         self.detector_config = detector or HandleDetectorConfig()
-        self.target_configs = (target,) if target is not None else tuple(
-            pipeline_target_config(c) for c in PRESHAPE_CLEARANCES_M)
+        self.target_configs = (target,) if target is not None else pipeline_target_configs()
         self.finger_config = fingers or FingerSolverConfig()
         self.hand = HandKinematics.from_model(self.model)
         self.planners = PlannerCache(self.model, scene, planner)

@@ -1,37 +1,47 @@
 """The region of the table where the right hand can grasp an object: a lazily built, cached grid.
 
 Random object poses must be poses the arm can grasp, and which those are follows from the arm's
-workspace, not from hand-picked numbers. For each cell of a grid over the table top (and each
-object yaw, where the yaw matters) we look for a grasp of the object standing there, with the
-hand posed as the grasp would pose it:
+workspace and the table, not from hand-picked numbers, nor from our own grasp search (the
+bench's raw draws come from here: a pose that our pipeline cannot grasp must still be drawn
+when a hand could). The region is the issue's: the object resting on the table where the palm
+can reach its centre, with the arm and the hand clear of the table and of the robot's own
+body. For each cell of a grid over the table top (and each object yaw, where the yaw matters)
+we look for a palm pose that puts the open hand's thumb-index midpoint B (the paper's hand
+point, A = B) on the object's centre, with the hand posed as a grasp of that shape would be:
 
 - side grasp (upright objects: bottle, cup, boxes, and user objects taller than wide): the
-  handle axis vertical along the grasp frame's y (pinky down), the palm normal horizontal
-  towards the object, the open hand's thumb-index midpoint B on the object's axis (the paper's
-  hand target, A = B). Round objects may be approached from any azimuth (steps of
-  ``yaw_step_deg``); boxes only square to a face (yaw + k 90 deg). Only approaches within 90
-  deg of the natural one (fingers pointing away from the shoulder) are tried.
+  object's centre is its vertical axis, at the top of its graspable body less
+  SIDE_GRASP_TOP_CLEARANCE (the tips wholly on it) or, failing that, less
+  SIDE_GRASP_RIM_CLEARANCE (the tips on its rim: how a short cup is pinched). The handle axis
+  vertical along the grasp frame's y (pinky down), the palm normal horizontal towards the
+  object. Round objects may be approached from any azimuth (steps of ``yaw_step_deg``); boxes
+  only square to a face (yaw + k 90 deg). Only approaches within 90 deg of the natural one
+  (fingers pointing away from the shoulder) are tried.
 - top grasp (lying objects: the ladle, and user objects wider than tall): the palm normal
-  down, the handle axis along the grasp frame's y (either way round), B on the handle.
+  down, or leaning from it about the handle by TOP_APPROACH_LEANS, the handle axis along the
+  grasp frame's y (either way round), B on the handle. The ladle's centre is its mass centre
+  (LADLE_MASS_CENTRE_X, on the handle): where a hand must take it to lift it level, and what a
+  user calls "within reach" of a ladle; a user object's is its bounding box's centre.
 
-A (cell, yaw) counts when the object's footprint lies on the table and some allowed grasp pose
-has an IK solution (and, with ``lift_check``, the same pose raised by the lift height too).
-IK is only tried where the arm's sampled workspace comes close: ``workspace_samples`` seeded
-random configurations give hand poses; a grasp pose with a sample within ``match_distance``
-and ``match_angle_deg`` is solved from that sample's configuration, one without is taken as
-out of reach. That keeps a grid of hundreds of cells to a second or two of IK.
+A (cell, yaw) counts when the object's footprint lies on the table and some allowed palm pose
+has an IK solution clear of the table and of the torso and head (the planner's collision
+geometry of the arm and the open hand, no object; and, with ``lift_check``, the same pose
+raised by the lift height too). Nothing of our grasp pipeline enters: no perception, no
+candidate ranking, no finger solution, no pre-grasp. IK is only tried where the arm's sampled
+workspace comes close: ``workspace_samples`` seeded random configurations give hand poses; a
+grasp pose with a sample within ``match_distance`` and ``match_angle_deg`` is solved from that
+sample's configuration, one without is taken as out of reach.
 
 Measured on the shipped arm: with the table top at z = -0.18 in base_link no side grasp
 existed with B lower than about 0.10 m above the top (the wrist's range runs out) and the cup
-had no reachable cell at all; hence the robot stands lower (ar601m_grasp.scene: top at -0.13),
-where the region counts are bottle 210, vitamin box 390, juice box 367, ladle 503 (cell, yaw),
-cup 152 cells. Side grasps still put B high on the handle (_SHIPPED_SPECS).
+had no reachable cell at all; hence the robot stands lower (ar601m_grasp.scene: top at -0.13).
+Until 2026-12-20 the region left the table out and tried one palm pose per approach (B 15 mm
+below the top, the ladle from straight down at its handle's middle); with the table checked
+that admitted no cup pose and no ladle pose at all, hence the rim height and the leaning top
+grasps (docs/bench.md, 2026-12-20).
 
 The grid of one object kind is built on first use and kept for the process, keyed by what it
-depends on (model file, table, region config, grasp spec, footprint). The grasp pose's
-IK solution (and the lifted one) must keep the arm off the torso and head (the planner's
-collision model); the object itself is not checked: the region says where a grasp
-pose exists, the planner finds the way there.
+depends on (model file, table, region config, grasp spec, footprint).
 """
 
 from __future__ import annotations
@@ -57,39 +67,76 @@ SIDE, TOP = 'side', 'top'
 # B sits this far below the top of a side-grasped handle, so that the index and thumb tips
 # (radius ~0.0085 m) lie on it entirely.
 SIDE_GRASP_TOP_CLEARANCE = 0.015  # [m]
+# ... or this far, the tips half on the rim: how a short object is pinched when the hand,
+# pinky down, would meet the table lower (the cup, 0.095 m tall: the pipeline's grasps put
+# B 4 mm below its rim; with B 15 mm below, every side pose of the hand was in the table).
+SIDE_GRASP_RIM_CLEARANCE = 0.005  # [m]
 # Side approaches are tried within this angle of the natural one [rad].
 MAX_APPROACH_DEVIATION = math.pi / 2
 # IK descents per grasp pose, from the nearest matching workspace samples.
 _MAX_SEEDS = 3
+# A top grasp's approach may lean from straight down about the handle's axis by these [rad]:
+# a lying handle is taken from above or from above and to one side. Straight down alone, the
+# fingers of a hand on the ladle's handle (0.042 m above the table) are in the table at every
+# cell (measured: the region was empty once the table was checked).
+TOP_APPROACH_LEANS = (0.0, math.radians(30.0), math.radians(-30.0))
 
 
 @dataclass(frozen=True)
 class GraspSpec:
-    """How an object is grasped, in its own frame (origin on the table, z up).
+    """Where the palm must reach an object, in its own frame (origin on the table, z up).
 
-    kind: 'side' or 'top'. point: (3,) [m] where B goes. axis: (3,) the handle axis of a top
-    grasp (horizontal). yaw_period: [rad] the object's symmetry about z (0 = round: any
-    approach azimuth; pi/2 for boxes; 2 pi for none).
+    kind: 'side' or 'top'. point: (3,) [m] where B goes; heights: further heights [m] of B
+    above the table on the same vertical line (a side grasp's B higher up the handle).
+    axis: (3,) the handle axis of a top grasp (horizontal). yaw_period: [rad] the object's
+    symmetry about z (0 = round: any approach azimuth; pi/2 for boxes; 2 pi for none).
     """
 
     kind: str
     point: tuple[float, float, float]
     axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
     yaw_period: float = 2 * math.pi
+    heights: tuple[float, ...] = ()
+
+    @property
+    def points(self) -> tuple[tuple[float, float, float], ...]:
+        """Every point (3,) [m] where B may go, ``point`` first."""
+        x, y, _ = self.point
+        return (self.point, *((x, y, z) for z in self.heights))
+
+
+def _side(top: float, *, yaw_period: float, centre: tuple[float, float] = (0.0, 0.0)
+          ) -> GraspSpec:
+    """A side grasp of an upright object whose graspable body ends at ``top`` [m]."""
+    return GraspSpec(SIDE, (*centre, top - SIDE_GRASP_TOP_CLEARANCE), yaw_period=yaw_period,
+                     heights=(top - SIDE_GRASP_RIM_CLEARANCE,))
+
+
+# The ladle's centre, for the region, is its mass centre (its URDF's inertial origin, x
+# 0.1146 m along the handle), on the handle's axis there (from x 0.034, z 0.046 to x 0.294,
+# z 0.034): the point a hand must reach to lift it level. Its bounding box's centre (x 0.13
+# m) is a point of no physical meaning, and the handle's middle (x 0.164 m, the region's
+# point before) lies 4.9 cm from where it balances (see grasp.candidates.balance_shift).
+LADLE_MASS_CENTRE_X = 0.1146  # [m]
+_LADLE_AXIS = ((0.034, 0.046), (0.294, 0.034))  # (x, z) of the handle axis' ends [m]
+
+
+def _on_ladle_axis(x: float) -> float:
+    """z [m] of the ladle's handle axis at x [m] in its frame."""
+    (x0, z0), (x1, z1) = _LADLE_AXIS
+    return z0 + (x - x0) * (z1 - z0) / (x1 - x0)
 
 
 # The shipped objects (urdf/objects/generate.py). Side grasps: B high on the handle (see the
 # module docstring) - the bottle's cylindrical body ends at 0.150 m, the cup at 0.095 m, the
-# boxes at 0.110 and 0.105 m. The ladle: the middle of its handle (axis from x 0.034, z 0.046
-# to x 0.294, z 0.034, along +x).
+# boxes at 0.110 and 0.105 m.
 _SHIPPED_SPECS = {
-    'bottle': GraspSpec(SIDE, (0.0, 0.0, 0.150 - SIDE_GRASP_TOP_CLEARANCE), yaw_period=0.0),
-    'cup': GraspSpec(SIDE, (0.0, 0.0, 0.095 - SIDE_GRASP_TOP_CLEARANCE), yaw_period=0.0),
-    'vitamin_box': GraspSpec(SIDE, (0.0, 0.0, 0.110 - SIDE_GRASP_TOP_CLEARANCE),
-                             yaw_period=math.pi / 2),
-    'juice_box': GraspSpec(SIDE, (0.0, 0.0, 0.105 - SIDE_GRASP_TOP_CLEARANCE),
-                           yaw_period=math.pi / 2),
-    'ladle': GraspSpec(TOP, (0.164, 0.0, 0.040), axis=(1.0, 0.0, 0.0)),
+    'bottle': _side(0.150, yaw_period=0.0),
+    'cup': _side(0.095, yaw_period=0.0),
+    'vitamin_box': _side(0.110, yaw_period=math.pi / 2),
+    'juice_box': _side(0.105, yaw_period=math.pi / 2),
+    'ladle': GraspSpec(TOP, (LADLE_MASS_CENTRE_X, 0.0, _on_ladle_axis(LADLE_MASS_CENTRE_X)),
+                       axis=(1.0, 0.0, 0.0)),
 }
 
 
@@ -106,9 +153,8 @@ def grasp_spec(info: ObjectInfo) -> GraspSpec:
     low, high = np.asarray(info.bbox_min), np.asarray(info.bbox_max)
     centre, size = (low + high) / 2, high - low
     if size[2] >= max(size[0], size[1]):
-        height = max(float(high[2]) - SIDE_GRASP_TOP_CLEARANCE, float(centre[2]))
-        return GraspSpec(SIDE, (float(centre[0]), float(centre[1]), height),
-                         yaw_period=math.pi / 2)
+        top = max(float(high[2]), float(centre[2]) + SIDE_GRASP_TOP_CLEARANCE)
+        return _side(top, yaw_period=math.pi / 2, centre=(float(centre[0]), float(centre[1])))
     axis = (1.0, 0.0, 0.0) if size[0] >= size[1] else (0.0, 1.0, 0.0)
     return GraspSpec(TOP, (float(centre[0]), float(centre[1]), float(centre[2])), axis=axis)
 
@@ -170,12 +216,15 @@ def grasp_frames(spec: GraspSpec, x: float, y: float, yaw: float, *, top_z: floa
     """Candidate grasp frames G (4, 4) in base_link with their origin at B, most natural first.
 
     The natural side approach points the fingers away from the shoulder (x_G along the
-    shoulder-to-object direction), which a right arm reaches with least twist.
+    shoulder-to-object direction), which a right arm reaches with least twist. A top grasp's
+    approach also leans about the handle by TOP_APPROACH_LEANS (straight down first). Every
+    frame at ``spec.point`` comes before those at its further heights.
     """
     c, s = math.cos(yaw), math.sin(yaw)
     R_object = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    point = np.array([x, y, top_z]) + R_object @ np.asarray(spec.point)
-    frames = []
+    points = [np.array([x, y, top_z]) + R_object @ np.asarray(p) for p in spec.points]
+    point = points[0]
+    rotations = []
     if spec.kind == SIDE:
         if spec.yaw_period == 0.0:
             azimuths = np.arange(0.0, 2 * math.pi, yaw_step)
@@ -189,13 +238,23 @@ def grasp_frames(spec: GraspSpec, x: float, y: float, yaw: float, *, top_z: floa
                 break
             z_axis = np.array([math.cos(azimuths[k]), math.sin(azimuths[k]), 0.0])
             y_axis = np.array([0.0, 0.0, -1.0])
-            frames.append(_frame(np.cross(y_axis, z_axis), y_axis, z_axis, point))
+            rotations.append(np.column_stack([np.cross(y_axis, z_axis), y_axis, z_axis]))
     else:
         handle = R_object @ np.asarray(spec.axis)
         z_axis = np.array([0.0, 0.0, -1.0])
-        for y_axis in (handle, -handle):
-            frames.append(_frame(np.cross(y_axis, z_axis), y_axis, z_axis, point))
-    return frames
+        for lean in TOP_APPROACH_LEANS:
+            R_lean = _rotation_about(handle, lean)
+            for y_axis in (handle, -handle):
+                rotations.append(R_lean @ np.column_stack([np.cross(y_axis, z_axis), y_axis,
+                                                           z_axis]))
+    return [_frame(*R.T, at) for at in points for R in rotations]
+
+
+def _rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """(3, 3) rotation by ``angle`` [rad] about the unit ``axis`` (Rodrigues)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                  [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
 
 
 def _frame(x_axis, y_axis, z_axis, origin) -> np.ndarray:
@@ -269,7 +328,7 @@ class GraspFinder:
         self.workspace, self.hand = _workspace_sample(str(model.path), config.workspace_samples,
                                                       config.seed)
         self.solver = IkSolver(model, config=IkConfig())  # bounded descents only (_descend)
-        self.collision_free = _collision_checker(model)
+        self.collision_free = _collision_checker(model, table)
         self.shoulder = _shoulder(model)
         self.lift_height = lift_height
         self.solves = 0
@@ -314,17 +373,23 @@ class GraspFinder:
         return None
 
 
-def _collision_checker(model: RobotModel):
-    """A test of arm configurations (n_arm,) [rad] against the robot's own torso and head,
-    with the planner's geometry and paddings (the open hand, no object): an IK solution
-    through the torso is no grasp (measured: the cup at y > 0 had only such solutions, and
-    every trial there failed at 'target'). The table is left out: the region's single hand
-    pose per approach touches it where the grasp's other orientations do not (with the
-    table, the ladle's and the cup's regions were empty)."""
+def _collision_checker(model: RobotModel, table: TableConfig):
+    """A test of arm configurations (n_arm,) [rad] against the robot's own torso and head and
+    the table, with the planner's geometry and paddings (the open hand, no object).
+
+    An IK solution through the torso is no grasp (measured: the cup at y > 0 had only such
+    solutions, and every trial there failed at 'target'), nor is one with the palm, a finger
+    or the forearm in the table: before the table was checked, the region admitted the cup
+    near the body (x 0.24-0.25 m), where its one grasp put the palm into the table and no
+    grasp of ours existed. The object itself is left out: the region says where the hand can
+    be, the planner finds the way there."""
+    from dataclasses import fields
+
     from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
     from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 
-    scene = PlanningScene(model, SceneConfig(table=CollisionTableConfig(enabled=False)))
+    top = CollisionTableConfig(**{f.name: getattr(table, f.name) for f in fields(TableConfig)})
+    scene = PlanningScene(model, SceneConfig(table=top))
     return scene.state_checker(CollisionMode.TRANSIT)
 
 
