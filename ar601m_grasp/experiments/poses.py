@@ -8,18 +8,18 @@ whole object in the camera's view.
 
 ``GraspableCheck`` (``--graspable-poses``, labelled as conditional on our own search):
 
-The region (sim.reachability) tests one palm pose per approach direction with IK, the
-torso checked but not the table or the hand's own shape; it admits poses where no grasp
-pose exists with the arm clear of the torso and the hand clear of the table (measured in
-`bench --trials 20`: the boxes and the cup near the body's midline, the ladle beyond
-x 0.43 m). ``GraspableCheck`` looks for one the way the pipeline would, but on a noise-free
-Kinect frame and with a search wider than the pipeline's (64 seed-table samples per
-candidate, every candidate): a pose passes when the hand target finds a collision-free
-grasp pose there. A pose where the Kinect sees (almost) none of the object fails (measured:
-the region reaches to y -0.55 m at x 0.22-0.25 m, beyond the camera's view), and so does one
-where part of the object is out of view (the planner cannot know of what it does not see);
-one where the noise-free frame shows the object but no handle passes (that failure is
-perception's, and is kept). The bench reports how many draws each object's poses cost.
+The region (sim.reachability) tests a few palm poses per approach direction with IK, the torso
+and the table checked but not the object or the hand's closing; it admits poses where our
+pipeline finds no grasp pose (measured on the tuning seeds: the cup near the body, the ladle
+far out, where only an untilted hand reaches its handle). ``GraspableCheck`` looks for one the
+way the pipeline would, but on a noise-free Kinect frame and with a search wider than the
+pipeline's (64 seed-table samples per candidate, every candidate): a pose passes when the hand
+target finds a collision-free grasp pose there. A pose where the Kinect sees (almost) none of
+the object fails (measured: the region reaches to y -0.55 m at x 0.22-0.25 m, beyond the
+camera's view), and so does one where part of the object is out of view (the planner cannot
+know of what it does not see); one where the noise-free frame shows the object but no handle
+passes (that failure is perception's, and is kept). The bench reports how many draws each
+object's poses cost.
 """
 
 from __future__ import annotations
