@@ -30,6 +30,9 @@ from ar601m_grasp.sim.robot import capture_cloud_base
 from ar601m_grasp.sim.scene import SceneRequest, reset_scene
 from ar601m_grasp.sim.world import SimWorld
 
+# The one novel object whose reachable region is empty (see the default-pose test).
+UNREACHABLE_FLAT_ON_THE_TABLE = 'thin_rod'
+
 ROOT = Path(__file__).resolve().parent.parent
 NOVEL_DIR = ROOT / 'urdf' / 'objects' / 'novel'
 DOC = ROOT / 'docs' / 'objects.md'
@@ -202,6 +205,11 @@ def test_default_pose_is_in_the_reachable_region(name):
     pose = DEFAULT_POSES[name]
     region = reachable_region(object_info(name), table=PhysicalTableConfig(),
                               config=RegionConfig())
+    if name == UNREACHABLE_FLAT_ON_THE_TABLE:
+        # Its centre 6 mm above the table: no open hand reaches it clear of the table (the
+        # region checks the planner's table, padded 10 mm), so no pose of it is drawn.
+        assert region.count == 0
+        return
     assert region.contains(pose.x, pose.y, pose.yaw)
 
 

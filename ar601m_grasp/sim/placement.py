@@ -88,7 +88,9 @@ _DEFAULT_POSES: dict[str, TablePose] = {
     'medium_carton': TablePose(*_PAPER_SPOT, 0.0),
     'large_carton': TablePose(*_PAPER_SPOT, 0.0),
     'hammer': TablePose(*_PAPER_SPOT, _ONE_YAW_STEP),
-    'saucepan': TablePose(0.30, -0.05, _HANDLE_TO_RIGHT),
+    # 15 mm farther and 25 mm right of the ladle's spot: since the region checks the table,
+    # (0.30, -0.05) is no longer in it (the nearest cell that is).
+    'saucepan': TablePose(0.315, -0.075, _HANDLE_TO_RIGHT),
     'lying_bottle': TablePose(*_PAPER_SPOT, _HANDLE_TO_RIGHT),
     'thin_rod': TablePose(*_PAPER_SPOT, _HANDLE_TO_RIGHT),
 }

@@ -144,8 +144,9 @@ def grasp_spec(info: ObjectInfo) -> GraspSpec:
     """The grasp of a shipped object, or for a user object one from its bounding box.
 
     A user object at least as tall as its widest side is taken from the side, B at its top
-    less SIDE_GRASP_TOP_CLEARANCE, square to its box faces; otherwise from the top at its box
-    centre, along its longer side.
+    less SIDE_GRASP_TOP_CLEARANCE (or SIDE_GRASP_RIM_CLEARANCE), square to its box faces;
+    otherwise from the top at its box centre, along its longer side, or above the centre at
+    those heights below its top.
     """
     if info.name in _SHIPPED_SPECS and \
             info.path.resolve() == object_urdf_path(info.name).resolve():
@@ -156,7 +157,14 @@ def grasp_spec(info: ObjectInfo) -> GraspSpec:
         top = max(float(high[2]), float(centre[2]) + SIDE_GRASP_TOP_CLEARANCE)
         return _side(top, yaw_period=math.pi / 2, centre=(float(centre[0]), float(centre[1])))
     axis = (1.0, 0.0, 0.0) if size[0] >= size[1] else (0.0, 1.0, 0.0)
-    return GraspSpec(TOP, (float(centre[0]), float(centre[1]), float(centre[2])), axis=axis)
+    # Above its centre too, as high as a side grasp's B: with the table checked, the open hand
+    # with B at the centre of a low object has its fingers in the table (the lying bottle's
+    # and the saucepan's default poses fell out of the region).
+    heights = tuple(z for z in (float(high[2]) - SIDE_GRASP_TOP_CLEARANCE,
+                                float(high[2]) - SIDE_GRASP_RIM_CLEARANCE)
+                    if z > float(centre[2]))
+    return GraspSpec(TOP, (float(centre[0]), float(centre[1]), float(centre[2])), axis=axis,
+                     heights=heights)
 
 
 @dataclass(frozen=True, eq=False)
