@@ -255,7 +255,7 @@ def grasp_frames(spec: GraspSpec, x: float, y: float, yaw: float, *, top_z: floa
             for y_axis in (handle, -handle):
                 rotations.append(R_lean @ np.column_stack([np.cross(y_axis, z_axis), y_axis,
                                                            z_axis]))
-    return [_frame(*R.T, at) for at in points for R in rotations]
+    return [_frame(R[:, 0], R[:, 1], R[:, 2], at) for at in points for R in rotations]
 
 
 def _rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
