@@ -160,9 +160,11 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     bottle = GraspableCheck(pipeline, 'bottle')
     assert not bottle(TablePose(0.359, -0.536, 2.819))
     assert "outside the camera's view" in bottle.reasons[0]
-    seeded = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline, graspable=True)
+    # Seed 30's first draw (0.223, -0.147): in view, but our search finds no grasp there (the
+    # region, which checks the table since 2026-12-20, admits it).
+    seeded = run_trial('cup', seed=30, noise_seed=30, solvers=pipeline, graspable=True)
     assert seeded.rejected_draws >= 1
-    unchecked = run_trial('cup', seed=11, noise_seed=11, solvers=pipeline,
+    unchecked = run_trial('cup', seed=30, noise_seed=30, solvers=pipeline,
                           graspable=False)
     assert unchecked.pose != seeded.pose
     # The raw draw is drawn again only where the cup is not wholly in the camera's view.
@@ -173,7 +175,7 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     with SimWorld(pipeline.model) as world:
         assert out_of_view(object_info('cup'), unchecked.pose, world.scene.table,
                            camera_view(world)) == ''
-    assert unchecked.rejected_draws >= 1  # seed 11's first draw is partly below the image
+    assert unchecked.rejected_draws == 0  # seed 30's first draw is wholly in view
 
 
 def test_a_selection_is_checked():
