@@ -162,6 +162,3 @@
     # with it (the pipeline does the same: a narrower hand fits above the ladle's low handle) [m];
     # range [0, 1]
     fallback_preshape_clearances: [0.03]
-    # target.table_clearance of one last try, with the last preshape clearance, when none finds a
-    # pose (the pipeline's too) [m]; range [0, 0.5]
-    last_table_clearance: 0.005

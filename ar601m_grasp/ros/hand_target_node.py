@@ -34,11 +34,7 @@ from ar601m_grasp.grasp.config import (
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle
-from ar601m_grasp.pipeline.config import (
-    LAST_TABLE_CLEARANCE_M,
-    PRESHAPE_CLEARANCES_M,
-    pipeline_target_config,
-)
+from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
 from ar601m_grasp.pipeline.target import checked_hand_target, collision_free_seed_table
 from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
@@ -78,11 +74,6 @@ class HandTargetParameters:
                            'orientation reaches the handle with it (the pipeline does the '
                            "same: a narrower hand fits above the ladle's low handle) [m]",
             'range': (0.0, 1.0)})
-    last_table_clearance: float = field(
-        default=LAST_TABLE_CLEARANCE_M, metadata={
-            'description': 'target.table_clearance of one last try, with the last preshape '
-                           "clearance, when none finds a pose (the pipeline's too) [m]",
-            'range': (0.0, 0.5)})
 
 def load_hand(config: RobotConfig) -> HandKinematics:
     """The robot model and its hand for a RobotConfig (empty urdf_path: the shipped robot)."""
@@ -153,7 +144,6 @@ class HandTargetNode(Node):
         the IK solutions checked in the planning scene with the hand in that preshape."""
         configs = [replace(config.target, preshape_clearance=clearance) for clearance in
                    (config.target.preshape_clearance, *config.fallback_preshape_clearances)]
-        configs.append(replace(configs[-1], table_clearance=config.last_table_clearance))
         return checked_hand_target(self.hand, handle, q, configs=configs,
                                    finger_config=config.fingers,
                                    scene_for=lambda shape: self._scene(config.scene, shape))
