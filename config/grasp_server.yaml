@@ -67,6 +67,10 @@
       preshape_time: 0.5
       # time to close the fingers on the handle [s]; range [0.01, 10.0]
       close_time: 1.0
+      # after the close, the fingers keep squeezing at their command this long before the lift (the
+      # hand trajectory's last point is held): a close that ends once the fingers have stopped
+      # leaves the object settling in the grasp [s]; range [0.0, 5.0]
+      settle_time: 0.5
       # an arm plan that lasts longer is rejected and the next candidate planned (measured: TOPP-RA
       # timed one bottle plan at 149 s, the usual being 3-6 s) [s]; range [0.1, 3600.0]
       max_trajectory_duration: 20.0

@@ -52,6 +52,11 @@ def test_the_whole_sequence_drives_the_robot_stage_by_stage(robot_model, solvers
     assert preshape.joint_names == hand and close.joint_names == hand
     np.testing.assert_allclose(preshape.positions[-1], outcome.target.preshape_active)
     np.testing.assert_allclose(close.positions[-1], outcome.close_active)
+    # The close reaches its command at close_time and holds it for settle_time: the settle.
+    config = PipelineConfig()
+    np.testing.assert_allclose(close.times, [config.close_time,
+                                             config.close_time + config.settle_time])
+    np.testing.assert_allclose(close.positions[0], close.positions[-1])
     assert approach.joint_names == arm and lift.joint_names == arm and hold.joint_names == arm
     np.testing.assert_allclose(approach.positions[0], np.clip(
         np.zeros(robot_model.n_arm), robot_model.arm_lower, robot_model.arm_upper), atol=1e-6)
@@ -274,3 +279,17 @@ def test_a_box_with_no_pose_across_its_narrow_side_is_tried_across_its_wide_side
     _run(robot_model, Nowhere(robot_model), FakeRobot(robot_model, points),
          try_other_handles=False)
     assert asked == [0.0175]
+
+
+def test_the_close_holds_its_command_for_the_settle_time(robot_model):
+    from ar601m_grasp.pipeline.sequence import closing
+
+    hand = robot_model.finger_active_names
+    command = np.linspace(0.2, 0.6, len(hand))
+    settled = closing(hand, command, 1.0, 0.5)
+    np.testing.assert_allclose(settled.times, [1.0, 1.5])
+    np.testing.assert_allclose(settled.positions, [command, command])
+    assert settled.duration == pytest.approx(1.5)
+    unsettled = closing(hand, command, 1.0, 0.0)  # no settle: the one point at close_time
+    np.testing.assert_allclose(unsettled.times, [1.0])
+    np.testing.assert_allclose(unsettled.positions[-1], command)

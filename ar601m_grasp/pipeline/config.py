@@ -83,6 +83,11 @@ class PipelineConfig:
         'description': 'time to move the fingers to their preshape [s]', 'range': (0.01, 10.0)})
     close_time: float = field(default=1.0, metadata={
         'description': 'time to close the fingers on the handle [s]', 'range': (0.01, 10.0)})
+    settle_time: float = field(default=0.5, metadata={
+        'description': "after the close, the fingers keep squeezing at their command this "
+                       "long before the lift (the hand trajectory's last point is held): a "
+                       'close that ends once the fingers have stopped leaves the object '
+                       'settling in the grasp [s]', 'range': (0.0, 5.0)})
     max_trajectory_duration: float = field(default=20.0, metadata={
         'description': 'an arm plan that lasts longer is rejected and the next candidate '
                        'planned (measured: TOPP-RA timed one bottle plan at 149 s, the usual '

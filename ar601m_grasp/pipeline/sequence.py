@@ -6,7 +6,8 @@ target: palm candidates and the hand's approach shape; fingers: the finger solut
 best candidate; plan: the reachable candidates in turn, best first, until one plans within
 ``max_trajectory_duration`` (then the fingers again at the candidate that planned); approach:
 the hand to its approach shape, the arm to the grasp; close: the fingers to the solution's
-angles plus the squeeze, then the robot's own check that they stopped on something; lift: the
+angles plus the squeeze, held there for ``settle_time`` (the object settles in the grasp),
+then the robot's own check that they stopped on something; lift: the
 plan's lift; hold: the arm held still for ``hold_time`` (the robot's time), then the robot's
 own verdict: the pinch fingers still stopped short of their command (an object between them).
 
@@ -77,6 +78,20 @@ def wrap_squeeze_for(kind: str, axis: np.ndarray, wrap_squeeze: float) -> float:
     ``axis`` (3,): ``wrap_squeeze`` on an upright round handle, else none (see
     PipelineConfig.wrap_squeeze for what was measured)."""
     return wrap_squeeze if kind == 'cylinder' and is_upright(axis) else 0.0
+
+
+def closing(names: tuple[str, ...], command: np.ndarray, close_time: float,
+            settle_time: float) -> Trajectory:
+    """The close as one hand trajectory: the fingers ``names`` reach ``command`` (n,) [rad] at
+    ``close_time`` [s] and are held there for ``settle_time`` [s] more. The held last point is
+    the settle: a FollowJointTrajectory goal ends once its last point's time has passed and
+    the fingers have stopped, so without it the close ended as soon as the fingers stopped on
+    the object, while the object was still settling in the grasp (vitamin box seed 17 then
+    left the hand in the hold)."""
+    if settle_time <= 0.0:
+        return Trajectory.hold(names, command, close_time)
+    return Trajectory(tuple(names), np.array([close_time, close_time + settle_time]),
+                      np.vstack([command, command]).astype(float))
 
 
 @dataclass(frozen=True)
@@ -381,7 +396,7 @@ class _Run:
             self._move('approach', approach)
             note['message'] = f'arm at the grasp after {approach.duration:.2f} s'
         with self.stage('close', 'closing the fingers') as note:
-            self._move('close', Trajectory.hold(hand, close, config.close_time))
+            self._move('close', closing(hand, close, config.close_time, config.settle_time))
             short_close = self._short_of(close, self.robot.finger_state())
             c['hold'] = HoldSense(short_close, (), False)
             if config.check_contact and not self._touching(short_close):
