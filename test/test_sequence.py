@@ -158,6 +158,37 @@ def test_an_object_that_falls_out_during_the_hold_fails_the_hold(robot_model, so
     assert outcome.hold.short_after_close and not outcome.hold.holding
 
 
+@pytest.mark.parametrize('push, holds', [(0.2, False), (0.03, True)])
+def test_a_fingertip_the_object_takes_along_in_the_hand_fails_the_hold(
+        robot_model, solvers, points, push, holds):
+    # During the lift and hold the index closes ``push`` rad further while it stays short of its
+    # command (as when a heavy box turns in the pinch): 0.2 rad moves its tip some 25 mm, more
+    # than slip_tip_travel, and less than slip_fraction of its shortfall; 0.03 rad is the few
+    # millimetres of a hold that held.
+    robot = FakeRobot(robot_model, points)
+    real_execute = robot.execute
+    index = robot_model.finger_names.index('index')
+
+    def execute(trajectory, **kwargs):
+        result = real_execute(trajectory, **kwargs)
+        if len(robot.motions) == 5:  # the hold (the fake sets the fingers anew each motion)
+            robot.fingers[index] += push
+        return result
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=1)
+    assert outcome.success == holds, outcome.message
+    travel = outcome.hold.tip_travel
+    assert len(travel) == len(robot_model.finger_names)
+    assert max(t for i, t in enumerate(travel) if i != index) == pytest.approx(0.0, abs=1e-9)
+    if holds:
+        assert travel[index] < PipelineConfig().slip_tip_travel
+    else:
+        assert outcome.failed_stage == 'hold' and not outcome.hold.holding
+        assert travel[index] > PipelineConfig().slip_tip_travel
+        assert 'the tip of index moved' in outcome.message, outcome.message
+
+
 def test_a_failed_motion_fails_its_stage_and_nothing_runs_after(robot_model, solvers, points):
     robot = FakeRobot(robot_model, points, fail_on='execute:2')  # the arm's approach
     outcome, _ = _run(robot_model, solvers, robot)

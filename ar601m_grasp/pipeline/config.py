@@ -109,6 +109,11 @@ class PipelineConfig:
         'description': 'only fingers that stopped at least this short of their command after '
                        'the close count for the slip sense (held firmly, not grazing) [rad]',
         'range': (0.0, 1.5)})
+    slip_tip_travel: float = field(default=0.010, metadata={
+        'description': "a finger that pressed on the object after the close and whose tip "
+                       'then moved more than this in the palm frame by the end of the hold says '
+                       "the object moved in the hand (the robot's own slip sense, from the "
+                       'measured finger angles) [m]', 'range': (0.0, 0.2)})
     max_attempts: int = field(default=3, metadata={
         'description': "grasps tried in motion: when the robot's own senses say the hand closed "
                        'on nothing or lost the object, it backs out, perceives again and tries '

@@ -9,7 +9,10 @@ the hand to its approach shape, the arm to the grasp; close: the fingers to the 
 angles plus the squeeze, held there for ``settle_time`` (the object settles in the grasp),
 then the robot's own check that they stopped on something; lift: the
 plan's lift; hold: the arm held still for ``hold_time`` (the robot's time), then the robot's
-own verdict: the pinch fingers still stopped short of their command (an object between them).
+own verdict: some finger still stopped short of its command (an object between them), none
+that held the object closed most of its shortfall (slip_fraction), and no fingertip that
+pressed on it moved more than ``slip_tip_travel`` in the hand since the close (the object
+took it along).
 
 The verdict uses only what the robot senses. A simulator's ground truth (did the object
 really rise, did it slip) is the experiment harness's business, outside the sequence.
@@ -28,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ar601m_grasp.errors import GraspError, InvalidInputError, check_finite
+from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import PipelineConfig
 from ar601m_grasp.pipeline.robot import FingerState, GraspRobot, MotionResult
@@ -53,6 +57,7 @@ from ar601m_grasp.scene import is_upright
 MAX_MOTION_SHARE = 0.99
 # The fingers the squeeze presses further: the pinch.
 PINCH_FINGERS = ('thumb', 'index')
+MM = 1e3  # metres to millimetres, for messages
 
 # on_stage(stage, detail, fraction of the grasp done 0..1): feedback as the sequence runs.
 StageCallback = Callable[[str, str, float], None]
@@ -107,11 +112,14 @@ class StageRecord:
 @dataclass(frozen=True)
 class HoldSense:
     """The robot's own evidence for the hold: how far each finger (model order) stopped short
-    of its command [rad] after closing and after the hold, and the verdict drawn from them."""
+    of its command [rad] after closing and after the hold, how far each fingertip moved in the
+    palm frame between the two [m] (hand kinematics of the measured angles), and the verdict
+    drawn from them."""
 
     short_after_close: tuple[float, ...]
     short_after_hold: tuple[float, ...]
     holding: bool
+    tip_travel: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -197,6 +205,7 @@ class GraspSequence:
         self.model = model
         self.solvers = solvers
         self.config = config or PipelineConfig()
+        self.hand = HandKinematics.from_model(model)  # fingertips for the slip sense (~2 ms)
 
     def run(self, robot: GraspRobot, selection: HandleSelection | None = None, *,
             lift: bool = True, on_stage: StageCallback | None = None,
@@ -397,7 +406,8 @@ class _Run:
             note['message'] = f'arm at the grasp after {approach.duration:.2f} s'
         with self.stage('close', 'closing the fingers') as note:
             self._move('close', closing(hand, close, config.close_time, config.settle_time))
-            short_close = self._short_of(close, self.robot.finger_state())
+            closed = self.robot.finger_state()
+            short_close = self._short_of(close, closed)
             c['hold'] = HoldSense(short_close, (), False)
             if config.check_contact and not self._touching(short_close):
                 raise _RegraspError('close', f'the fingers closed on nothing: they stopped '
@@ -418,21 +428,28 @@ class _Run:
             if config.hold_time > 0.0:
                 self._move('hold', Trajectory.hold(model.arm_joint_names, lift.positions[-1],
                                                    config.hold_time))
-            short_hold = self._short_of(close, self.robot.finger_state())
+            held = self.robot.finger_state()
+            short_hold = self._short_of(close, held)
+            travel = self._tip_travel(closed, held)
             slipped = self._slipped(short_close, short_hold)
+            moved = self._moved(short_close, travel)
             touching = self._touching(short_hold)
-            holding = touching and not slipped
-            c['hold'] = HoldSense(short_close, short_hold, holding)
+            holding = touching and not slipped and not moved
+            c['hold'] = HoldSense(short_close, short_hold, holding, travel)
             if not holding:
                 why = ('the object left the hand' if not touching else
-                       f'{slipped} closed further during the hold: the object moved in the hand')
+                       f'{slipped} closed further during the hold: the object moved in the hand'
+                       if slipped else
+                       f'the tip of {moved} moved {_mm(travel)} in the hand during the lift and '
+                       f'the hold (slip_tip_travel {config.slip_tip_travel * MM:.0f} mm): the '
+                       'object moved in the hand')
                 raise _RegraspError('hold', f'{why}: after the hold the fingers stopped '
                                             f'{_rad(short_hold)} short of their command (after '
                                             f'the close {_rad(short_close)})',
                                     candidate.T_base_palm, c.get('handle_index', 0))
             note['message'] = c['verdict'] = (
                 f'held {config.hold_time:.1f} s: the fingers stay {_rad(short_hold)} short of '
-                'their command')
+                f'their command, their tips moved {_mm(travel)}')
         if c['attempt'] > 1:
             c['verdict'] += f' (attempt {c["attempt"]})'
 
@@ -542,6 +559,28 @@ class _Run:
                  if c >= firm and h < (1.0 - config.slip_fraction) * c]
         return ', '.join(moved)
 
+    def _tip_travel(self, before: FingerState, after: FingerState) -> tuple[float, ...]:
+        """How far each fingertip (model order) moved in the palm frame between two finger
+        states [m]: the hand's kinematics of the measured active angles."""
+        names = self.model.finger_names
+        a = check_finite('finger positions', before.positions, shape=(len(names),))
+        b = check_finite('finger positions', after.positions, shape=(len(names),))
+        return tuple(float(np.linalg.norm(np.diff(finger.tip_points(np.array([a[i], b[i]])),
+                                                  axis=0)))
+                     for i, finger in enumerate(self.sequence.hand.fingers))
+
+    def _moved(self, short_close: tuple[float, ...], travel: tuple[float, ...]) -> str:
+        """The fingers (names, '' if none) that pressed on the object after the close
+        (contact_margin) and whose tips then moved more than ``slip_tip_travel`` in the hand:
+        the object moved and took them along. A box turning or sliding in the pinch leaves
+        the fingers' shortfall nearly as it was (the large carton: the thumb pushed 0.08 rad
+        open, the index 0.19 rad further closed, their tips 9 and 27 mm, while the carton
+        slipped 29 mm; where it held, the tips moved 0-5 mm)."""
+        config = self.config
+        moved = [name for name, c, t in zip(self.model.finger_names, short_close, travel)
+                 if c >= config.contact_margin and t > config.slip_tip_travel]
+        return ', '.join(moved)
+
     def _touching(self, short: tuple[float, ...]) -> bool:
         """Some finger stopped at least contact_margin short of its command: the object holds
         it (a finger that closes on nothing reaches its command). On a thin-walled cup the
@@ -557,3 +596,7 @@ def _index_of(handles: list[Handle], handle: Handle) -> int:
 
 def _rad(values: tuple[float, ...]) -> str:
     return '(' + ', '.join(f'{v:.3f}' for v in values) + ') rad'
+
+
+def _mm(values: tuple[float, ...]) -> str:
+    return '(' + ', '.join(f'{v * MM:.1f}' for v in values) + ') mm'
