@@ -570,15 +570,18 @@ class _Run:
                      for i, finger in enumerate(self.sequence.hand.fingers))
 
     def _moved(self, short_close: tuple[float, ...], travel: tuple[float, ...]) -> str:
-        """The fingers (names, '' if none) that pressed on the object after the close
-        (contact_margin) and whose tips then moved more than ``slip_tip_travel`` in the hand:
-        the object moved and took them along. A box turning or sliding in the pinch leaves
-        the fingers' shortfall nearly as it was (the large carton: the thumb pushed 0.08 rad
-        open, the index 0.19 rad further closed, their tips 9 and 27 mm, while the carton
-        slipped 29 mm; where it held, the tips moved 0-5 mm)."""
+        """The fingers (names, '' if none) that the object held firmly after the close (as in
+        ``_slipped``) and whose tips then moved more than ``slip_tip_travel`` in the hand: the
+        object moved and took them along. A box turning or sliding in the pinch leaves the
+        fingers' shortfall nearly as it was (the large carton: the thumb pushed 0.08 rad open,
+        the index 0.19 rad further closed, their tips 9 and 27 mm, while the carton slipped 29
+        mm). Measured on the tuned bench (seeds 0-19, 99 holds that held): tips moved 1.6 mm
+        at the median, at most 9.9 mm; a middle finger grazing at 0.07 rad short that then
+        reached its command moved 11 mm in a hold that held, hence firm fingers only."""
         config = self.config
+        firm = max(config.contact_margin, config.slip_min_shortfall)
         moved = [name for name, c, t in zip(self.model.finger_names, short_close, travel)
-                 if c >= config.contact_margin and t > config.slip_tip_travel]
+                 if c >= firm and t > config.slip_tip_travel]
         return ', '.join(moved)
 
     def _touching(self, short: tuple[float, ...]) -> bool:
