@@ -110,7 +110,7 @@ class PipelineConfig:
                        'the close count for the slip sense (held firmly, not grazing) [rad]',
         'range': (0.0, 1.5)})
     slip_tip_travel: float = field(default=0.010, metadata={
-        'description': "a finger that pressed on the object after the close and whose tip "
+        'description': 'a finger held firmly after the close (slip_min_shortfall) whose tip '
                        'then moved more than this in the palm frame by the end of the hold says '
                        "the object moved in the hand (the robot's own slip sense, from the "
                        'measured finger angles) [m]', 'range': (0.0, 0.2)})
