@@ -324,3 +324,29 @@ def test_the_close_holds_its_command_for_the_settle_time(robot_model):
     unsettled = closing(hand, command, 1.0, 0.0)  # no settle: the one point at close_time
     np.testing.assert_allclose(unsettled.times, [1.0])
     np.testing.assert_allclose(unsettled.positions[-1], command)
+
+
+def test_after_a_failed_hold_the_object_is_set_down_before_the_hand_opens(
+        robot_model, solvers, points):
+    # The first hold fails (the index's tip taken along, as above); the retreat lowers the
+    # closed hand along the lift reversed, then opens it, then reverses the approach.
+    robot = FakeRobot(robot_model, points)
+    real_execute = robot.execute
+    index = robot_model.finger_names.index('index')
+
+    def execute(trajectory, **kwargs):
+        result = real_execute(trajectory, **kwargs)
+        if len(robot.motions) == 5:  # the first attempt's hold
+            robot.fingers[index] += 0.2
+        return result
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=2)
+    assert outcome.success, outcome.message
+    assert [(a.number, a.stage) for a in outcome.attempts] == [(1, 'hold')]
+    _, approach, close, lift, _, lowered, opened, backed = robot.motions[:8]
+    np.testing.assert_allclose(lowered.positions[0], lift.positions[-1])
+    np.testing.assert_allclose(lowered.positions[-1], lift.positions[0])
+    assert opened.joint_names == robot_model.finger_active_names
+    assert opened.positions[-1].max() < close.positions[-1].max()
+    np.testing.assert_allclose(backed.positions[-1], approach.positions[0])

@@ -454,27 +454,34 @@ class _Run:
             c['verdict'] += f' (attempt {c["attempt"]})'
 
     def _retreat(self, failed_stage: str) -> None:
-        """Open the hand to its approach shape and back the arm out the way it came (the lift
-        and the approach, reversed), so that the next attempt starts from where this began."""
+        """Back out the way the grasp came, so that the next attempt starts from where this
+        began: after a failed hold the lift reversed with the hand still closed (the object
+        is set down where it stood), then the hand opened to its approach shape and the
+        approach reversed. Opening first let go of a lifted box 0.13 m above the table; it
+        fell over and the next attempt found no palm pose for it (vitamin box seeds 202 and
+        207 of the raw draws)."""
         c, hand = self.chosen, self.model.finger_active_names
         plan, target = c['plan'], c['target']
         with self.stage('retreat', f'{failed_stage} failed: opening the hand, backing out') \
                 as note:
+            missed = []
+
+            def back(motion: Trajectory) -> None:
+                # Backing out only has to get clear: an arm that ends near, not within its
+                # goal tolerance (it rubbed the object on the way) is where the next attempt
+                # plans from (a cup's retreat once ended 0.047 rad off, which ended the grasp
+                # instead of its next attempt).
+                miss = self._move('retreat', motion.reversed(), accept_goal_miss=True)
+                if miss:
+                    missed.append(miss)
+
+            if failed_stage == 'hold' and plan.lift is not None:
+                back(plan.lift)
             # Opening moves the fingers as far as closing did: in close_time, not in the
             # preshape's (0.5 s from closed asked 3 rad/s of the fingers and was refused).
             self._move('retreat', Trajectory.hold(hand, target.preshape_active,
                                                   self.config.close_time))
-            lift = plan.lift if failed_stage == 'hold' else None
-            missed = []
-            for motion in (lift, plan.approach):
-                if motion is not None:
-                    # Backing out only has to get clear: an arm that ends near, not within
-                    # its goal tolerance (it rubbed the object on the way) is where the next
-                    # attempt plans from (a cup's retreat once ended 0.047 rad off, which
-                    # ended the grasp instead of its next attempt).
-                    miss = self._move('retreat', motion.reversed(), accept_goal_miss=True)
-                    if miss:
-                        missed.append(miss)
+            back(plan.approach)
             note['message'] = 'backed out to the start; perceiving again' + (
                 f' (ended near its goal: {"; ".join(missed)})' if missed else '')
 
