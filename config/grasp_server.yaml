@@ -67,6 +67,10 @@
       preshape_time: 0.5
       # time to close the fingers on the handle [s]; range [0.01, 10.0]
       close_time: 1.0
+      # after the close, the fingers keep squeezing at their command this long before the lift (the
+      # hand trajectory's last point is held): a close that ends once the fingers have stopped
+      # leaves the object settling in the grasp [s]; range [0.0, 5.0]
+      settle_time: 0.5
       # an arm plan that lasts longer is rejected and the next candidate planned (measured: TOPP-RA
       # timed one bottle plan at 149 s, the usual being 3-6 s) [s]; range [0.1, 3600.0]
       max_trajectory_duration: 20.0
@@ -85,6 +89,10 @@
       # only fingers that stopped at least this short of their command after the close count for
       # the slip sense (held firmly, not grazing) [rad]; range [0.0, 1.5]
       slip_min_shortfall: 0.1
+      # a finger held firmly after the close (slip_min_shortfall) whose tip then moved more than
+      # this in the palm frame by the end of the hold says the object moved in the hand (the
+      # robot's own slip sense, from the measured finger angles) [m]; range [0.0, 0.2]
+      slip_tip_travel: 0.01
       # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]

@@ -52,6 +52,11 @@ def test_the_whole_sequence_drives_the_robot_stage_by_stage(robot_model, solvers
     assert preshape.joint_names == hand and close.joint_names == hand
     np.testing.assert_allclose(preshape.positions[-1], outcome.target.preshape_active)
     np.testing.assert_allclose(close.positions[-1], outcome.close_active)
+    # The close reaches its command at close_time and holds it for settle_time: the settle.
+    config = PipelineConfig()
+    np.testing.assert_allclose(close.times, [config.close_time,
+                                             config.close_time + config.settle_time])
+    np.testing.assert_allclose(close.positions[0], close.positions[-1])
     assert approach.joint_names == arm and lift.joint_names == arm and hold.joint_names == arm
     np.testing.assert_allclose(approach.positions[0], np.clip(
         np.zeros(robot_model.n_arm), robot_model.arm_lower, robot_model.arm_upper), atol=1e-6)
@@ -151,6 +156,37 @@ def test_an_object_that_falls_out_during_the_hold_fails_the_hold(robot_model, so
     assert not outcome.success and outcome.failed_stage == 'hold'
     assert 'left the hand' in outcome.message
     assert outcome.hold.short_after_close and not outcome.hold.holding
+
+
+@pytest.mark.parametrize('push, holds', [(0.2, False), (0.03, True)])
+def test_a_fingertip_the_object_takes_along_in_the_hand_fails_the_hold(
+        robot_model, solvers, points, push, holds):
+    # During the lift and hold the index closes ``push`` rad further while it stays short of its
+    # command (as when a heavy box turns in the pinch): 0.2 rad moves its tip some 25 mm, more
+    # than slip_tip_travel, and less than slip_fraction of its shortfall; 0.03 rad is the few
+    # millimetres of a hold that held.
+    robot = FakeRobot(robot_model, points)
+    real_execute = robot.execute
+    index = robot_model.finger_names.index('index')
+
+    def execute(trajectory, **kwargs):
+        result = real_execute(trajectory, **kwargs)
+        if len(robot.motions) == 5:  # the hold (the fake sets the fingers anew each motion)
+            robot.fingers[index] += push
+        return result
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=1)
+    assert outcome.success == holds, outcome.message
+    travel = outcome.hold.tip_travel
+    assert len(travel) == len(robot_model.finger_names)
+    assert max(t for i, t in enumerate(travel) if i != index) == pytest.approx(0.0, abs=1e-9)
+    if holds:
+        assert travel[index] < PipelineConfig().slip_tip_travel
+    else:
+        assert outcome.failed_stage == 'hold' and not outcome.hold.holding
+        assert travel[index] > PipelineConfig().slip_tip_travel
+        assert 'the tip of index moved' in outcome.message, outcome.message
 
 
 def test_a_failed_motion_fails_its_stage_and_nothing_runs_after(robot_model, solvers, points):
@@ -274,3 +310,43 @@ def test_a_box_with_no_pose_across_its_narrow_side_is_tried_across_its_wide_side
     _run(robot_model, Nowhere(robot_model), FakeRobot(robot_model, points),
          try_other_handles=False)
     assert asked == [0.0175]
+
+
+def test_the_close_holds_its_command_for_the_settle_time(robot_model):
+    from ar601m_grasp.pipeline.sequence import closing
+
+    hand = robot_model.finger_active_names
+    command = np.linspace(0.2, 0.6, len(hand))
+    settled = closing(hand, command, 1.0, 0.5)
+    np.testing.assert_allclose(settled.times, [1.0, 1.5])
+    np.testing.assert_allclose(settled.positions, [command, command])
+    assert settled.duration == pytest.approx(1.5)
+    unsettled = closing(hand, command, 1.0, 0.0)  # no settle: the one point at close_time
+    np.testing.assert_allclose(unsettled.times, [1.0])
+    np.testing.assert_allclose(unsettled.positions[-1], command)
+
+
+def test_after_a_failed_hold_the_object_is_set_down_before_the_hand_opens(
+        robot_model, solvers, points):
+    # The first hold fails (the index's tip taken along, as above); the retreat lowers the
+    # closed hand along the lift reversed, then opens it, then reverses the approach.
+    robot = FakeRobot(robot_model, points)
+    real_execute = robot.execute
+    index = robot_model.finger_names.index('index')
+
+    def execute(trajectory, **kwargs):
+        result = real_execute(trajectory, **kwargs)
+        if len(robot.motions) == 5:  # the first attempt's hold
+            robot.fingers[index] += 0.2
+        return result
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=2)
+    assert outcome.success, outcome.message
+    assert [(a.number, a.stage) for a in outcome.attempts] == [(1, 'hold')]
+    _, approach, close, lift, _, lowered, opened, backed = robot.motions[:8]
+    np.testing.assert_allclose(lowered.positions[0], lift.positions[-1])
+    np.testing.assert_allclose(lowered.positions[-1], lift.positions[0])
+    assert opened.joint_names == robot_model.finger_active_names
+    assert opened.positions[-1].max() < close.positions[-1].max()
+    np.testing.assert_allclose(backed.positions[-1], approach.positions[0])

@@ -96,6 +96,11 @@ class PipelineConfig:
         'description': 'time to move the fingers to their preshape [s]', 'range': (0.01, 10.0)})
     close_time: float = field(default=1.0, metadata={
         'description': 'time to close the fingers on the handle [s]', 'range': (0.01, 10.0)})
+    settle_time: float = field(default=0.5, metadata={
+        'description': "after the close, the fingers keep squeezing at their command this "
+                       "long before the lift (the hand trajectory's last point is held): a "
+                       'close that ends once the fingers have stopped leaves the object '
+                       'settling in the grasp [s]', 'range': (0.0, 5.0)})
     max_trajectory_duration: float = field(default=20.0, metadata={
         'description': 'an arm plan that lasts longer is rejected and the next candidate '
                        'planned (measured: TOPP-RA timed one bottle plan at 149 s, the usual '
@@ -117,6 +122,11 @@ class PipelineConfig:
         'description': 'only fingers that stopped at least this short of their command after '
                        'the close count for the slip sense (held firmly, not grazing) [rad]',
         'range': (0.0, 1.5)})
+    slip_tip_travel: float = field(default=0.010, metadata={
+        'description': 'a finger held firmly after the close (slip_min_shortfall) whose tip '
+                       'then moved more than this in the palm frame by the end of the hold says '
+                       "the object moved in the hand (the robot's own slip sense, from the "
+                       'measured finger angles) [m]', 'range': (0.0, 0.2)})
     max_attempts: int = field(default=3, metadata={
         'description': "grasps tried in motion: when the robot's own senses say the hand closed "
                        'on nothing or lost the object, it backs out, perceives again and tries '
