@@ -92,7 +92,7 @@
       # a finger held firmly after the close (slip_min_shortfall) whose tip then moved more than
       # this in the palm frame by the end of the hold says the object moved in the hand (the
       # robot's own slip sense, from the measured finger angles) [m]; range [0.0, 0.2]
-      slip_tip_travel: 0.01
+      slip_tip_travel: 0.015
       # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]

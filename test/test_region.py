@@ -5,19 +5,10 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from ar601m_grasp.errors import UnreachableError
-from ar601m_grasp.perception.handles import Handle
-from ar601m_grasp.pipeline.config import (
-    LAST_TABLE_CLEARANCE_M,
-    PRESHAPE_CLEARANCES_M,
-    pipeline_target_configs,
-)
-from ar601m_grasp.pipeline.solvers import LocalSolvers
 from ar601m_grasp.scene import TableConfig
 from ar601m_grasp.sim.config import RegionConfig
 from ar601m_grasp.sim.objects import object_info, object_urdf_path
@@ -101,32 +92,3 @@ def test_side_grasps_try_the_rim_after_the_top_clearance():
                           shoulder=np.zeros(3))
     z = [f[2, 3] for f in frames]
     assert z == sorted(z)  # the lower point's frames first
-
-
-def test_the_last_target_config_narrows_only_the_table_check():
-    configs = pipeline_target_configs()
-    assert [c.preshape_clearance for c in configs] == [*PRESHAPE_CLEARANCES_M,
-                                                       PRESHAPE_CLEARANCES_M[-1]]
-    assert configs[-1].table_clearance == LAST_TABLE_CLEARANCE_M < configs[0].table_clearance
-    assert configs[-1] == replace(configs[-2], table_clearance=LAST_TABLE_CLEARANCE_M)
-
-
-def test_a_far_ladle_handle_gets_a_palm_pose(robot_model):
-    # The ladle of tuning seed 200 as the detector saw it: its handle's centre 0.435 m out,
-    # 0.04 m above the table. The two preshapes with the 15 mm table check found no pose.
-    axis = np.array([0.01, -1.0, 0.04])
-    handle = Handle(kind='cylinder', center=np.array([0.435, -0.264, -0.090]),
-                    axis=axis / np.linalg.norm(axis), radius=0.0095, extent=0.189, score=1.0,
-                    shells=None, cluster_id=0, num_points=100)
-    q = np.zeros(robot_model.n_arm)
-    first_two = LocalSolvers(robot_model)
-    first_two.target_configs = first_two.target_configs[:-1]
-    with pytest.raises(UnreachableError):
-        first_two.hand_target(handle, q)
-    answer = LocalSolvers(robot_model).hand_target(handle, q)
-    assert answer.reachable
-    best = answer.reachable[0]
-    # The palm comes from above, leaning (not square down: that hand is in the table).
-    approach = best.T_base_palm[:3, 3] - best.T_base_pregrasp[:3, 3]
-    approach /= np.linalg.norm(approach)
-    assert approach[2] < -0.5

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from ar601m_grasp.grasp.config import HandTargetConfig
 
@@ -38,12 +38,6 @@ TARGET_AXIAL_MARGIN_M = 0.005
 # pose above the table for the ladle's low handle. So 0.06 m first, 0.03 m when the hand
 # target finds nothing with it.
 PRESHAPE_CLEARANCES_M = (0.06, 0.03)
-# The last try when neither preshape finds a pose: the narrower one with the target's table
-# check at HandTargetConfig's 5 mm. The 15 mm check, on the hand's bounding spheres, drops the
-# oblique poses over a low handle far out: the ladle at x 0.435 m (tuning seed 200) kept 25 of
-# 792 orientations and none reached; with 5 mm 17 reach, and their IK solutions are still
-# checked in the planner's scene (the table padded by 10 mm).
-LAST_TABLE_CLEARANCE_M = 0.005
 
 
 def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
@@ -61,9 +55,8 @@ def pipeline_target_config(preshape_clearance: float = PRESHAPE_CLEARANCES_M[0]
 
 def pipeline_target_configs() -> tuple[HandTargetConfig, ...]:
     """The hand target's configs in the order the pipeline tries them until one finds a pose:
-    each of PRESHAPE_CLEARANCES_M, then the last one with LAST_TABLE_CLEARANCE_M."""
-    configs = [pipeline_target_config(c) for c in PRESHAPE_CLEARANCES_M]
-    return (*configs, replace(configs[-1], table_clearance=LAST_TABLE_CLEARANCE_M))
+    one per PRESHAPE_CLEARANCES_M (the hand_target node tries the same)."""
+    return tuple(pipeline_target_config(c) for c in PRESHAPE_CLEARANCES_M)
 
 
 @dataclass(frozen=True)
@@ -122,7 +115,10 @@ class PipelineConfig:
         'description': 'only fingers that stopped at least this short of their command after '
                        'the close count for the slip sense (held firmly, not grazing) [rad]',
         'range': (0.0, 1.5)})
-    slip_tip_travel: float = field(default=0.010, metadata={
+    # Between what held and what slipped on the tuned bench: tips of holds that held moved
+    # 1.6 mm at the median and 9.9 mm at most; clear slips 19-27 mm. At 10 mm three holds
+    # were regrasped at 10.6-15.7 mm and each next attempt held (false alarms, most likely).
+    slip_tip_travel: float = field(default=0.015, metadata={
         'description': 'a finger held firmly after the close (slip_min_shortfall) whose tip '
                        'then moved more than this in the palm frame by the end of the hold says '
                        "the object moved in the hand (the robot's own slip sense, from the "
