@@ -162,3 +162,7 @@
     # with it (the pipeline does the same: a narrower hand fits above the ladle's low handle) [m];
     # range [0, 1]
     fallback_preshape_clearances: [0.03]
+    # when no preshape finds a pose, each is tried again with the pre-grasp this far back, where
+    # shorter than target.pregrasp_distance (the pipeline does the same: short cans reach no
+    # pre-grasp 0.12 m back); 0: no second try [m]; range [0, 1]
+    fallback_pregrasp_distance: 0.05

@@ -11,6 +11,12 @@ from ar601m_grasp.grasp.config import HandTargetConfig
 # bottle's padding at every IK solution (measured: 'pre-grasp in collision of
 # thumb_hull-object'); at 0.12 m the bottle plans and lifts.
 PREGRASP_DISTANCE_M = 0.12
+# Where no preshape finds a pose with that pre-grasp, each is tried again with the pre-grasp
+# this far back: at the short cans and tins (115-118 mm) IK reached the palm targets but no
+# pre-grasp 0.12 m back (the wrist's yaw and the forearm's roll at their limits, ~45 mm short);
+# tuning raw draws 200-209 of the soda can, food tin and wire-handle tin: 2 of 30 lifted,
+# 10 of 30 with 0.05 m.
+SHORT_PREGRASP_DISTANCE_M = 0.05
 # The pipeline checks the hand target's IK solutions for collisions in the planner's scene
 # (an IK solution through the torso is no grasp: measured on the boxes and the cup), so the
 # first few reachable candidates are worth planning; the IK descends from several seed-table

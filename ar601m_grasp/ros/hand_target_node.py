@@ -34,7 +34,11 @@ from ar601m_grasp.grasp.config import (
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle
-from ar601m_grasp.pipeline.config import PRESHAPE_CLEARANCES_M, pipeline_target_config
+from ar601m_grasp.pipeline.config import (
+    PRESHAPE_CLEARANCES_M,
+    SHORT_PREGRASP_DISTANCE_M,
+    pipeline_target_config,
+)
 from ar601m_grasp.pipeline.target import checked_hand_target, collision_free_seed_table
 from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
@@ -73,6 +77,13 @@ class HandTargetParameters:
             'description': 'target.preshape_clearance values tried in turn when no palm '
                            'orientation reaches the handle with it (the pipeline does the '
                            "same: a narrower hand fits above the ladle's low handle) [m]",
+            'range': (0.0, 1.0)})
+    fallback_pregrasp_distance: float = field(
+        default=SHORT_PREGRASP_DISTANCE_M, metadata={
+            'description': 'when no preshape finds a pose, each is tried again with the '
+                           'pre-grasp this far back, where shorter than target.'
+                           'pregrasp_distance (the pipeline does the same: short cans reach '
+                           'no pre-grasp 0.12 m back); 0: no second try [m]',
             'range': (0.0, 1.0)})
 
 def load_hand(config: RobotConfig) -> HandKinematics:
@@ -146,6 +157,7 @@ class HandTargetNode(Node):
                    (config.target.preshape_clearance, *config.fallback_preshape_clearances)]
         return checked_hand_target(self.hand, handle, q, configs=configs,
                                    finger_config=config.fingers,
+                                   short_pregrasp=config.fallback_pregrasp_distance or None,
                                    scene_for=lambda shape: self._scene(config.scene, shape))
 
     def _scene(self, scene_config: PlanningSceneConfig, shape: np.ndarray) -> PlanningScene:
