@@ -122,17 +122,23 @@ def test_an_upright_shell_ignores_the_table_across_its_end_when_exempt():
     assert clear[0] and gap[0] == 0
 
 
+def _ring_shells_upright_and_tilted(shells: ShellArray) -> ShellArray:
+    """The ring scene's shell copied six times along x: three upright, three tilted 0.9 rad,
+    each set at radii 31, 34 and 28 mm (where the strict and table-exempt tests differ)."""
+    tilt = np.array([math.sin(0.9), 0.0, math.cos(0.9)])
+    return ShellArray(np.repeat(shells.center, 6, axis=0) + np.linspace(0, 0.01, 6)[:, None],
+                      np.array([UP, UP, UP, tilt, tilt, tilt]),
+                      np.array([0.031, 0.034, 0.028, 0.031, 0.034, 0.028]),
+                      np.full(6, 0.03), np.full(6, 0.001), np.full(6, 50),
+                      np.zeros(6, dtype=np.int64))
+
+
 def test_one_search_gives_both_clearance_tests_as_two_calls_do():
     # The detector takes the strict and the table-exempt test from one search of the level:
     # it must agree with clearance() called twice, shell by shell, on a scene where they
     # differ (the ring scene's shell, copied upright and tilted, at several radii).
     shells, level = _ring_scene()
-    tilt = np.array([math.sin(0.9), 0.0, math.cos(0.9)])
-    many = ShellArray(np.repeat(shells.center, 6, axis=0) + np.linspace(0, 0.01, 6)[:, None],
-                      np.array([UP, UP, UP, tilt, tilt, tilt]),
-                      np.array([0.031, 0.034, 0.028, 0.031, 0.034, 0.028]),
-                      np.full(6, 0.03), np.full(6, 0.001), np.full(6, 50),
-                      np.zeros(6, dtype=np.int64))
+    many = _ring_shells_upright_and_tilted(shells)
     exempt = np.array([True, True, True, False, False, True])
     kwargs = dict(gap=0.008, step=0.002, max_growth=0.004, max_gap_points=4,
                   min_inner_points=40)
@@ -183,12 +189,7 @@ def test_all_levels_counted_at_once_give_each_levels_own_clearance():
     # The detector counts every level's shells in one pass (clearance_of_levels); each level
     # must get what clearance_with_exemption (and clearance, without a table) gives it alone.
     shells, level = _ring_scene()
-    tilt = np.array([math.sin(0.9), 0.0, math.cos(0.9)])
-    many = ShellArray(np.repeat(shells.center, 6, axis=0) + np.linspace(0, 0.01, 6)[:, None],
-                      np.array([UP, UP, UP, tilt, tilt, tilt]),
-                      np.array([0.031, 0.034, 0.028, 0.031, 0.034, 0.028]),
-                      np.full(6, 0.03), np.full(6, 0.001), np.full(6, 50),
-                      np.zeros(6, dtype=np.int64))
+    many = _ring_shells_upright_and_tilted(shells)
     coarse = build_level(level.points, level.labels, level.weights, radius=0.045,
                          points_per_radius=4.5, min_voxel=0.005)
     parts, levels = [many.take(np.arange(4)), many.take(np.arange(4, 6)), shells], \
