@@ -132,6 +132,7 @@ def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, 
     one_pass = LocalSolvers(robot_model)
     one_pass.target_configs = tuple(dataclasses.replace(c, retry_seed_neighbours=0)
                                     for c in pipeline.target_configs)
+    one_pass.short_pregrasp = None  # the seed passes alone, not the short pre-grasp's try
     with pytest.raises(UnreachableError, match='no palm orientation'):
         one_pass.hand_target(cup, q_start)
     answer = pipeline.hand_target(cup, q_start)
@@ -146,25 +147,29 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     from ar601m_grasp.experiments.poses import GraspableCheck
 
     check = GraspableCheck(pipeline, 'cup')
-    # The cup near the body's midline: in the reachable region and in view, but no
-    # collision-free grasp pose exists there.
-    assert not check(TablePose(0.27, -0.03, 0.0))
-    assert check.rejected == 1 and 'no palm orientation' in check.reasons[0]
+    # The cup near the body's midline: in the reachable region and in view; our search finds
+    # a grasp pose there only with the short pre-grasp (its last try), and the check uses it.
+    without_short = LocalSolvers(pipeline.model)
+    without_short.short_pregrasp = None
+    strict = GraspableCheck(without_short, 'cup')
+    assert not strict(TablePose(0.27, -0.03, 0.0))
+    assert strict.rejected == 1 and 'no palm orientation' in strict.reasons[0]
+    assert check(TablePose(0.27, -0.03, 0.0))
     assert check(default_pose('cup'))
-    assert check.rejected == 1
+    assert check.rejected == 0
     # Nearer still (bench seed 11's first draw), its lower part is below the image's edge.
     assert not check(TablePose(0.214, -0.032, -2.699))
-    assert "outside the camera's view" in check.reasons[1]
+    assert "outside the camera's view" in check.reasons[0]
     # The bottle at the view's right edge: its centre and top are beyond it, so the planner
     # would not know of its top (a bench trial's fingers hit it there).
     bottle = GraspableCheck(pipeline, 'bottle')
     assert not bottle(TablePose(0.359, -0.536, 2.819))
     assert "outside the camera's view" in bottle.reasons[0]
-    # Seed 30's first draw (0.223, -0.147): in view, but our search finds no grasp there (the
-    # region, which checks the table since 2026-12-20, admits it).
-    seeded = run_trial('cup', seed=30, noise_seed=30, solvers=pipeline, graspable=True)
+    # Seed 30's first draw (0.223, -0.147): in view, but our search without the short
+    # pre-grasp finds no grasp there (the region, which checks the table, admits it).
+    seeded = run_trial('cup', seed=30, noise_seed=30, solvers=without_short, graspable=True)
     assert seeded.rejected_draws >= 1
-    unchecked = run_trial('cup', seed=30, noise_seed=30, solvers=pipeline,
+    unchecked = run_trial('cup', seed=30, noise_seed=30, solvers=without_short,
                           graspable=False)
     assert unchecked.pose != seeded.pose
     # The raw draw is drawn again only where the cup is not wholly in the camera's view.
