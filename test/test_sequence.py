@@ -85,12 +85,10 @@ def test_fingers_that_reach_their_command_closed_on_nothing(robot_model, solvers
     assert robot.calls.count('execute') == 3  # no lift after an empty hand
 
 
-def test_a_hand_that_closed_on_nothing_backs_out_and_tries_another_palm_pose(
-        robot_model, solvers, points):
-    # The first close finds nothing (the fingers reach their command); the second holds.
-    robot = FakeRobot(robot_model, points, finger_block=0.0)
+def _first_close_on_nothing(robot, robot_model, real_execute):
+    """robot's execute, where the first close finds nothing (the fingers reach their command)
+    and every later close holds (the fingers stop 0.3 rad short)."""
     closes = {'n': 0}
-    real_execute = robot.execute
 
     def execute(trajectory, **kwargs):
         closing = trajectory.joint_names == robot_model.finger_active_names and \
@@ -100,7 +98,14 @@ def test_a_hand_that_closed_on_nothing_backs_out_and_tries_another_palm_pose(
             robot.finger_block = 0.0 if closes['n'] == 1 else 0.3
         return real_execute(trajectory, **kwargs)
 
-    robot.execute = execute
+    return execute
+
+
+def test_a_hand_that_closed_on_nothing_backs_out_and_tries_another_palm_pose(
+        robot_model, solvers, points):
+    # The first close finds nothing (the fingers reach their command); the second holds.
+    robot = FakeRobot(robot_model, points, finger_block=0.0)
+    robot.execute = _first_close_on_nothing(robot, robot_model, robot.execute)
     outcome, _ = _run(robot_model, solvers, robot)
     assert outcome.success, outcome.message
     assert [(a.number, a.stage) for a in outcome.attempts] == [(1, 'close')]
@@ -124,16 +129,10 @@ def test_a_retreat_that_ends_near_its_goal_goes_on_to_the_next_attempt(
     # The first close finds nothing; the arm's retreat then ends outside its goal tolerance
     # (it only has to get clear: the next attempt goes on) or blocked (the grasp ends there).
     robot = FakeRobot(robot_model, points, finger_block=0.0)
-    closes = {'n': 0}
-    real_execute = robot.execute
+    first_close_on_nothing = _first_close_on_nothing(robot, robot_model, robot.execute)
 
     def execute(trajectory, **kwargs):
-        closing = trajectory.joint_names == robot_model.finger_active_names and \
-            trajectory.positions[-1].max() > robot_model.open_hand().max() + 0.3
-        if closing:
-            closes['n'] += 1
-            robot.finger_block = 0.0 if closes['n'] == 1 else 0.3
-        result = real_execute(trajectory, **kwargs)
+        result = first_close_on_nothing(trajectory, **kwargs)
         if len(robot.motions) == 5:  # the approach reversed, after the hand opened
             return MotionResult(False, outcome_of_retreat, 'r_wrist_yaw 0.047 rad off its goal')
         return result

@@ -166,15 +166,12 @@ def clearance_with_exemption(shells: ShellArray, level: ScaleLevel, *, gap: floa
                              ) -> tuple[np.ndarray, np.ndarray]:
     """clearance() twice from one search of the level: (clear (S,) counting every point,
     clear (S,) with the shells marked in table_exempt (S,) ignoring the table's points)."""
-    rule = _ClearanceRule(gap, step, max_growth, max_gap_points, min_inner_points)
-    shell, excess, on_table = _shell_points(shells, level, rule)
-    clear, _, _ = rule.apply(shell, excess, len(shells))
-    exempt = clear.copy()
-    if table_exempt.any():
-        mine = table_exempt[shell] & ~on_table
-        exempt_clear, _, _ = rule.apply(shell[mine], excess[mine], len(shells))
-        exempt[table_exempt] = exempt_clear[table_exempt]
-    return clear, exempt
+    clear, exempt = clearance_of_levels(
+        [shells], [level], gap=gap, step=step, max_growth=max_growth,
+        max_gap_points=max_gap_points, min_inner_points=min_inner_points,
+        table_exempt_by_level=[table_exempt])
+    assert exempt is not None  # given an exemption, it gives both
+    return clear[0], exempt[0]
 
 
 def clearance_of_levels(shells_by_level: list[ShellArray], levels: list[ScaleLevel], *,
