@@ -41,6 +41,7 @@ from typing import overload
 
 import numpy as np
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import Pinch, preshape
@@ -499,8 +500,3 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    out = np.array(array, dtype=np.float64)
-    out.setflags(write=False)
-    return out

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.grasp.config import FingerSolverConfig
 from ar601m_grasp.grasp.force_closure import Contact, GraspQuality, evaluate_grasp
@@ -434,11 +435,6 @@ def _rigid(name: str, T: np.ndarray) -> np.ndarray:
                                 f'det +1, last row 0 0 0 1), got {T.tolist()}')
     return T
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    out = np.array(array, dtype=np.float64)
-    out.setflags(write=False)
-    return out
 
 
 def _cone_tangent(normal: np.ndarray, surface: Surface) -> np.ndarray:

@@ -36,6 +36,7 @@ import numpy.typing as npt
 import scipy.linalg
 from scipy.spatial import ConvexHull, QhullError
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.errors import InvalidInputError, check_finite
 
 __all__ = [
@@ -81,11 +82,6 @@ three contacts x 16 edges 20 ms (without doubling: 58 ms, whole hull with 'QJ': 
 _FALLBACK_TORQUE_SCALE_M = 1.0
 """L when every contact sits on the reference point; their torques vanish, so any L will do."""
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=np.float64)
-    array.setflags(write=False)
-    return array
 
 
 def _unit(name: str, value: object, dim: int) -> np.ndarray:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.errors import UrdfError
 from ar601m_grasp.robot.hand_frame import pinch_point
 from ar601m_grasp.robot.model import RobotModel
@@ -215,11 +216,6 @@ class HandKinematics:
         """All finger joint positions (model order, active and mimic) [rad] for (n_fingers,)."""
         return self.model.expand_fingers(np.asarray(active, dtype=np.float64))
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    out = np.array(array, dtype=np.float64)
-    out.setflags(write=False)
-    return out
 
 
 class _Tree:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.robot.arm_model import shared_arm_model
 from ar601m_grasp.robot.model import RobotModel
 
@@ -148,8 +149,3 @@ class ArmReach:
         return ((distance >= self.min_distance) & (distance <= self.max_distance)
                 & (dots.min(axis=1) <= c + self.slack) & (dots.max(axis=1) >= c - self.slack))
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    out = np.array(array, dtype=np.float64)
-    out.setflags(write=False)
-    return out

@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.errors import UnreachableError, check_finite
 from ar601m_grasp.grasp.candidates import (
     CandidateSet,
@@ -329,8 +330,3 @@ def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
                        score=candidate.prior + config.weight_margin * margin / _MAX_MARGIN)
     return replace(candidate, ik_checked=True)
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    out = np.array(array, dtype=np.float64)
-    out.setflags(write=False)
-    return out

@@ -19,6 +19,7 @@ from typing import Literal
 
 import numpy as np
 
+from ar601m_grasp.arrays import frozen_array
 from ar601m_grasp.perception.shells import ShellArray
 from ar601m_grasp.perception.vectors import cross
 
@@ -40,13 +41,6 @@ SILHOUETTE_PERCENTILES = (1.0, 99.0)  # the inliers' width across the view, robu
 SILHOUETTE_MARGIN = 0.002
 _SILHOUETTE_EDGE_FRACTION = 0.8  # both edges seen: points reach this x the half width each side
 _MIN_VIEW_ACROSS = 0.2  # sine of the view-axis angle below which there is no silhouette
-
-
-def frozen_array(array) -> np.ndarray:
-    """A read-only float64 copy of array: Handle values are immutable."""
-    out = np.array(array, dtype=np.float64)
-    out.setflags(write=False)
-    return out
 
 
 def canonical_axis(axis: np.ndarray) -> np.ndarray:

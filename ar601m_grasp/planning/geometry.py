@@ -14,6 +14,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from ar601m_grasp.arrays import frozen_array as _frozen
 from ar601m_grasp.errors import InvalidInputError, UrdfError, check_finite
 from ar601m_grasp.planning.config import SceneConfig
 from ar601m_grasp.scene import TableConfig, down_to_floor
@@ -24,11 +25,6 @@ ROTATION_TOLERANCE = 1e-6
 # hull contains the cylinder): 12 sides overestimate the radius by 1/cos(pi/12) - 1 = 3.5 %.
 HULL_POLYGON_SIDES = 12
 
-
-def _frozen(value: np.ndarray | list[float]) -> np.ndarray:
-    array = np.array(value, dtype=np.float64)
-    array.setflags(write=False)
-    return array
 
 
 def _rotation_with_z(axis: np.ndarray) -> np.ndarray:
