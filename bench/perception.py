@@ -9,17 +9,19 @@ calling thread's CPU time (time.thread_time: other jobs on a shared machine stre
 clock, which is given beside it). The process keeps freed memory for the next frame as the
 handle_detector node does (perception.allocator; --default-allocator: glibc's defaults).
 
-    .venv/bin/python bench/perception.py [--runs 11] [--profile 25] [--default-allocator]
+    .venv/bin/python bench/perception.py [--runs 11] [--profile 25 [--scans ...]]
+        [--default-allocator]
         [--against ../main [--scans learn33 learn38]]
 
---profile N: instead of the tables, cProfile the frame's runs on the thread's CPU clock
-(time.thread_time, so that waiting for a core on a shared machine does not count) and
-print the N functions with the most CPU time of their own, per frame.
+--profile N [--scans learn33 ...]: instead of the tables, cProfile the frame's runs (or the
+real tuning scans') on the thread's CPU clock (time.thread_time, so that waiting for a core
+on a shared machine does not count) and print the N functions with the most CPU time of
+their own, totals over the runs.
 --against CHECKOUT [--scans learn33 ...]: instead of the tables, the detector of another
 checkout (its ar601m_grasp copied under another name) and this one called alternately on the
 frame (and on the real tuning scans named) in one process, median CPU time of each and
-whether their handles agree: both see the same contention, so their ratio holds on a busy
-machine where the absolute times do not.
+whether their handles agree, then each stage's median CPU time of both: both see the same
+contention, so their ratio holds on a busy machine where the absolute times do not.
 """
 
 from __future__ import annotations
@@ -95,15 +97,19 @@ def measure(cloud: np.ndarray, config: HandleDetectorConfig, runs: int):
     return medians, counts, handles
 
 
-def profile(cloud: np.ndarray, config: HandleDetectorConfig, runs: int, top: int) -> str:
-    """The top functions by own CPU time (cProfile on time.thread_time) over runs frames
-    after the warm-up, as pstats prints them; times there are totals over the runs."""
+def profile(frames: list[tuple[str, np.ndarray, np.ndarray | None]],
+            config: HandleDetectorConfig, runs: int, top: int) -> str:
+    """The top functions by own CPU time (cProfile on time.thread_time) over runs passes
+    over the frames (name, cloud, viewpoint or None) after the warm-up, as pstats prints
+    them; times there are totals over the runs and frames."""
     for _ in range(WARMUP):
-        detect_handles(cloud, config)
+        for _, cloud, viewpoint in frames:
+            detect_handles(cloud, config, viewpoint=viewpoint)
     profiler = cProfile.Profile(time.thread_time)
     profiler.enable()
     for _ in range(runs):
-        detect_handles(cloud, config)
+        for _, cloud, viewpoint in frames:
+            detect_handles(cloud, config, viewpoint=viewpoint)
     profiler.disable()
     out = io.StringIO()
     pstats.Stats(profiler, stream=out).sort_stats('tottime').print_stats(top)
@@ -140,9 +146,10 @@ def _rounded(handles) -> list:
 
 
 def compare(frames: list[tuple[str, np.ndarray, np.ndarray | None]], checkout: Path,
-            runs: int) -> list[tuple[str, float, float, bool]]:
-    """Per frame (name, cloud, viewpoint or None): median CPU times [s] of the other
-    checkout's detector and this one's over runs alternate calls after the warm-up, and
+            runs: int) -> list[tuple[str, dict, dict, bool]]:
+    """Per frame (name, cloud, viewpoint or None): the median CPU times [s] of the other
+    checkout's detector and this one's over runs alternate calls after the warm-up, each
+    as {stage: seconds} with 'total' (the stages as detect_handles times them), and
     whether the two gave the same handles."""
     rows = []
     with tempfile.TemporaryDirectory() as folder:
@@ -155,15 +162,33 @@ def compare(frames: list[tuple[str, np.ndarray, np.ndarray | None]], checkout: P
             for _ in range(WARMUP - 1):
                 for call in calls:
                     call()
-            cpu: tuple[list[float], list[float]] = ([], [])
+            records: tuple[list[dict], list[dict]] = ([], [])
             for _ in range(runs):
-                for times, call in zip(cpu, calls, strict=True):
-                    start = time.thread_time()
-                    call()
-                    times.append(time.thread_time() - start)
-            rows.append((name, statistics.median(cpu[0]), statistics.median(cpu[1]),
-                         _rounded(found[0]) == _rounded(found[1])))
+                for kept, call in zip(records, calls, strict=True):
+                    timings: dict = {}
+                    call(timings=timings)
+                    kept.append(timings)
+            medians = [{stage: statistics.median(r.get(f'{stage}_cpu_s', 0.0) for r in kept)
+                        for stage in (*STAGES, 'total')} for kept in records]
+            rows.append((name, medians[0], medians[1], _rounded(found[0]) == _rounded(found[1])))
     return rows
+
+
+def print_comparison(rows: list[tuple[str, dict, dict, bool]], checkout: Path) -> None:
+    """The totals of compare() with their ratio, then each stage of both, in markdown."""
+    print(f'| frame | {checkout} | this checkout | ratio | same handles |')
+    print('|---|---:|---:|---:|---|')
+    for name, other, this, same in rows:
+        print(f'| {name} | {1e3 * other["total"]:.1f} | {1e3 * this["total"]:.1f} | '
+              f'{this["total"] / other["total"]:.3f} | {"yes" if same else "NO"} |')
+    print()
+    print(f'Stage CPU [ms], {checkout} / this checkout:')
+    print()
+    print('| frame | ' + ' | '.join(STAGES) + ' |')
+    print('|---|' + '---:|' * len(STAGES))
+    for name, other, this, _ in rows:
+        print(f'| {name} | ' + ' | '.join(f'{1e3 * other[s]:.1f} / {1e3 * this[s]:.1f}'
+                                          for s in STAGES) + ' |')
 
 
 def real_frames(names: list[str]) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
@@ -195,11 +220,12 @@ def main(argv: list[str] | None = None) -> None:
                         help="glibc's default malloc settings instead of the node's "
                         '(retain_freed_memory)')
     parser.add_argument('--scans', nargs='+', metavar='NAME',
-                        help='with --against: the real tuning scans to compare on too '
-                        '(learn33 ... learn40, levelled as bench/real_scans.py does)')
+                        help='with --against: the real tuning scans to compare on too; with '
+                        '--profile: these scans instead of the synthetic frame (learn33 ... '
+                        'learn40, levelled as bench/real_scans.py does)')
     args = parser.parse_args(argv)
-    if args.scans and args.against is None:
-        parser.error('--scans compares two checkouts: give --against CHECKOUT too')
+    if args.scans and args.against is None and args.profile is None:
+        parser.error('--scans goes with --against CHECKOUT (a comparison) or --profile N')
     if args.runs < 1 or (args.profile is not None and args.profile < 1):
         parser.error(f'--runs and --profile take a count >= 1, got {args.runs} and '
                      f'{args.profile}')
@@ -207,9 +233,10 @@ def main(argv: list[str] | None = None) -> None:
     config = HandleDetectorConfig()
     frame = synthetic.render_scene(scene(), seed=args.seed).points
     if args.profile is not None:
-        print(f'cProfile of {args.runs} frames (CPU clock; totals over the runs), load '
-              f'average {os.getloadavg()[0]:.1f}:')
-        print(profile(frame, config, args.runs, args.profile))
+        frames = [('synthetic', frame, None)] if not args.scans else real_frames(args.scans)
+        print(f'cProfile of {args.runs} x {", ".join(name for name, _, _ in frames)} (CPU '
+              f'clock; totals over the runs), load average {os.getloadavg()[0]:.1f}:')
+        print(profile(frames, config, args.runs, args.profile))
         return
     if args.against is not None:
         load = os.getloadavg()[0]
@@ -217,11 +244,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f'CPU per frame [ms], median of {args.runs} alternate calls, '
               f'{allocator} allocator:')
         print()
-        print(f'| frame | {args.against} | this checkout | ratio | same handles |')
-        print('|---|---:|---:|---:|---|')
-        for name, other, this, same in compare(frames, args.against, args.runs):
-            print(f'| {name} | {1e3 * other:.1f} | {1e3 * this:.1f} | {this / other:.3f} | '
-                  f'{"yes" if same else "NO"} |')
+        print_comparison(compare(frames, args.against, args.runs), args.against)
         print(f'\nload average {load:.1f} -> {os.getloadavg()[0]:.1f}')
         return
     medians, counts, handles = measure(frame, config, args.runs)
