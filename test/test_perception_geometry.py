@@ -36,6 +36,7 @@ from ar601m_grasp.perception.table import (
     cluster_points,
     fit_table_plane,
 )
+from ar601m_grasp.perception.vectors import mean_std, median
 
 
 def _rng(seed=0):
@@ -296,6 +297,17 @@ def test_canonical_axis_is_unit_on_the_same_line_and_up_or_forward():
 
 
 # --- boxes ---
+
+@pytest.mark.parametrize('count', [1, 2, 7, 10, 1_001, 4_096])
+def test_mean_std_and_median_give_numpys_bits(count):
+    # The box fit's decisions (a side seen or not, its plane) compare these with
+    # thresholds: the fast versions must not move them by a single bit.
+    values = np.random.default_rng(count).normal(0.3, 0.05, count) ** 3
+    mean, std = mean_std(values)
+    assert mean == float(np.mean(values)) and std == float(np.std(values))
+    assert median(values) == float(np.median(values))
+    assert median(np.sort(values)[::-1].copy()) == float(np.median(values))
+
 
 def test_box_surface_distance_is_zero_on_faces_and_grows_off_them():
     R = np.eye(3)

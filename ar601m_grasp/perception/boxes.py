@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ar601m_grasp.perception.table import TablePlane
-from ar601m_grasp.perception.vectors import cross
+from ar601m_grasp.perception.vectors import cross, mean_std, median
 
 _MIN_FACE_POINTS = 10  # fewer points on a face: it is not seen
 _MIN_SIDE_NORMALS = 5  # fewer side-face normals: the yaw comes from the footprint
@@ -76,18 +76,17 @@ def _interval(coord: np.ndarray, spanning: np.ndarray, low_face: np.ndarray,
     spanning marks points on faces that span the axis, low/high_face those on the faces
     across it."""
     if np.count_nonzero(spanning) >= _MIN_FACE_POINTS:
-        mean = float(np.mean(coord[spanning]))
-        half = _UNIFORM_HALF_WIDTH * float(np.std(coord[spanning]))
+        mean, std = mean_std(coord[spanning])
     else:
-        mean = float(np.mean(coord))
-        half = _UNIFORM_HALF_WIDTH * float(np.std(coord))
+        mean, std = mean_std(coord)
+    half = _UNIFORM_HALF_WIDTH * std
     lo, hi = mean - half, mean + half
     low_seen = np.count_nonzero(low_face) >= _MIN_FACE_POINTS
     high_seen = np.count_nonzero(high_face) >= _MIN_FACE_POINTS
     if low_seen:
-        lo = float(np.median(coord[low_face]))
+        lo = median(coord[low_face])
     if high_seen:
-        hi = float(np.median(coord[high_face]))
+        hi = median(coord[high_face])
     if low_seen and not high_seen:
         hi = max(2 * mean - lo, lo)
     if high_seen and not low_seen:
@@ -143,7 +142,7 @@ def fit_upright_box(points: np.ndarray, sample_normals: np.ndarray, table: Table
         low = height < top - _TOP_BAND * fit_distance
         for side in range(1, 5):
             mine = (face == side) & low
-            spread = float(np.std(across[side - 1][mine])) if mine.any() else 0.0
+            spread = mean_std(across[side - 1][mine])[1] if mine.any() else 0.0
             if (np.count_nonzero(mine) < _MIN_FACE_POINTS
                     or spread < _MIN_FACE_SPREAD * widths[side - 1]):
                 distance[side] = np.inf
@@ -151,7 +150,7 @@ def fit_upright_box(points: np.ndarray, sample_normals: np.ndarray, table: Table
         on_top = face == 0
         level = on_top & (np.abs(height - top) <= fit_distance)
         if np.count_nonzero(level) >= _MIN_FACE_POINTS:
-            top = float(np.median(height[level]))
+            top = median(height[level])
         x_lo, x_hi = _interval(X, on_top | (face == 3) | (face == 4), face == 1, face == 2)
         y_lo, y_hi = _interval(Y, on_top | (face == 1) | (face == 2), face == 3, face == 4)
         box = (x_lo, x_hi, y_lo, y_hi, top)

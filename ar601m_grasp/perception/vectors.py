@@ -1,4 +1,4 @@
-"""Small vector helpers shared by the detector's stages."""
+"""Small vector and reduction helpers shared by the detector's stages."""
 
 from __future__ import annotations
 
@@ -19,3 +19,24 @@ def cross(a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
     a0, a1, a2 = u[..., 0], u[..., 1], u[..., 2]
     b0, b1, b2 = v[..., 0], v[..., 1], v[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def mean_std(values: np.ndarray) -> tuple[float, float]:
+    """np.mean and np.std of a 1-D float64 array: the same reductions in the same order, so
+    the same bits. numpy's own functions spend about 20 us each on their arguments: most of
+    a box fit's time on an object's few thousand points (it calls them 31 times)."""
+    count = len(values)
+    mean = np.add.reduce(values) / count
+    deviation = values - mean
+    deviation *= deviation
+    return float(mean), float(np.sqrt(np.add.reduce(deviation) / count))
+
+
+def median(values: np.ndarray) -> float:
+    """np.median of a non-empty 1-D float64 array without NaN: the same order statistics
+    and the same mean of the middle two (see mean_std for why not numpy's)."""
+    half = len(values) // 2
+    if len(values) % 2:
+        return float(np.partition(values, half)[half])
+    middle = np.partition(values, (half - 1, half))
+    return float((middle[half - 1] + middle[half]) / 2)
