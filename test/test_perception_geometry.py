@@ -36,7 +36,7 @@ from ar601m_grasp.perception.table import (
     cluster_points,
     fit_table_plane,
 )
-from ar601m_grasp.perception.vectors import mean_std, median
+from ar601m_grasp.perception.vectors import mean_std, median, percentiles
 
 
 def _rng(seed=0):
@@ -307,6 +307,14 @@ def test_mean_std_and_median_give_numpys_bits(count):
     assert mean == float(np.mean(values)) and std == float(np.std(values))
     assert median(values) == float(np.median(values))
     assert median(np.sort(values)[::-1].copy()) == float(np.median(values))
+
+
+@pytest.mark.parametrize('count', [1, 2, 3, 10, 100, 5_237])
+@pytest.mark.parametrize('q', [[2.0, 98.0], [98.0], [0.5, 99.5], [0.0, 100.0], [50.0]])
+def test_percentiles_give_numpys_bits(count, q):
+    # Box sides and handle extents come from these: the same bits as np.percentile's.
+    values = np.random.default_rng(count).normal(0.3, 0.05, count) ** 3
+    assert np.array_equal(percentiles(values, q), np.percentile(values, q))
 
 
 def test_box_surface_distance_is_zero_on_faces_and_grows_off_them():

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ar601m_grasp.perception.table import TablePlane
-from ar601m_grasp.perception.vectors import cross, mean_std, median
+from ar601m_grasp.perception.vectors import cross, mean_std, median, percentiles
 
 _MIN_FACE_POINTS = 10  # fewer points on a face: it is not seen
 _MIN_SIDE_NORMALS = 5  # fewer side-face normals: the yaw comes from the footprint
@@ -128,8 +128,8 @@ def fit_upright_box(points: np.ndarray, sample_normals: np.ndarray, table: Table
     ex = math.cos(yaw) * b1 + math.sin(yaw) * b2
     ey = cross(up, ex)
     X, Y = (points - origin) @ ex, (points - origin) @ ey
-    top = float(np.percentile(height, _TOP_PERCENTILE))
-    box = (*np.percentile(X, [2, 98]), *np.percentile(Y, [2, 98]), top)
+    top = float(percentiles(height, [_TOP_PERCENTILE])[0])
+    box = (*percentiles(X, [2, 98]), *percentiles(Y, [2, 98]), top)
     for _ in range(_REFINEMENTS):
         x_lo, x_hi, y_lo, y_hi, top = box
         distance = np.abs(np.stack([height - top, X - x_lo, X - x_hi, Y - y_lo, Y - y_hi]))

@@ -21,7 +21,7 @@ import numpy as np
 
 from ar601m_grasp.arrays import frozen_array
 from ar601m_grasp.perception.shells import ShellArray
-from ar601m_grasp.perception.vectors import cross
+from ar601m_grasp.perception.vectors import cross, median, percentiles
 
 HandleKind = Literal['cylinder', 'box']
 _STEEP = 0.5  # |axis . z| from which an axis is signed to point up (within 60 deg of z)
@@ -148,7 +148,7 @@ def _regather(shells: ShellArray, members: np.ndarray, alive: np.ndarray, *, dis
     axis = (axes * np.where(axes @ axes[0] < 0, -1.0, 1.0)[:, None]).mean(axis=0)
     axis /= np.linalg.norm(axis)
     point = shells.center[members].mean(axis=0)
-    radius = float(np.median(shells.radius[members]))
+    radius = median(shells.radius[members])
     d = shells.center - point
     off_axis = np.linalg.norm(d - np.outer(d @ axis, axis), axis=1)
     sine = np.sqrt(np.maximum(1.0 - (shells.axis @ axis) ** 2, 0.0))
@@ -252,7 +252,7 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     axis = (shells.axis * signs[:, None]).mean(axis=0)
     axis /= np.linalg.norm(axis)
     point = shells.center.mean(axis=0)
-    radius = float(np.median(shells.radius))
+    radius = median(shells.radius)
     # Only between the shells' centres: beyond them a cap's rim would pass the band test.
     along = (shells.center - point) @ axis
     axial_range = (float(along.min()), float(along.max()))
@@ -277,7 +277,7 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     axis = canonical_axis(fit.axis)
     flipped = float(axis @ fit.axis) < 0.0  # the taper runs along fit.axis
     along_points = (points[fit.inliers] - fit.point) @ axis
-    p_lo, p_hi = np.percentile(along_points, _EXTENT_PERCENTILES)
+    p_lo, p_hi = percentiles(along_points, _EXTENT_PERCENTILES)
     along_shells = (shells.center - fit.point) @ axis
     lo = max(float(p_lo), float((along_shells - shells.half_length).min()))
     hi = min(float(p_hi), float((along_shells + shells.half_length).max()))
@@ -299,7 +299,7 @@ def cylinder_handle(shells: ShellArray, points: np.ndarray, *, cluster_id: int, 
     quality = max(0.0, 1.0 - fit.rms / band)
     signed = shells.axis * np.where(shells.axis @ axis < 0, -1.0, 1.0)[:, None]
     shells = dataclasses.replace(shells, axis=signed)
-    object_lo, object_hi = np.percentile((points - center) @ axis, _SPAN_PERCENTILES)
+    object_lo, object_hi = percentiles((points - center) @ axis, _SPAN_PERCENTILES)
     half = (hi - lo) / 2
     taper = -fit.taper if flipped else fit.taper  # radius change per metre along axis
     return Handle('cylinder', frozen_array(center), frozen_array(axis), radius, hi - lo,
@@ -335,7 +335,7 @@ def silhouette_radius(points: np.ndarray, center: np.ndarray, axis: np.ndarray,
     lateral = (points - center) @ side
     if len(lateral) < _FIT_MIN_POINTS:
         return center, radius
-    lo, hi = np.percentile(lateral, SILHOUETTE_PERCENTILES)
+    lo, hi = percentiles(lateral, SILHOUETTE_PERCENTILES)
     width_radius = float(hi - lo) / 2
     both_edges = min(-lo, hi) >= _SILHOUETTE_EDGE_FRACTION * width_radius
     if not both_edges or not 0 < width_radius < radius - SILHOUETTE_MARGIN:

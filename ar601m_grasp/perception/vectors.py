@@ -40,3 +40,23 @@ def median(values: np.ndarray) -> float:
         return float(np.partition(values, half)[half])
     middle = np.partition(values, (half - 1, half))
     return float((middle[half - 1] + middle[half]) / 2)
+
+
+def percentiles(values: np.ndarray, q) -> np.ndarray:
+    """np.percentile(values, q) (method 'linear') of a non-empty 1-D float64 array without
+    NaN, for percentiles q (K,) [0-100]: the same virtual indices, order statistics and
+    interpolation, so the same bits (see mean_std for why not numpy's: its percentile also
+    sorts the indices with np.unique, about 100 us a call)."""
+    quantiles = np.true_divide(np.asarray(q, dtype=np.float64), 100)
+    last = len(values) - 1
+    virtual = last * quantiles
+    below = np.clip(np.floor(virtual), 0, last).astype(np.intp)
+    above = np.where(virtual >= last, last, np.minimum(below + 1, last))
+    below = np.where(virtual >= last, last, below)
+    ordered = np.partition(values, sorted({*below.tolist(), *above.tolist()}))
+    low, high = ordered[below], ordered[above]
+    # numpy's gamma is the distance from the lower index before it is clipped to the end
+    # (where both bounds are the last value, so the interpolation gives it either way).
+    gamma = virtual - np.where(virtual >= last, -1, below)
+    step = high - low
+    return np.where(gamma >= 0.5, high - step * (1 - gamma), low + step * gamma)
