@@ -323,8 +323,10 @@ def _table_nearby(points, labels, table_rows, config) -> VoxelGrid:
 
     The raw table points are selected first and only those are put on the grid: the table
     round a whole scene's objects is most of a real frame (90,000 points on mOSD). The
-    comparisons read the float32 rows against float64 bounds: numpy compares in float64,
-    as on the rows converted first.
+    float32 rows are compared with the float64 bounds in float64 (the same masks as
+    numpy's mixed comparison), converted once: numpy cast the row anew in each of an
+    object's four comparisons, twice the time of the comparisons themselves (0.59 against
+    0.30 ms for seven objects on 90,000 points, measured; the conversion 0.03 ms).
     """
     if table_rows.shape[1] == 0 or len(points) == 0:
         return voxel_downsample(np.empty((0, 3)), config.voxel_size)
@@ -333,7 +335,7 @@ def _table_nearby(points, labels, table_rows, config) -> VoxelGrid:
     xy = points[order, :2]
     lo = np.minimum.reduceat(xy, starts, axis=0) - config.table_margin
     hi = np.maximum.reduceat(xy, starts, axis=0) + config.table_margin
-    tx, ty = table_rows[0], table_rows[1]
+    tx, ty = table_rows[0].astype(np.float64), table_rows[1].astype(np.float64)
     near = np.zeros(table_rows.shape[1], dtype=bool)
     for (x0, y0), (x1, y1) in zip(lo, hi, strict=True):
         near |= (tx >= x0) & (tx <= x1) & (ty >= y0) & (ty <= y1)
