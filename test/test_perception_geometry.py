@@ -26,6 +26,7 @@ from ar601m_grasp.perception.quadric import (
 )
 from ar601m_grasp.perception.shells import (
     ShellArray,
+    _ClearanceRule,
     clearance,
     fit_circles_taubin,
     fit_shells,
@@ -237,6 +238,39 @@ def _shells(center, axis, radius, half_length=0.02, cluster=0):
     return ShellArray(np.asarray(center, float), np.asarray(axis, float),
                       np.full(n, radius), np.full(n, half_length), np.zeros(n),
                       np.full(n, 100), np.full(n, cluster))
+
+
+def _clearance_by_steps(rule, shell, excess, count):
+    """The clearance rule as defined, one pass over the points per growth step."""
+    clear = np.zeros(count, dtype=bool)
+    inner_out, gap_out = np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.int64)
+    for k in range(rule.steps):
+        growth = k * rule.step
+        inside = excess <= growth
+        inner = np.bincount(shell[inside], minlength=count)
+        ring = np.bincount(shell[~inside & (excess <= growth + rule.gap)], minlength=count)
+        ok = (ring <= rule.max_gap_points) & (inner >= rule.min_inner_points) & ~clear
+        first = ok | ((k == 0) & ~clear)
+        inner_out[first], gap_out[first] = inner[first], ring[first]
+        clear |= ok
+    return clear, inner_out, gap_out
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_clearance_counts_match_the_step_by_step_rule(seed):
+    # The binary search over the steps must count a point exactly on a ring's edge as the
+    # comparisons of one pass per step do: a tenth of the points sit on the edges.
+    rng = np.random.default_rng(seed)
+    count, points = int(rng.integers(1, 200)), int(rng.integers(0, 5_000))
+    rule = _ClearanceRule(0.008, 0.002, 0.008, int(rng.integers(0, 6)),
+                          int(rng.integers(1, 40)))
+    shell = rng.integers(0, count, points)
+    excess = rng.normal(0.0, 0.01, points)
+    edges = [k * rule.step + extra for k in range(rule.steps) for extra in (0.0, rule.gap)]
+    excess[:points // 10] = rng.choice(edges, points // 10)
+    for got, want in zip(rule.apply(shell, excess, count),
+                         _clearance_by_steps(rule, shell, excess, count), strict=True):
+        assert np.array_equal(got, want)
 
 
 def test_clearance_passes_a_free_cylinder_and_fails_one_next_to_a_wall():

@@ -232,14 +232,33 @@ class _ClearanceRule:
     def apply(self, shell: np.ndarray, excess: np.ndarray, S: int
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(clear, inner, in_gap) of S shells from their points' radial excess [m] over
-        the shell radius (shell (P,) indices, excess (P,))."""
+        the shell radius (shell (P,) indices, excess (P,)).
+
+        Each point's first growth step that holds it inside (excess <= k step) and in its
+        ring or inside (excess <= k step + gap) come from one binary search of the steps'
+        radii (the same float comparisons as one pass per step); the counts of every
+        shell and step from one bincount each: two passes over the P points instead of
+        seven per step (P is 100,000-200,000 on a real scan's shells).
+        """
+        steps = self.steps
+        growths = [k * self.step for k in range(steps)]
+        inside_from = np.searchsorted(np.array(growths), excess, side='left')
+        covered_from = np.searchsorted(np.array([g + self.gap for g in growths]), excess,
+                                       side='left')
+
+        def counts_by_step(first_step: np.ndarray) -> np.ndarray:
+            """(S, steps): the points of each shell that count at each step (from their
+            first one on; steps means never)."""
+            table = np.bincount(shell * (steps + 1) + first_step,
+                                minlength=S * (steps + 1)).reshape(S, steps + 1)
+            return np.cumsum(table[:, :steps], axis=1)
+
+        inner_by_step = counts_by_step(inside_from)
+        ring_by_step = counts_by_step(covered_from) - inner_by_step  # inside implies covered
         clear = np.zeros(S, dtype=bool)
         inner_out, gap_out = np.zeros(S, dtype=np.int64), np.zeros(S, dtype=np.int64)
-        for k in range(self.steps):
-            growth = k * self.step
-            inside = excess <= growth
-            inner = np.bincount(shell[inside], minlength=S)
-            ring = np.bincount(shell[~inside & (excess <= growth + self.gap)], minlength=S)
+        for k in range(steps):
+            inner, ring = inner_by_step[:, k], ring_by_step[:, k]
             ok = (ring <= self.max_gap_points) & (inner >= self.min_inner_points) & ~clear
             first = ok | ((k == 0) & ~clear)
             inner_out[first], gap_out[first] = inner[first], ring[first]
