@@ -13,6 +13,7 @@ import pytest
 from ar601m_grasp.errors import InvalidInputError, UnreachableError
 from ar601m_grasp.grasp.candidates import (
     axial_shifts,
+    axial_shifts_many,
     candidate_orientations,
     palm_target,
     tilted_axis_palm,
@@ -327,3 +328,50 @@ def test_a_lying_handle_is_taken_nearest_the_middle_of_its_object(hand):
         candidates, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
                                                finger_config=FINGERS, axial_centre=centre)
         assert candidates.axial_shift[0] == pytest.approx(centre)
+
+
+def test_axial_shifts_many_gives_each_extents_shifts_in_one_array():
+    # Rows of the batched form against the loop they replace (np.arange per extent),
+    # including extents with no room (half <= 0) and ones ending just past a step.
+    rng = np.random.default_rng(3)
+    step, margin = TARGET.axial_step, TARGET.axial_margin
+    extents = np.concatenate([rng.uniform(0.0, 0.3, 200),
+                              2.0 * (margin + step * np.arange(6)) + 1e-12, [2.0 * margin]])
+    batched = axial_shifts_many(extents, TARGET)
+    for extent, row in zip(extents, batched):
+        half = 0.5 * extent - margin
+        if half <= 0.0:
+            expected = np.zeros(1)
+        else:
+            steps = np.arange(step, half, step)
+            steps = np.append(steps[steps < half - 0.25 * step], half)
+            expected = np.concatenate([[0.0], np.column_stack([steps, -steps]).ravel()])
+        np.testing.assert_array_equal(row[np.isfinite(row)], expected)
+        assert np.all(np.isnan(row[len(expected):]))
+        np.testing.assert_array_equal(axial_shifts(extent, TARGET), expected)
+
+
+def test_box_depths_only_for_kept_directions_keep_the_candidates(hand):
+    # The box's depths are computed only where the direction filter keeps the rotation: the
+    # candidates must be those of a filter that keeps every direction, less the dropped ones,
+    # in the same order and bit for bit.
+    box = replace(JUICE_BOX, center=np.array([0.32, -0.28, TABLE_Z + 0.06]))
+    surface = surface_from_handle(box, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    config = replace(TARGET, table_height=TABLE_Z)
+    gated, _ = candidate_orientations(hand, surface, pinch, config=config,
+                                      finger_config=FINGERS)
+    every, _ = candidate_orientations(
+        hand, surface, pinch, config=replace(config, max_approach_up=1.0,
+                                             min_approach_outward=-1.0),
+        finger_config=FINGERS)
+    outward = box.center - hand.shoulder_base
+    outward[2] = 0.0
+    outward /= np.linalg.norm(outward)
+    keep = (every.approach[:, 2] <= config.max_approach_up) \
+        & (every.approach @ outward >= config.min_approach_outward)
+    assert 0 < len(gated) < len(every)
+    np.testing.assert_array_equal(gated.T_base_palm, every.T_base_palm[keep])
+    np.testing.assert_array_equal(gated.prior, every.prior[keep])
+    np.testing.assert_array_equal(gated.axis_sign, every.axis_sign[keep])
+    np.testing.assert_array_equal(gated.grasp_point, every.grasp_point[keep])

@@ -148,12 +148,35 @@ def axial_shifts(extent: float, config: HandTargetConfig) -> np.ndarray:
     """Offsets s [m] along a handle of length ``extent`` [m] at which B may land (A + s axis):
     0 first, then +/- config.axial_step, ..., and +/- the largest that keeps B
     config.axial_margin inside the handle's ends."""
-    half = 0.5 * extent - config.axial_margin
-    if half <= 0.0:
-        return np.zeros(1)
-    steps = np.arange(config.axial_step, half, config.axial_step)
-    steps = np.append(steps[steps < half - 0.25 * config.axial_step], half)
-    return np.concatenate([[0.0], np.column_stack([steps, -steps]).ravel()])
+    row = axial_shifts_many(np.array([float(extent)]), config)[0]
+    return row[np.isfinite(row)]
+
+
+def axial_shifts_many(extents: np.ndarray, config: HandTargetConfig) -> np.ndarray:
+    """``axial_shifts`` for handles of lengths ``extents`` (K,) [m] at once: (K, S) [m], row k
+    the offsets of extents[k] followed by NaN (S: the longest row). A box's grasp axis, and
+    so its length, differs per rotation: one call instead of ~150 (~5 ms)."""
+    step = config.axial_step
+    half = 0.5 * np.asarray(extents, dtype=np.float64) - config.axial_margin     # (K,)
+    # As np.arange(step, half, step): ceil((half - step) / step) values step + i step.
+    count = np.where(half > 0.0, np.maximum(np.ceil((half - step) / step), 0.0), 0.0)
+    index = np.arange(int(count.max(initial=0.0)))
+    steps = step + index * step                                                  # (N,)
+    inner = np.count_nonzero((index < count[:, None])
+                             & (steps < (half - 0.25 * step)[:, None]), axis=1)  # (K,)
+    width = int(inner.max(initial=0)) + 1
+    # Per row: the inner steps, then half itself (where half > 0), NaN after.
+    ladder = np.full((len(half), width), np.nan)
+    ladder[:, :width - 1] = np.where(np.arange(width - 1) < inner[:, None],
+                                     steps[:width - 1], np.nan)
+    ends = np.flatnonzero(half > 0.0)
+    ladder[ends, inner[ends]] = half[ends]
+    if not len(ends):
+        return np.zeros((len(half), 1))
+    shifts = np.full((len(half), 1 + 2 * width), np.nan)
+    shifts[:, 0] = 0.0
+    shifts[:, 1::2], shifts[:, 2::2] = ladder, -ladder
+    return shifts
 
 
 def balance_shift(handle: HandleLike, config: HandTargetConfig) -> float:
@@ -177,8 +200,9 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
                            approach_shape: np.ndarray | None = None,
                            axial_centre: float = 0.0) -> tuple[CandidateSet, int]:
     """Direction- and table-filtered candidates sorted by prior (best first), and how many
-    (orientation, axial shift) pairs were generated. approach_shape: (n_fingers,) active
-    angles the hand approaches with [rad] (default: ``preshape`` with
+    (orientation, axial shift) pairs were generated (a box's before its fit test, which is
+    not computed where the direction filter drops the rotation). approach_shape:
+    (n_fingers,) active angles the hand approaches with [rad] (default: ``preshape`` with
     config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
     handle's centre; see balance_shift)."""
     A, axis = surface.center, surface.axis
@@ -228,10 +252,16 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
         shifts = axial_shifts(surface.extent, config)[None, :]           # (1, S)
         halves = np.full(len(R), max(0.5 * surface.extent, _ZERO_NORM))
         grasp_points = np.broadcast_to(A + shifts[0][:, None] * axis, (len(R), shifts.size, 3))
+        direction_ok = _direction_ok(v, outward, config)
     else:
-        v, shifts, halves, grasp_points = _box_grasp_points(
-            hand, box, R, v, np.array([r @ a for r, _, a in rotations]), np.array(square),
-            hull_points, hull_radii, config)
+        # A box's approach directions first (cheap), so that the depths, the costly part
+        # (~60 % of a box's candidates), are computed only for the rotations whose approach
+        # the direction filter keeps: the others are dropped whatever their depth.
+        v = _box_approaches(box, v, np.array(square))
+        direction_ok = _direction_ok(v, outward, config)
+        shifts, halves, grasp_points = _box_grasp_points(
+            hand, box, R, v, np.array([r @ a for r, _, a in rotations]),
+            np.flatnonzero(direction_ok), hull_points, hull_radii, config)
     shifts = np.broadcast_to(shifts, grasp_points.shape[:2])
     # Palm positions p = grasp point - R B (K, S, 3); the hand's lowest point, at the target
     # and at the pre-grasp, from its bounding spheres.
@@ -239,8 +269,6 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     hull_low = np.min(hull_points @ R[:, 2, :].T - hull_radii[:, None], axis=0)   # (K,)
     lowest = hull_low[:, None] + positions[..., 2] \
         - np.maximum(0.0, config.pregrasp_distance * v[:, 2])[:, None]
-    direction_ok = (v @ _UP <= config.max_approach_up) & \
-        (v @ outward >= config.min_approach_outward)
     with np.errstate(invalid='ignore'):
         ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
     if upright:
@@ -347,13 +375,16 @@ def _box_rotations(box: BoxSurface, pinch: Pinch, axis_palm: np.ndarray, step: f
     axis = box.axis - width * float(box.axis @ width)
     axis /= np.linalg.norm(axis)
     count = max(int(np.floor(2.0 * np.pi / step + 1e-9)), 1)
+    angles = np.arange(count) * (2.0 * np.pi / count)
+    grasp_axes = np.cos(angles)[:, None] * axis + np.sin(angles)[:, None] * _cross(width, axis)
+    # The sign per row with 1-d dot products, as the rows' own: across the box's axis the
+    # product is ~1e-17, and its sign must not depend on how it is summed.
+    signs = [1 if grasp_axis @ box.axis >= 0 else -1 for grasp_axis in grasp_axes]
     result = []
     for flip in (1.0, -1.0):
-        across = flip * width
-        for angle in np.arange(count) * (2.0 * np.pi / count):
-            grasp_axis = np.cos(angle) * axis + np.sin(angle) * _cross(width, axis)
-            basis_base = np.column_stack([across, grasp_axis, _cross(across, grasp_axis)])
-            result.append((basis_base @ basis_palm.T, 1 if grasp_axis @ box.axis >= 0 else -1))
+        across = np.broadcast_to(flip * width, grasp_axes.shape)
+        basis_base = np.stack([across, grasp_axes, _cross_rows(across, grasp_axes)], axis=-1)
+        result += list(zip(basis_base @ basis_palm.T, signs))
     return result
 
 
@@ -366,54 +397,70 @@ def _box_face_rotations(hand: HandKinematics, box: BoxSurface, axis_palm: np.nda
     axis, 0 a grasp axis across it."""
     n = hand.approach_palm
     basis_palm = np.column_stack([_cross(axis_palm, n), axis_palm, n])
-    result = []
+    approaches, grasp_axes = [], []
     for g in range(3):
         for a in range(3):
             if a == g:
                 continue
             for approach_sign in (1.0, -1.0):
                 for grasp_sign in (1.0, -1.0):
-                    v = approach_sign * box.R_base_box[:, a]
-                    grasp_axis = grasp_sign * box.R_base_box[:, g]
-                    basis_base = np.column_stack([_cross(grasp_axis, v), grasp_axis, v])
-                    sign = int(np.sign(np.round(float(grasp_axis @ box.axis), 6)))
-                    result.append((basis_base @ basis_palm.T, sign))
-    return result
+                    approaches.append(approach_sign * box.R_base_box[:, a])
+                    grasp_axes.append(grasp_sign * box.R_base_box[:, g])
+    v, grasp_axis = np.array(approaches), np.array(grasp_axes)
+    basis_base = np.stack([_cross_rows(grasp_axis, v), grasp_axis, v], axis=-1)
+    # Products of box axes: +/-1 or ~1e-17, so rounding the whole array at once is safe.
+    signs = np.sign(np.round(grasp_axis @ box.axis, 6)).astype(int).tolist()
+    return list(zip(basis_base @ basis_palm.T, signs))
 
 
-def _box_grasp_points(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: np.ndarray,
-                      grasp_axes: np.ndarray, square: np.ndarray, hull_points: np.ndarray,
-                      hull_radii: np.ndarray, config: HandTargetConfig
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """For rotations R (K, 3, 3) with palm normals v (K, 3), grasp axes (K, 3) and family
-    ``square`` (K,): the approach directions (K, 3), axial shifts (K, S) [m] (NaN: none or
-    dropped), half extents along the grasp axes (K,) [m] and where B lands (K, S, 3) [m]."""
-    A = box.center
-    extents = 2.0 * _ray_exit(box, grasp_axes)                             # (K,)
-    made = [axial_shifts(e, config) for e in extents]
-    shifts = np.full((len(R), max(len(m) for m in made)), np.nan)
-    for k, m in enumerate(made):
-        shifts[k, :len(m)] = m
-    # A pinch across the width slides in along the faces of the width (the palm's facing
-    # direction crosses them at ~45 deg, and moving along it swept the thumb over the box's
-    # top: measured, the approach was blocked); a hand square to a face moves along its
-    # facing direction.
+def _direction_ok(v: np.ndarray, outward: np.ndarray, config: HandTargetConfig) -> np.ndarray:
+    """(K,) bool: the approaches v (K, 3) neither come from below (config.max_approach_up)
+    nor from beyond the object towards the torso (config.min_approach_outward)."""
+    return (v @ _UP <= config.max_approach_up) & (v @ outward >= config.min_approach_outward)
+
+
+def _box_approaches(box: BoxSurface, v: np.ndarray, square: np.ndarray) -> np.ndarray:
+    """(K, 3) the directions in which the hand moves onto a box, for rotations with palm
+    normals v (K, 3) and family ``square`` (K,).
+
+    A pinch across the width slides in along the faces of the width (the palm's facing
+    direction crosses them at ~45 deg, and moving along it swept the thumb over the box's
+    top: measured, the approach was blocked); a hand square to a face moves along its
+    facing direction."""
     width = box.pinch_direction
     along_faces = v - np.outer(v @ width, width)
     along_faces /= np.maximum(np.linalg.norm(along_faces, axis=1, keepdims=True), _ZERO_NORM)
-    v = np.where(square[:, None], v, along_faces)
-    along = np.nan_to_num(shifts)[..., None] * grasp_axes[:, None, :]      # (K, S, 3)
-    depth = _box_depth_offsets(hand, box, R, v, along, hull_points, hull_radii, config)
-    grasp_points = A + along - depth[..., None] * v[:, None, :]
-    # Dropped: a hand that clears the box only with B less than _MIN_BOX_GRASP_DEPTH inside
-    # its near face (the box does not fit between the approaching fingers), and B less than
-    # axial_margin inside any face.
-    local = np.abs((grasp_points - A) @ box.R_base_box) - box.half         # (K, S, 3)
-    with np.errstate(invalid='ignore'):
-        shifts[(depth > (_ray_exit(box, v) - _MIN_BOX_GRASP_DEPTH)[:, None])
-               | (np.max(local, axis=-1) > -config.axial_margin)] = np.nan
-    grasp_points[np.isnan(shifts)] = np.nan
-    return v, shifts, np.maximum(0.5 * extents, _ZERO_NORM), grasp_points
+    return np.where(square[:, None], v, along_faces)
+
+
+def _box_grasp_points(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: np.ndarray,
+                      grasp_axes: np.ndarray, rows: np.ndarray, hull_points: np.ndarray,
+                      hull_radii: np.ndarray, config: HandTargetConfig
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For rotations R (K, 3, 3) with approaches v (K, 3) (``_box_approaches``) and grasp
+    axes (K, 3): the axial shifts (K, S) [m] (NaN: none), half extents along the grasp axes
+    (K,) [m] and where B lands (K, S, 3) [m], computed at the rotations ``rows`` (R's
+    indices) only (NaN at the others, and where the box does not fit the hand)."""
+    A = box.center
+    extents = 2.0 * _ray_exit(box, grasp_axes)                             # (K,)
+    shifts = axial_shifts_many(extents, config)                            # (K, S)
+    grasp_points = np.full(shifts.shape + (3,), np.nan)
+    if len(rows):
+        kept = shifts[rows]
+        along = np.nan_to_num(kept)[..., None] * grasp_axes[rows][:, None, :]   # (k, S, 3)
+        depth = _box_depth_offsets(hand, box, R[rows], v[rows], along, hull_points,
+                                   hull_radii, config)
+        points = A + along - depth[..., None] * v[rows][:, None, :]
+        # Dropped: a hand that clears the box only with B less than _MIN_BOX_GRASP_DEPTH
+        # inside its near face (the box does not fit between the approaching fingers), and B
+        # less than axial_margin inside any face.
+        local = np.abs((points - A) @ box.R_base_box) - box.half           # (k, S, 3)
+        with np.errstate(invalid='ignore'):
+            points[np.isnan(kept)
+                   | (depth > (_ray_exit(box, v[rows]) - _MIN_BOX_GRASP_DEPTH)[:, None])
+                   | (np.max(local, axis=-1) > -config.axial_margin)] = np.nan
+        grasp_points[rows] = points
+    return shifts, np.maximum(0.5 * extents, _ZERO_NORM), grasp_points
 
 
 def _ray_exit(box: BoxSurface, directions: np.ndarray) -> np.ndarray:
@@ -493,6 +540,12 @@ def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndar
         + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
     distance = surface.query(placed.reshape(-1, 3)).distance.reshape(placed.shape[:3])
     return np.any(distance < radii + _FINGER_CLEARANCE, axis=(1, 2))
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, 3) row-wise a x b of (K, 3) arrays, the same arithmetic as _cross."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

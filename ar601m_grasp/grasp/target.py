@@ -176,8 +176,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
     checked.sort(key=lambda c: (not c.reachable, -c.score))
     summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '
                f'({considered} orientations, {considered - len(candidates)} filtered out by '
-               f'direction or table, {len(candidates) - len(possible)} beyond the reach of '
-               f'the arm, {len(possible) - len(near)} far from every sampled arm pose)')
+               f'direction, table or fit, {len(candidates) - len(possible)} beyond the '
+               f'reach of the arm, {len(possible) - len(near)} far from every sampled arm pose)')
     if not reachable:
         raise UnreachableError(f'no palm orientation reaches the handle at '
                                f'{np.round(A, 3).tolist()}: {summary}')
