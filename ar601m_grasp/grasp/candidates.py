@@ -307,6 +307,12 @@ class CandidateSet(Sequence[TargetCandidate]):
     def __len__(self) -> int:
         return len(self.prior)
 
+    def pregrasp_poses(self) -> np.ndarray:
+        """(N, 4, 4) the pre-grasp poses: each palm target backed off along -approach."""
+        T = self.T_base_palm.copy()
+        T[:, :3, 3] -= self._back_off * self.approach
+        return T
+
     @overload
     def __getitem__(self, index: int) -> TargetCandidate: ...
     @overload

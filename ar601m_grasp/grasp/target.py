@@ -146,10 +146,13 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
     table = seeds or seed_table(hand, config)
     # Poses no arm configuration reaches are dropped before IK (about half of those IK used
     # to fail on, each after one to five descents) and before the seed query; the test never
-    # drops a reachable one.
+    # drops a reachable one. A candidate is reachable only with its pre-grasp too, so that is
+    # tested as well (on the juice box of bench seed 2, 44 of 154 unreachable candidates, 353
+    # of 997 descents).
     reach = arm_reach(hand)
     possible = (np.arange(len(candidates)) if reach is None
-                else np.flatnonzero(reach.possible(candidates.T_base_palm)))
+                else np.flatnonzero(reach.possible(candidates.T_base_palm)
+                                    & reach.possible(candidates.pregrasp_poses())))
     seed_distance = np.full(len(candidates), np.inf)
     seeds_q = np.zeros((len(candidates), config.seed_neighbours, model.n_arm))
     if len(possible):
