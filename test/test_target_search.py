@@ -78,6 +78,43 @@ def test_poses_it_rejects_have_no_ik_solution(robot_model, reach):
     assert not reach.possible(far[None])[0]
 
 
+def test_the_swivel_test_passes_every_pose_the_arm_takes(robot_model, reach):
+    # Within the joint limits, also moved by the IK's tolerances (0.1 mm, 1e-3 rad).
+    assert reach.swivel is not None, 'the shipped arm has the frames the swivel test needs'
+    rng = np.random.default_rng(11)
+    q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(600, robot_model.n_arm))
+    T = _poses(robot_model, q)
+    from scipy.spatial.transform import Rotation
+    axes = rng.normal(size=(len(T), 3))
+    turn = Rotation.from_rotvec(1e-3 * axes / np.linalg.norm(axes, axis=1, keepdims=True))
+    moved = T.copy()
+    moved[:, :3, :3] = turn.as_matrix() @ T[:, :3, :3]
+    moved[:, :3, 3] += 1e-4 * rng.normal(size=(len(T), 3)) / np.sqrt(3.0)
+    assert all(reach.swivel.possible(pose) for pose in T)
+    assert all(reach.swivel.possible(pose) for pose in moved)
+
+
+def test_the_swivel_test_rejects_poses_the_first_test_passes_and_ik_cannot_reach(
+        robot_model, reach):
+    # Reachable positions with random orientations that pass ArmReach.possible: the swivel
+    # test rejects a good share of them, and IK with restarts reaches none of those.
+    rng = np.random.default_rng(7)
+    q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(300, robot_model.n_arm))
+    T = _poses(robot_model, q)
+    from scipy.spatial.transform import Rotation
+    axes = rng.normal(size=(len(T), 3))
+    angles = rng.uniform(0.3, np.pi, size=len(T))
+    T[:, :3, :3] = Rotation.from_rotvec(
+        axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]).as_matrix() \
+        @ T[:, :3, :3]
+    first = np.flatnonzero(reach.possible(T))
+    rejected = [i for i in first if not reach.swivel.possible(T[i])]
+    assert 0.05 * len(first) < len(rejected) < len(first)
+    ik = IkSolver(robot_model, config=IkConfig(max_attempts=30, time_budget=10.0))
+    for i in rejected[:12]:
+        assert not ik.solve(T[i], rng=np.random.default_rng(int(i))).success
+
+
 def test_the_memory_descends_each_pair_once(robot_model):
     ik = IkSolver(robot_model)
     memo = IkMemo(ik)

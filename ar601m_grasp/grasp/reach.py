@@ -48,6 +48,18 @@ _CHECK_SAMPLES = 64
 _CHECK_TOLERANCE = 1e-9
 # |W - S| may exceed its sampled range by this much (the IK's tolerance is 0.1 mm) [m].
 _DISTANCE_MARGIN = 1e-3
+# The swivel test (see SwivelReach): the shoulder's and the forearm-wrist's three joints
+# gridded at about this step [rad]; the elbow's circle sampled this often; poses whose elbow
+# circle is smaller than this radius [m] (the arm nearly straight, the elbow plane ill
+# defined) pass untested; the rotations may miss by this much more [rad]: an IK solution
+# within its tolerances (0.1 mm, 1e-3 rad) moves W by ~0.2 mm, which turns the elbow's
+# frames by < 0.2 mm / _MIN_ELBOW_RADIUS = 0.01 rad.
+_ROTATION_GRID_STEP = 0.15
+_SWIVEL_SAMPLES = 64
+_MIN_ELBOW_RADIUS = 0.02
+_ROTATION_MARGIN = 0.03
+_SHOULDER_JOINTS = (0, 1, 2)
+_FOREARM_JOINTS = (4, 5, 6)
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +72,8 @@ class ArmReach:
         min_distance, max_distance: the range of |W - S| over the elbow's range [m].
         forearm_palm: (G, 3) unit directions (E - W) / L_f in the palm frame over the wrist
             joints' grid [-]; slack: how far u . f may miss c between grid points [-].
+        swivel: the test over the elbow's circle with every joint's limits (None if the
+            model's frames do not have its structure).
     """
 
     shoulder: np.ndarray
@@ -70,6 +84,7 @@ class ArmReach:
     max_distance: float
     forearm_palm: np.ndarray
     slack: float
+    swivel: SwivelReach | None = None
 
     @classmethod
     def from_model(cls, model: RobotModel, *, seed: int = 0) -> ArmReach | None:
@@ -132,7 +147,9 @@ class ArmReach:
         return cls(shoulder=_frozen(S), wrist_palm=_frozen(wrist_palm), upper_arm=upper_arm,
                    forearm=forearm, min_distance=min(distances) - _DISTANCE_MARGIN,
                    max_distance=max(distances) + _DISTANCE_MARGIN,
-                   forearm_palm=_frozen(np.array(directions)), slack=slack)
+                   forearm_palm=_frozen(np.array(directions)), slack=slack,
+                   swivel=SwivelReach.from_model(model, samples, S, wrist_palm, upper_arm,
+                                                 forearm))
 
     def possible(self, T_base_palm: np.ndarray) -> np.ndarray:
         """(N,) bool: False where no arm configuration can put the palm at the poses
@@ -149,3 +166,205 @@ class ArmReach:
         return ((distance >= self.min_distance) & (distance <= self.max_distance)
                 & (dots.min(axis=1) <= c + self.slack) & (dots.max(axis=1) >= c - self.slack))
 
+
+
+@dataclass(frozen=True, eq=False)
+class SwivelReach:
+    """A necessary test with every joint's limits, one palm pose at a time: the pose fixes S,
+    W and so the elbow's circle about the line SW; at an elbow point E on it the upper arm's
+    frame U (after the shoulder's three joints) is fixed by the directions E - S and the
+    elbow's axis (normal to the plane S E W), and so is the forearm's frame F (after the
+    elbow); the pose is reachable only if, at one point of the circle, U is a rotation the
+    shoulder's joints make within their limits and F^T R_palm one the forearm's and the
+    wrist's make.
+
+    Each joint triple's rotations come from a grid; a rotation between grid points is at most
+    the sum of the half steps from one (each joint turns it by at most its angle), and moving
+    E along the circle by an angle turns U and F by exactly that angle (the arm turns
+    rigidly about SW), so the test passes every pose that has a solution (within the IK's
+    tolerances: _ROTATION_MARGIN). The trace of A^T B is 1 + 2 cos(angle between A and B):
+    per grid rotation, an affine function of (cos, sin) of the elbow's angle on the circle.
+
+    Attributes:
+        shoulder_grid: (Gs, 9) U over the shoulder joints' grid, row-major [-].
+        wrist_grid: (Gw, 9) F^T R_palm over the forearm and wrist joints' grid [-].
+        upper_basis, forearm_basis: (3, 3) columns: the upper arm's (forearm's) direction
+            towards the elbow (the wrist), the elbow's axis and their cross product, in U
+            (in F) [-].
+        threshold: the trace a grid rotation must reach somewhere on the circle [-].
+    """
+
+    shoulder: np.ndarray
+    wrist_palm: np.ndarray
+    upper_arm: float
+    forearm: float
+    shoulder_grid: np.ndarray
+    wrist_grid: np.ndarray
+    upper_basis: np.ndarray
+    forearm_basis: np.ndarray
+    threshold: float
+
+    @classmethod
+    def from_model(cls, model: RobotModel, samples: np.ndarray, shoulder: np.ndarray,
+                   wrist_palm: np.ndarray, upper_arm: float, forearm: float
+                   ) -> SwivelReach | None:
+        """The test for ``model``'s arm (whose spherical shoulder and wrist ArmReach has
+        verified), or None if its frames lack the structure on the configurations
+        ``samples`` (n, 7) [rad]."""
+        arm = shared_arm_model(model, model.open_hand())
+        data = arm.createData()
+        palm = arm.getFrameId(model.palm_frame)
+        lower, upper = model.arm_lower, model.arm_upper
+        if arm.frames[palm].parentJoint != _N_ARM or arm.nq != _N_ARM:
+            return None
+        # Each joint's rotation: its placement in its parent, then about its axis (found by
+        # turning it alone by 1 rad from zero).
+        placements = [arm.jointPlacements[j + 1].rotation.copy() for j in range(_N_ARM)]
+        zero = np.clip(np.zeros(_N_ARM), lower, upper)
+        axes = []
+        for j in range(_N_ARM):
+            q = zero.copy()
+            q[j] += 1.0
+            pin.forwardKinematics(arm, data, q)
+            parent = data.oMi[j].rotation if j else np.eye(3)
+            axes.append(pin.log3(placements[j].T @ parent.T @ data.oMi[j + 1].rotation))
+        steps = [max(int(np.ceil((upper[j] - lower[j]) / _ROTATION_GRID_STEP)) + 1, 2)
+                 for j in range(_N_ARM)]
+
+        def grid(joints: tuple[int, ...], last: np.ndarray) -> tuple[np.ndarray, float]:
+            product = np.eye(3)[None]
+            slack = 0.0
+            for j in joints:
+                angles = np.linspace(lower[j], upper[j], steps[j])
+                slack += 0.5 * float(angles[1] - angles[0])
+                turn = placements[j] @ _rotations(axes[j], angles)              # (n, 3, 3)
+                product = np.einsum('aij,bjk->abik', product, turn).reshape(-1, 3, 3)
+            return (product @ last).reshape(-1, 9), slack
+
+        shoulder_grid, shoulder_slack = grid(_SHOULDER_JOINTS, np.eye(3))
+        wrist_grid, wrist_slack = grid(_FOREARM_JOINTS,
+                                       arm.frames[palm].placement.rotation.copy())
+        bases: list[tuple[np.ndarray, np.ndarray]] = []
+        for q in samples:
+            pin.forwardKinematics(arm, data, q)
+            T = pin.updateFramePlacement(arm, data, palm)
+            S, E = data.oMi[_SHOULDER_CENTRE_JOINT + 1].translation, data.oMi[_ELBOW_JOINT + 1]
+            W = data.oMi[_WRIST_CENTRE_JOINT + 1].translation
+            R_U, R_F = data.oMi[_ELBOW_JOINT].rotation, E.rotation
+            u, f = (E.translation - S) / upper_arm, (W - E.translation) / forearm
+            normal = np.cross(u, f)
+            if np.linalg.norm(normal) < _MIN_ELBOW_RADIUS / upper_arm:
+                continue
+            normal /= np.linalg.norm(normal)
+            basis_U = R_U.T @ np.column_stack([u, normal, np.cross(u, normal)])
+            basis_F = R_F.T @ np.column_stack([f, normal, np.cross(f, normal)])
+            # The joint products must give FK's frames, and the bases be constants.
+            q_s = [q[j] for j in _SHOULDER_JOINTS]
+            q_w = [q[j] for j in _FOREARM_JOINTS]
+            made_U = _product(placements, axes, _SHOULDER_JOINTS, q_s)
+            made_W = _product(placements, axes, _FOREARM_JOINTS, q_w) \
+                @ arm.frames[palm].placement.rotation
+            if (np.abs(made_U - R_U).max() > _CHECK_TOLERANCE ** 0.5
+                    or np.abs(made_W - R_F.T @ T.rotation).max() > _CHECK_TOLERANCE ** 0.5
+                    or (bases and (np.abs(basis_U - bases[0][0]).max() > _CHECK_TOLERANCE ** 0.5
+                                   or np.abs(basis_F - bases[0][1]).max()
+                                   > _CHECK_TOLERANCE ** 0.5))):
+                return None
+            bases.append((basis_U, basis_F))
+        if not bases:
+            return None
+        angle = max(shoulder_slack, wrist_slack) + np.pi / _SWIVEL_SAMPLES + _ROTATION_MARGIN
+        return cls(shoulder=_frozen(shoulder), wrist_palm=_frozen(wrist_palm),
+                   upper_arm=upper_arm, forearm=forearm, shoulder_grid=_frozen(shoulder_grid),
+                   wrist_grid=_frozen(wrist_grid), upper_basis=_frozen(bases[0][0]),
+                   forearm_basis=_frozen(bases[0][1]),
+                   threshold=1.0 + 2.0 * float(np.cos(min(angle, np.pi))))
+
+    def possible(self, T_base_palm: np.ndarray) -> bool:
+        """False if no arm configuration within the joint limits puts the palm at the pose
+        (4, 4) (root frame); True may still be unreachable."""
+        R_palm, p = T_base_palm[:3, :3], T_base_palm[:3, 3]
+        W = p + R_palm @ self.wrist_palm
+        to_wrist = W - self.shoulder
+        distance = float(np.sqrt(to_wrist @ to_wrist))
+        if distance <= 0.0:
+            return True
+        n = to_wrist / distance
+        along = (self.upper_arm ** 2 - self.forearm ** 2 + distance ** 2) / (2.0 * distance)
+        radius_sq = self.upper_arm ** 2 - along ** 2
+        if radius_sq < _MIN_ELBOW_RADIUS ** 2:
+            return True  # nearly straight (or out of range: ArmReach.possible's verdict)
+        e1 = _cross(n, _least_aligned_axis(n))
+        e1 /= np.sqrt(e1 @ e1)
+        E = self.shoulder + along * n + np.sqrt(radius_sq) * e1
+        u, f = (E - self.shoulder) / self.upper_arm, (W - E) / self.forearm
+        normal = _cross(u, f)
+        normal /= np.sqrt(normal @ normal)
+        R_U = np.array([u, normal, _cross(u, normal)]).T @ self.upper_basis.T
+        R_F = np.array([f, normal, _cross(f, normal)]).T @ self.forearm_basis.T
+        skew = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+        # trace(G^T Rot(n, t) R_U) = a (1 - cos t) + b cos t + c sin t, per grid rotation G;
+        # for the wrist, trace(H^T R_F^T Rot(n, -t) R_palm) likewise with -sin t.
+        shoulder = self._arcs(self.shoulder_grid, np.column_stack([
+            np.outer(n, R_U.T @ n).ravel(), R_U.ravel(), (skew @ R_U).ravel()]))
+        if shoulder is None:
+            return False
+        wrist = self._arcs(self.wrist_grid, np.column_stack([
+            np.outer(R_F.T @ n, R_palm.T @ n).ravel(), (R_F.T @ R_palm).ravel(),
+            -(R_F.T @ skew @ R_palm).ravel()]))
+        return wrist is not None and bool(np.any(shoulder & wrist))
+
+    def _arcs(self, grid: np.ndarray, coefficients: np.ndarray) -> np.ndarray | None:
+        """(_SWIVEL_SAMPLES,) bool: where on the circle some grid rotation reaches the
+        threshold (None: nowhere), from the traces' coefficients (9, 3) (see possible)."""
+        a, b, c = (grid @ coefficients).T
+        # a (1 - cos t) + b cos t + c sin t = a + rho cos(t - centre): at least the threshold
+        # on the arc |t - centre| <= width, and nowhere where a + rho falls short of it.
+        rho = np.hypot(b - a, c)
+        near = np.flatnonzero(a + rho >= self.threshold)
+        if not len(near):
+            return None
+        a, rho = a[near], np.maximum(rho[near], np.finfo(float).tiny)
+        centre = np.arctan2(c[near], b[near] - a)
+        width = np.arccos(np.clip((self.threshold - a) / rho, -1.0, 1.0))
+        # The samples t_k = k step on each arc, marked by a difference array over two turns.
+        step = 2.0 * np.pi / _SWIVEL_SAMPLES
+        first = np.ceil((centre - width) / step).astype(int)
+        count = np.floor((centre + width) / step).astype(int) - first + 1
+        if np.any(count >= _SWIVEL_SAMPLES):
+            return np.ones(_SWIVEL_SAMPLES, dtype=bool)
+        first, count = first[count > 0] % _SWIVEL_SAMPLES, count[count > 0]
+        length = 2 * _SWIVEL_SAMPLES + 1
+        cover = np.cumsum(np.bincount(first, minlength=length)
+                          - np.bincount(first + count, minlength=length))
+        return (cover[:_SWIVEL_SAMPLES] + cover[_SWIVEL_SAMPLES:2 * _SWIVEL_SAMPLES]) > 0
+
+
+def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations about the unit ``axis`` (3,) by ``angles`` (n,) [rad]."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                  [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angles)[:, None, None] * k \
+        + (1.0 - np.cos(angles))[:, None, None] * (k @ k)
+
+
+def _product(placements: list[np.ndarray], axes: list[np.ndarray], joints: tuple[int, ...],
+             angles: list[float]) -> np.ndarray:
+    """(3, 3) the rotation of ``joints`` turned by ``angles`` [rad], placements included."""
+    R = np.eye(3)
+    for j, angle in zip(joints, angles):
+        R = R @ placements[j] @ _rotations(axes[j], np.array([angle]))[0]
+    return R
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~20 us of argument handling per call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _least_aligned_axis(n: np.ndarray) -> np.ndarray:
+    """(3,) the coordinate axis most nearly perpendicular to the unit vector n."""
+    axis = np.zeros(3)
+    axis[int(np.argmin(np.abs(n)))] = 1.0
+    return axis

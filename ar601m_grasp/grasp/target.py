@@ -31,7 +31,7 @@ from ar601m_grasp.grasp.candidates import (
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import FingerSolution, preshape, solve_fingers, solve_pinch
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.reach import ArmReach
+from ar601m_grasp.grasp.reach import ArmReach, SwivelReach
 from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, Surface, standing_on, surface_from_handle
 from ar601m_grasp.robot.ik import IkResult, IkSolver
@@ -163,8 +163,9 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
         ik or IkSolver(model, config=config.ik_config()))
     order = near[np.argsort(seed_distance[near]
                             - config.seed_prior_weight * candidates.prior[near], kind='stable')]
+    swivel = None if reach is None else reach.swivel
     checked, reachable = _check_candidates(candidates, order, seeds_q, q, memo, config, model,
-                                           validity)
+                                           validity, swivel)
     if not reachable and config.retry_seed_neighbours > config.seed_neighbours and len(order):
         # The second pass: the further samples only (and no current configuration again);
         # queried only now, for the candidates of the first: the first pass mostly succeeds,
@@ -175,7 +176,7 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                                             k=config.retry_seed_neighbours)[1][
                                                 :, config.seed_neighbours:]
         checked, reachable = _check_candidates(candidates, order, further, None, memo, config,
-                                               model, validity)
+                                               model, validity, swivel)
     checked.sort(key=lambda c: (not c.reachable, -c.score))
     summary = (f'{reachable} of {len(checked)} IK-checked candidates reachable '
                f'({considered} orientations, {considered - len(candidates)} filtered out by '
@@ -204,18 +205,20 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
 
 def _check_candidates(candidates: CandidateSet, order: np.ndarray, seeds_q: np.ndarray,
                       q_current: np.ndarray | None, ik: IkMemo, config: HandTargetConfig,
-                      model: RobotModel, validity: ArmValidity | None
+                      model: RobotModel, validity: ArmValidity | None,
+                      swivel: SwivelReach | None = None
                       ) -> tuple[list[TargetCandidate], int]:
     """IK-check candidates in ``order`` from their seeds (N, k, n_arm) [rad] and then
     q_current (if given), until config.max_reachable are reachable or config.max_ik_checks
-    were checked. Returns the checked ones and how many are reachable."""
+    were checked (``swivel``: see _check_ik). Returns the checked ones and how many are
+    reachable."""
     checked: list[TargetCandidate] = []
     reachable = 0
     for i in order:
         if config.max_ik_checks and len(checked) >= config.max_ik_checks:
             break
         checked.append(_check_ik(candidates[int(i)], ik, seeds_q[i], q_current, config, model,
-                                 validity))
+                                 validity, swivel))
         reachable += checked[-1].reachable
         if config.max_reachable and reachable >= config.max_reachable:
             break
@@ -266,7 +269,24 @@ class IkMemo:
     def __init__(self, ik: IkSolver) -> None:
         self.ik = ik
         self.descents = 0
+        self.swivel_tests = 0
         self._results: dict[tuple[bytes, bytes], IkResult] = {}
+        self._impossible: dict[tuple[bytes, bytes], bool] = {}
+
+    def impossible(self, swivel: SwivelReach, T_target: np.ndarray, T_pregrasp: np.ndarray,
+                   *, known_only: bool = False) -> bool:
+        """True if the swivel test rejects the target or the pre-grasp (4, 4), remembered
+        by the pair; ``known_only``: False unless that pair's verdict is remembered."""
+        key = (np.ascontiguousarray(T_target, dtype=np.float64).tobytes(),
+               np.ascontiguousarray(T_pregrasp, dtype=np.float64).tobytes())
+        verdict = self._impossible.get(key)
+        if verdict is None:
+            if known_only:
+                return False
+            self.swivel_tests += 1
+            verdict = self._impossible[key] = not (swivel.possible(T_target)
+                                                   and swivel.possible(T_pregrasp))
+        return verdict
 
     def descend(self, T_target: np.ndarray, seed: np.ndarray) -> IkResult:
         """``ik.descend(T_target, seed)``, from memory when that pair was descended before."""
@@ -294,7 +314,8 @@ def seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
 
 def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
               q_current: np.ndarray | None, config: HandTargetConfig, model: RobotModel,
-              validity: ArmValidity | None) -> TargetCandidate:
+              validity: ArmValidity | None, swivel: SwivelReach | None = None
+              ) -> TargetCandidate:
     """The candidate with its IK verdict: one bounded descent to the target from each of the
     seed table's samples (k, n_arm) in turn and then from q_current (if given), then one
     to the pre-grasp from the target's solution, until both solve (and, with ``validity``,
@@ -305,9 +326,18 @@ def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
     machine made reachable poses fail there. From the seed table's nearest sample or the
     current configuration, one descent each found every pose that 50 ms of restarts found
     (86 of 86 on 30 random handles, measured), at ~0.3 ms (success) to ~0.7 ms (failure).
+
+    ``swivel``: where a descent to the target fails, the swivel test of its target and
+    pre-grasp (~0.6 ms each, remembered by ``ik``) says whether any descent can succeed;
+    where none can, the rest are not made (the same verdict: no solution). Tested only after
+    a failure, so that candidates reached at once pay nothing for it. Measured on the bench's
+    paper objects: it rejects 60 of the 80 unreachable juice-box candidates (seed 2) that IK
+    with 40 restarts finds no solution for, 62 of 64 for the ladle (seed 2).
     """
     T_target = np.asarray(candidate.T_base_palm)
     T_pregrasp = np.asarray(candidate.T_base_pregrasp)
+    if swivel is not None and ik.impossible(swivel, T_target, T_pregrasp, known_only=True):
+        return replace(candidate, ik_checked=True)
     seeds = [(seed, True) for seed in table_seeds]
     if q_current is not None:
         seeds.append((q_current, False))
@@ -318,6 +348,9 @@ def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
         if validity is not None and from_table and not validity.pregrasp(seed.tolist()):
             continue
         target = ik.descend(T_target, seed)
+        if not target.success and swivel is not None \
+                and ik.impossible(swivel, T_target, T_pregrasp):
+            break
         if not target.success or (validity is not None and not validity.grasp(target.q.tolist())):
             continue
         pregrasp = ik.descend(T_pregrasp, target.q)
