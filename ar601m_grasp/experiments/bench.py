@@ -443,8 +443,11 @@ def _init_worker() -> None:
     global _worker_solvers, _worker_error
     try:
         from ar601m_grasp.pipeline.solvers import LocalSolvers
+        from ar601m_grasp.pipeline.target import prepare_hand_target
 
         _worker_solvers = LocalSolvers()
+        # As the hand_target node does at startup: the first trial is timed like the rest.
+        prepare_hand_target(_worker_solvers.hand, _worker_solvers.target_configs)
     except Exception as exc:  # noqa: BLE001 - reported as every trial's 'error' verdict
         _worker_error = f'the worker could not build its pipeline: {type(exc).__name__}: {exc}'
 

@@ -38,6 +38,9 @@ from ar601m_grasp.robot.ik import IkResult, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 
 _MAX_MARGIN = 0.5  # a joint in the middle of its range is half its range from either limit
+# The swivel test of a target and pre-grasp costs about two failed descents (~1.2 ms against
+# ~0.5 ms each): it is run only where at least this many descents are still to come.
+_SWIVEL_WORTH_DESCENTS = 2
 
 
 @dataclass(frozen=True)
@@ -330,7 +333,8 @@ def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
     ``swivel``: where a descent to the target fails, the swivel test of its target and
     pre-grasp (~0.6 ms each, remembered by ``ik``) says whether any descent can succeed;
     where none can, the rest are not made (the same verdict: no solution). Tested only after
-    a failure, so that candidates reached at once pay nothing for it. Measured on the bench's
+    a failure and where _SWIVEL_WORTH_DESCENTS more are to come, so that candidates reached
+    at once pay nothing for it. Measured on the bench's
     paper objects: it rejects 60 of the 80 unreachable juice-box candidates (seed 2) that IK
     with 40 restarts finds no solution for, 62 of 64 for the ladle (seed 2).
     """
@@ -338,17 +342,16 @@ def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
     T_pregrasp = np.asarray(candidate.T_base_pregrasp)
     if swivel is not None and ik.impossible(swivel, T_target, T_pregrasp, known_only=True):
         return replace(candidate, ik_checked=True)
-    seeds = [(seed, True) for seed in table_seeds]
+    # A seed-table sample in collision mostly descends to a solution in collision: skip it (a
+    # check costs ~20 us, a descent ~1 ms); the current configuration is always tried.
+    seeds = [seed for seed in table_seeds
+             if validity is None or validity.pregrasp(seed.tolist())]
     if q_current is not None:
-        seeds.append((q_current, False))
-    for seed, from_table in seeds:
-        # A seed-table sample in collision mostly descends to a solution in collision: skip
-        # it (a check costs ~20 us, a descent ~1 ms); the current configuration is always
-        # tried.
-        if validity is not None and from_table and not validity.pregrasp(seed.tolist()):
-            continue
+        seeds.append(q_current)
+    for index, seed in enumerate(seeds):
         target = ik.descend(T_target, seed)
         if not target.success and swivel is not None \
+                and len(seeds) - index - 1 >= _SWIVEL_WORTH_DESCENTS \
                 and ik.impossible(swivel, T_target, T_pregrasp):
             break
         if not target.success or (validity is not None and not validity.grasp(target.q.tolist())):

@@ -14,7 +14,13 @@ from ar601m_grasp.grasp.fingers import preshape
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.seeds import SeedTable
 from ar601m_grasp.grasp.surfaces import HandleLike, surface_from_handle
-from ar601m_grasp.grasp.target import ArmValidity, HandTarget, IkMemo, compute_hand_target
+from ar601m_grasp.grasp.target import (
+    ArmValidity,
+    HandTarget,
+    IkMemo,
+    arm_reach,
+    compute_hand_target,
+)
 from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
@@ -116,3 +122,13 @@ def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) ->
                                rotation_scale=config.seed_rotation_scale, seed=config.seed_rng,
                                keep=scene.state_checker(CollisionMode.TRANSIT))
     return hand.cached(key, build)
+
+
+def prepare_hand_target(hand: HandKinematics, configs: Sequence[HandTargetConfig]) -> None:
+    """Build the hand's per-hand constants of ``checked_hand_target`` now (the collision-free
+    seed tables, ~0.5 s CPU, and the reach tests, ~20 ms), not on the first request: in a
+    bench worker that first trial's 'target' took 750 ms of its 815 ms cloud to trajectory
+    (raw draws, seed 200), the slowest of 45 planned trials."""
+    for config in configs:
+        collision_free_seed_table(hand, config)
+    arm_reach(hand)

@@ -39,7 +39,7 @@ from ar601m_grasp.pipeline.config import (
     SHORT_PREGRASP_DISTANCE_M,
     pipeline_target_config,
 )
-from ar601m_grasp.pipeline.target import checked_hand_target, collision_free_seed_table
+from ar601m_grasp.pipeline.target import checked_hand_target, prepare_hand_target
 from ar601m_grasp.planning.cache import PlannerCache
 from ar601m_grasp.planning.config import SceneConfig as PlanningSceneConfig
 from ar601m_grasp.planning.scene import PlanningScene
@@ -124,8 +124,7 @@ class HandTargetNode(Node):
         config = declare_from_dataclass(self, HandTargetParameters)
         self.robot_config = config.robot  # read-only parameters
         self.hand = load_hand(self.robot_config)
-        # Built now (~1 s), not on the first request.
-        collision_free_seed_table(self.hand, config.target)
+        prepare_hand_target(self.hand, (config.target,))
         self._planners: dict[PlanningSceneConfig, PlannerCache] = {}  # by scene config
         self.service = self.create_service(ComputeHandTarget, SERVICE_NAME, self._on_request)
         self.get_logger().info(f'ready: {SERVICE_NAME} for {self.hand.model.path.name}')
