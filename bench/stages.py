@@ -43,6 +43,7 @@ sys.path.insert(0, _CHECKOUT)
 
 from ar601m_grasp.errors import GraspError  # noqa: E402
 from ar601m_grasp.experiments.trial import run_trial  # noqa: E402
+from ar601m_grasp.grasp.target import arm_reach  # noqa: E402
 from ar601m_grasp.pipeline.solvers import LocalSolvers  # noqa: E402
 from ar601m_grasp.pipeline.target import collision_free_seed_table  # noqa: E402
 from ar601m_grasp.robot.ik import IkSolver  # noqa: E402
@@ -134,8 +135,11 @@ def replay_targets(path: str, repeats: int) -> None:
     answers: list[tuple[str, int, int]] = [('', 0, 0)] * len(records)
     for _ in range(repeats):
         solvers = LocalSolvers()
-        for config in solvers.target_configs:  # built once per process, not per call
+        # Built once per process, not per call (pipeline.target.prepare_hand_target, spelt
+        # out so that older checkouts without it run too).
+        for config in solvers.target_configs:
             collision_free_seed_table(solvers.hand, config)
+        arm_reach(solvers.hand)
         for index, record in enumerate(records):
             with DescentCounter() as descents:
                 began = time.thread_time()
