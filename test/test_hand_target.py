@@ -375,3 +375,21 @@ def test_box_depths_only_for_kept_directions_keep_the_candidates(hand):
     np.testing.assert_array_equal(gated.prior, every.prior[keep])
     np.testing.assert_array_equal(gated.axis_sign, every.axis_sign[keep])
     np.testing.assert_array_equal(gated.grasp_point, every.grasp_point[keep])
+
+
+def test_the_thumb_sweeps_query_only_points_within_reach_and_keep_the_candidates(
+        hand, monkeypatch):
+    # The round handle's thumb-sweep test queries only points that can come within reach of
+    # its surface: the candidates must be those of querying every point.
+    for handle in (SHELF_BOTTLE, replace(SHELF_BOTTLE, radius=0.02, extent=0.08)):
+        surface = surface_from_handle(handle, taper_threshold=FINGERS.taper_threshold)
+        pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+        fast, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
+                                         finger_config=FINGERS)
+        with monkeypatch.context() as patch:
+            patch.setattr('ar601m_grasp.grasp.candidates.ConeSurface', type(None))
+            every, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
+                                              finger_config=FINGERS)
+        assert len(fast) > 0
+        np.testing.assert_array_equal(fast.T_base_palm, every.T_base_palm)
+        np.testing.assert_array_equal(fast.prior, every.prior)

@@ -46,7 +46,7 @@ from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import Pinch, preshape
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.surfaces import BoxSurface, HandleLike, Surface
+from ar601m_grasp.grasp.surfaces import BoxSurface, ConeSurface, HandleLike, Surface
 from ar601m_grasp.scene import is_upright
 
 _UP = np.array([0.0, 0.0, 1.0])
@@ -544,8 +544,26 @@ def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndar
     # (n, T, P, 3): the thumb's points with the palm backed off by each of back along v.
     placed = np.einsum('nij,pj->npi', R[k], points)[:, None, :, :] \
         + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
-    distance = surface.query(placed.reshape(-1, 3)).distance.reshape(placed.shape[:3])
-    return np.any(distance < radii + _FINGER_CLEARANCE, axis=(1, 2))
+    reach = radii + _FINGER_CLEARANCE                                           # (P,)
+    points = placed.reshape(-1, 3)
+    distance = np.full(len(points), np.inf)
+    # A round handle's query (closest points and normals) is the costly part (~40,000 points
+    # for a bottle): only points that can come within reach are queried. A point beyond the
+    # handle's ends has no distance (inf), and one farther from the axis than the largest
+    # radius plus the reach is at least that far from the surface.
+    if isinstance(surface, ConeSurface):
+        rel = points - surface.center
+        along = rel @ surface.axis
+        radial = rel - along[:, None] * surface.axis
+        largest = surface.radius + abs(surface.slope) * 0.5 * surface.extent
+        limit = np.tile(reach, placed.shape[0] * placed.shape[1]) + largest + _ZERO_NORM
+        maybe = np.flatnonzero((np.abs(along) <= 0.5 * surface.extent)
+                               & (np.einsum('ni,ni->n', radial, radial) < limit ** 2))
+    else:
+        maybe = np.arange(len(points))
+    if len(maybe):
+        distance[maybe] = surface.query(points[maybe]).distance
+    return np.any(distance.reshape(placed.shape[:3]) < reach, axis=(1, 2))
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
