@@ -46,7 +46,13 @@ from ar601m_grasp.errors import InvalidInputError, check_finite
 from ar601m_grasp.grasp.config import FingerSolverConfig, HandTargetConfig
 from ar601m_grasp.grasp.fingers import Pinch, preshape
 from ar601m_grasp.grasp.hand import HandKinematics
-from ar601m_grasp.grasp.surfaces import BoxSurface, HandleLike, Surface
+from ar601m_grasp.grasp.surfaces import (
+    BoxSurface,
+    ConeSurface,
+    HandleLike,
+    Surface,
+    standing_on,
+)
 from ar601m_grasp.scene import is_upright
 
 _UP = np.array([0.0, 0.0, 1.0])
@@ -63,6 +69,17 @@ _MIN_BOX_GRASP_DEPTH = 0.015
 _SWEEP_FREE_END = 0.005
 _SWEEP_STEPS = 12
 _SWEEP_POINTS_PER_CAPSULE = 4
+# The rim family's B heights below an upright object's top [m], and the raised family's B
+# depths inside a lying one's surface: the tips (radius ~8.5 mm) wholly on the object. The
+# region's side grasp also admits B 5 mm below the top (sim.reachability
+# SIDE_GRASP_RIM_CLEARANCE, the tips half on the rim): measured, a soda can so pinched
+# (raw draw 200) stayed on the table while the palm rose 0.13 m.
+SIDE_RIM_CLEARANCES = (0.015, 0.025)
+# Rim grasps only where the object's top lies at most this far above the detected handle's
+# upper end [m]: the little finger, ~60 mm from the index along the axis, then still holds
+# the handle. Measured: the soda can's top 26-40 mm above its handle's end; a bottle's neck
+# ~100 mm above its body's.
+RIM_MAX_ABOVE_HANDLE = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,12 +192,17 @@ def balance_shift(handle: HandleLike, config: HandTargetConfig) -> float:
 def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch, *,
                            config: HandTargetConfig, finger_config: FingerSolverConfig,
                            approach_shape: np.ndarray | None = None,
-                           axial_centre: float = 0.0) -> tuple[CandidateSet, int]:
+                           axial_centre: float = 0.0,
+                           object_span: tuple[float, float] | None = None
+                           ) -> tuple[CandidateSet, int]:
     """Direction- and table-filtered candidates sorted by prior (best first), and how many
     (orientation, axial shift) pairs were generated. approach_shape: (n_fingers,) active
     angles the hand approaches with [rad] (default: ``preshape`` with
     config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
-    handle's centre; see balance_shift)."""
+    handle's centre; see balance_shift); object_span: (lo, hi) [m] the object's points along
+    the axis from the handle's centre (Handle.object_span): an upright round handle then also
+    gets the rim family (``rim_family``), and a thick lying one the raised family
+    (``raised_family``), each ranked after every other candidate."""
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
@@ -205,6 +227,14 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     shape = approach_shape if approach_shape is not None else preshape(
         hand, surface.pinch_diameter, clearance=config.preshape_clearance, config=finger_config)
     hull_points, hull_radii = hand.hull(shape)
+    fallback = _NO_FALLBACK
+    if isinstance(surface, ConeSurface) and upright and object_span is not None:
+        fallback = rim_family(hand, surface, pinch, R, np.asarray(signs),
+                              np.asarray(tilts, float), shape, (hull_points, hull_radii),
+                              object_span, outward, config)
+    elif isinstance(surface, ConeSurface) and not upright:
+        fallback = raised_family(hand, surface, pinch, shape, (hull_points, hull_radii),
+                                 outward, axial_centre, config)
     # An upright handle (taken from the side) is approached so that the thumb cannot push it
     # away: each rotation twice, moving along the palm normal and midway between the tips
     # (where the two differ), and the thumb sweep check drops those whose thumb crosses the
@@ -236,31 +266,203 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     # Palm positions p = grasp point - R B (K, S, 3); the hand's lowest point, at the target
     # and at the pre-grasp, from its bounding spheres.
     positions = grasp_points - (R @ hand_point(hand, pinch, config))[:, None, :]
-    hull_low = np.min(hull_points @ R[:, 2, :].T - hull_radii[:, None], axis=0)   # (K,)
-    lowest = hull_low[:, None] + positions[..., 2] \
-        - np.maximum(0.0, config.pregrasp_distance * v[:, 2])[:, None]
-    direction_ok = (v @ _UP <= config.max_approach_up) & \
-        (v @ outward >= config.min_approach_outward)
-    with np.errstate(invalid='ignore'):
-        ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
-    if upright:
-        ok[ok] = ~_thumb_sweeps_through(hand, surface, shape, R, v, positions, ok,
-                                        config.pregrasp_distance)
+    ok = _allowed(hand, surface, shape, (hull_points, hull_radii), R, v, v, positions,
+                  outward, config, sweep=upright)
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
              - tilt_penalty)[:, None] \
         - config.weight_axial * np.abs(shifts - axial_centre) / halves[:, None]
     k, j = np.nonzero(ok)
-    order = np.argsort(-prior[k, j], kind='stable')
-    k, j = k[order], j[order]
-    T = np.zeros((len(k), 4, 4))
-    T[:, :3, :3] = R[k]
-    T[:, :3, 3] = positions[k, j]
-    T[:, 3, 3] = 1.0
     generated = int(np.count_nonzero(np.isfinite(shifts)))
-    return CandidateSet(T_base_palm=T, approach=v[k], axis_sign=np.asarray(signs)[k],
-                        tilt=np.asarray(tilts, dtype=float)[k], grasp_point=grasp_points[k, j],
-                        axial_shift=shifts[k, j], prior=prior[k, j],
+    arrays: tuple[np.ndarray, ...] = (R[k], positions[k, j], v[k], np.asarray(signs)[k],
+                                      np.asarray(tilts, dtype=float)[k], grasp_points[k, j],
+                                      shifts[k, j], prior[k, j])
+    if fallback is not _NO_FALLBACK:
+        arrays = tuple(np.concatenate([a, b]) for a, b in zip(arrays, fallback.arrays))
+        generated += fallback.generated
+    R_k, position_k, v_k, sign_k, tilt_k, point_k, shift_k, prior_k = arrays
+    order = np.argsort(-prior_k, kind='stable')
+    T = np.zeros((len(order), 4, 4))
+    T[:, :3, :3] = R_k[order]
+    T[:, :3, 3] = position_k[order]
+    T[:, 3, 3] = 1.0
+    return CandidateSet(T_base_palm=T, approach=v_k[order], axis_sign=sign_k[order],
+                        tilt=tilt_k[order], grasp_point=point_k[order],
+                        axial_shift=shift_k[order], prior=prior_k[order],
                         pregrasp_distance=config.pregrasp_distance), generated
+
+
+def _allowed(hand: HandKinematics, surface: Surface, shape: np.ndarray,
+             hull: tuple[np.ndarray, np.ndarray], R: np.ndarray, normals: np.ndarray,
+             v: np.ndarray, positions: np.ndarray, outward: np.ndarray,
+             config: HandTargetConfig, *, sweep: bool) -> np.ndarray:
+    """(K, S) bool: the poses (rotations R (K, 3, 3), palm positions (K, S, 3) [m], NaN for
+    none) the direction and table filters keep, for a hand preshaped to ``shape`` facing
+    ``normals`` (K, 3) and moving in along v (K, 3), its bounding spheres ``hull`` (centres
+    (M, 3) in the palm frame [m], radii (M,) [m]): not from below, not from beyond the
+    object towards the torso (both judged on ``normals``), the hand's lowest bounding sphere
+    at the target and the pre-grasp above the table; with ``sweep``, the thumb not passing
+    through the handle on the way in."""
+    hull_points, hull_radii = hull
+    hull_low = np.min(hull_points @ R[:, 2, :].T - hull_radii[:, None], axis=0)   # (K,)
+    lowest = hull_low[:, None] + positions[..., 2] \
+        - np.maximum(0.0, config.pregrasp_distance * v[:, 2])[:, None]
+    direction_ok = (normals @ _UP <= config.max_approach_up) & \
+        (normals @ outward >= config.min_approach_outward)
+    with np.errstate(invalid='ignore'):
+        ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
+    if sweep:
+        ok[ok] = ~_thumb_sweeps_through(hand, surface, shape, R, v, positions, ok,
+                                        config.pregrasp_distance)
+    return ok
+
+
+@dataclass(frozen=True, eq=False)
+class FallbackFamily:
+    """A fallback family's filtered candidates as arrays, in CandidateSet's field order
+    (rotations (N, 3, 3), palm positions (N, 3) [m], approaches (N, 3), axis signs (N,), tilts
+    (N,), grasp points (N, 3) [m], axial shifts (N,) [m], priors (N,)), and how many
+    (orientation, grasp point, approach) triples were generated."""
+
+    arrays: tuple[np.ndarray, ...]
+    generated: int
+
+
+_NO_FALLBACK = FallbackFamily(arrays=(), generated=0)
+
+
+def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.ndarray,
+               signs: np.ndarray, tilts: np.ndarray, shape: np.ndarray,
+               hull: tuple[np.ndarray, np.ndarray], object_span: tuple[float, float],
+               outward: np.ndarray,
+               config: HandTargetConfig) -> FallbackFamily:
+    """Palm poses for an upright round handle that the side grasps above leave out, ranked
+    after all of them (their prior less ``fallback_prior_offset``): the side-grasp rotations R
+    (K, 3, 3) (axis signs and tilts (K,)) with B high on the object, SIDE_RIM_CLEARANCES
+    below its top (``object_span``), where the upper fingers hold its rim and the lower ones
+    the handle, approached along the palm normal; and with B at those heights and at the
+    handle's own grasp points, approached straight down (the pre-grasp above the grasp).
+
+    Why: on the short cans and tins (115-118 mm tall, detected handles 30-58 mm long about
+    their middle) a side grasp with B on the handle puts the little finger into the table,
+    and where it does not, IK reaches the palm target but no pre-grasp back along the palm
+    normal (the wrist's yaw and the forearm's roll at their limits). The region
+    (sim.reachability) reaches these objects with B 5-15 mm below the top and its IK
+    solution raised by the lift height: a pre-grasp straight above the grasp is the lift's
+    first part reversed, and the hand then slides down over the rim as over a sleeve (the
+    open thumb and fingers wider apart than the object). An object whose top lies more than
+    RIM_MAX_ABOVE_HANDLE above the handle's upper end (a bottle's neck) gets no rim grasps.
+    """
+    axis = surface.axis
+    up = 1.0 if float(axis[2]) > 0.0 else -1.0
+    top = float(object_span[1]) if up > 0.0 else -float(object_span[0])
+    half = 0.5 * surface.extent
+    standard = axial_shifts(surface.extent, config)
+    rim_shifts = [up * (top - c) for c in SIDE_RIM_CLEARANCES
+                  if top - half <= RIM_MAX_ABOVE_HANDLE and top - c > half - config.axial_margin]
+    n = R @ hand.approach_palm                                                 # (K, 3)
+    down = np.broadcast_to(-_UP, n.shape)
+    # (approach, shifts) pairs: along the palm normal at the rim, straight down everywhere.
+    groups = [(n, np.asarray(rim_shifts)), (down, np.concatenate([standard, rim_shifts]))]
+    B = hand_point(hand, pinch, config)
+    tilt_penalty = config.weight_untilted * (1.0 - tilts)
+    # The thumb's sweep is checked against the object up to its top, not the handle alone
+    # (no surface beyond the handle's ends: the rim would pass as free).
+    whole = standing_on(surface, config.table_height, object_span)
+    parts = []
+    for v, shifts in groups:
+        if not len(shifts):
+            continue
+        points = np.broadcast_to(surface.center + shifts[:, None] * axis,
+                                 (len(R), len(shifts), 3))                   # (K, S, 3)
+        shift_prior = config.weight_axial * np.minimum(np.abs(shifts) / max(half, _ZERO_NORM),
+                                                       1.0)
+        parts.append(_family_part(hand, whole, shape, hull, R, n, v, B, points,
+                                  np.broadcast_to(shifts, points.shape[:2]),
+                                  tilt_penalty[:, None] + shift_prior[None, :], signs, tilts,
+                                  outward, config, sweep=True))
+    return _joined(parts)
+
+
+def raised_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch,
+                  shape: np.ndarray, hull: tuple[np.ndarray, np.ndarray],
+                  outward: np.ndarray, axial_centre: float, config: HandTargetConfig
+                  ) -> FallbackFamily:
+    """Palm poses for a lying round handle with B raised off its axis towards the palm, to
+    SIDE_RIM_CLEARANCES inside its surface (the thumb and index close across its upper part,
+    no finger passes under it), at every tilt of config.tilt_fractions and grasp point along
+    it; ranked after every other candidate (their prior less ``fallback_prior_offset``).
+
+    Why: the lying bottle (r 32.5 mm, its axis 33 mm above the table) had every palm
+    orientation with B on its axis filtered out, the open fingers in the table; the region
+    (sim.reachability) reaches it with B 15 mm below its top, untilted (the handle along the
+    fingers' flexion axis), leaning 30 deg from straight down. A handle thinner than a
+    clearance gets no pose at that depth.
+    """
+    axis = surface.axis
+    rotations, signs, tilts = [], [], []
+    for tilt in config.tilt_fractions:
+        made = _revolution_rotations(hand, axis, tilted_axis_palm(hand, pinch, tilt), outward,
+                                     config.approach_step)
+        rotations += [R for R, _ in made]
+        signs += [sign for _, sign in made]
+        tilts += [tilt] * len(made)
+    R = np.array(rotations)
+    n = R @ hand.approach_palm                                                 # (K, 3)
+    depths = np.array([surface.radius - c for c in SIDE_RIM_CLEARANCES
+                       if surface.radius - c > 0.0])
+    if not len(depths):
+        return _NO_FALLBACK
+    shifts = axial_shifts(surface.extent, config)
+    half = max(0.5 * surface.extent, _ZERO_NORM)
+    # (K, S * D, 3): B at each grasp point along the axis, moved back along the palm normal.
+    along = surface.center + shifts[:, None] * axis                            # (S, 3)
+    points = (along[None, :, None, :] - depths[None, None, :, None] * n[:, None, None, :]
+              ).reshape(len(R), -1, 3)
+    flat_shifts = np.repeat(shifts, len(depths))
+    tilt_array = np.asarray(tilts, dtype=float)
+    prior_terms = config.weight_untilted * (1.0 - tilt_array)[:, None] \
+        + config.weight_axial * np.abs(flat_shifts - axial_centre)[None, :] / half
+    return _joined([_family_part(hand, surface, shape, hull, R, n, n,
+                                 hand_point(hand, pinch, config), points,
+                                 np.broadcast_to(flat_shifts, points.shape[:2]), prior_terms,
+                                 np.asarray(signs), tilt_array, outward, config,
+                                 sweep=False)])
+
+
+def _family_part(hand: HandKinematics, surface: Surface, shape: np.ndarray,
+                 hull: tuple[np.ndarray, np.ndarray], R: np.ndarray, n: np.ndarray,
+                 v: np.ndarray, B: np.ndarray, points: np.ndarray, shifts: np.ndarray,
+                 penalties: np.ndarray, signs: np.ndarray, tilts: np.ndarray,
+                 outward: np.ndarray, config: HandTargetConfig, *, sweep: bool
+                 ) -> FallbackFamily:
+    """The filtered poses of rotations R (K, 3, 3) (palm normals n (K, 3), approaches v
+    (K, 3), axis signs and tilts (K,)) putting the hand point B (3,) on grasp points (K, S, 3)
+    [m] (axial shifts (K, S) [m]), with the prior of the direction less ``penalties`` (K, S)
+    and less ``fallback_prior_offset``."""
+    positions = points - (R @ B)[:, None, :]                                   # (K, S, 3)
+    ok = _allowed(hand, surface, shape, hull, R, n, v, positions, outward, config, sweep=sweep)
+    prior = (config.weight_above * (-n @ _UP) + config.weight_outward * (n @ outward))[:, None] \
+        - penalties - fallback_prior_offset(config)
+    k, j = np.nonzero(ok)
+    arrays = (R[k], positions[k, j], v[k], signs[k], tilts[k], points[k, j], shifts[k, j],
+              prior[k, j])
+    return FallbackFamily(arrays=arrays, generated=int(ok.size))
+
+
+def _joined(parts: list[FallbackFamily]) -> FallbackFamily:
+    """The parts' candidates in one family (none: an empty one)."""
+    if not parts:
+        return _NO_FALLBACK
+    return FallbackFamily(arrays=tuple(np.concatenate(a) for a in zip(*(p.arrays
+                                                                        for p in parts))),
+                          generated=sum(p.generated for p in parts))
+
+
+def fallback_prior_offset(config: HandTargetConfig) -> float:
+    """How far [-] a fallback family's priors are moved below the others: twice the widest
+    spread of the prior's terms, so that every fallback ranks after every other candidate."""
+    return 2.0 * (config.weight_above + config.weight_outward + config.weight_untilted
+                  + config.weight_axial)
 
 
 class CandidateSet(Sequence[TargetCandidate]):

@@ -137,7 +137,9 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
     candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
                                                     finger_config=finger_config,
                                                     approach_shape=shape,
-                                                    axial_centre=balance_shift(handle, config))
+                                                    axial_centre=balance_shift(handle, config),
+                                                    object_span=getattr(handle, 'object_span',
+                                                                        None))
     if not candidates:
         raise UnreachableError(
             f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '
