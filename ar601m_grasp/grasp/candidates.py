@@ -339,8 +339,9 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
     after all of them (their prior less ``fallback_prior_offset``): the side-grasp rotations R
     (K, 3, 3) (axis signs and tilts (K,)) with B high on the object, SIDE_RIM_CLEARANCES
     below its top (``object_span``), where the upper fingers hold its rim and the lower ones
-    the handle, approached along the palm normal; and with B at those heights and at the
-    handle's own grasp points, approached straight down (the pre-grasp above the grasp).
+    the handle, approached from the side (as the side grasps); and with B at those heights
+    and at the handle's own grasp points, approached straight down (the pre-grasp above the
+    grasp).
 
     Why: on the short cans and tins (115-118 mm tall, detected handles 30-58 mm long about
     their middle) a side grasp with B on the handle puts the little finger into the table,
@@ -361,8 +362,10 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
                   if top - half <= RIM_MAX_ABOVE_HANDLE and top - c > half - config.axial_margin]
     n = R @ hand.approach_palm                                                 # (K, 3)
     down = np.broadcast_to(-_UP, n.shape)
-    # (approach, shifts) pairs: along the palm normal at the rim, straight down everywhere.
-    groups = [(n, np.asarray(rim_shifts)), (down, np.concatenate([standard, rim_shifts]))]
+    # (approach, shifts) pairs: from the side at the rim (midway between the tips, as the side
+    # grasps: along the palm normal the thumb crosses the object), straight down everywhere.
+    groups = [(_between_the_tips(hand, shape, R, n, axis), np.asarray(rim_shifts)),
+              (down, np.concatenate([standard, rim_shifts]))]
     B = hand_point(hand, pinch, config)
     tilt_penalty = config.weight_untilted * (1.0 - tilts)
     # The thumb's sweep is checked against the object up to its top, not the handle alone
