@@ -76,10 +76,11 @@ _SWEEP_POINTS_PER_CAPSULE = 4
 # (raw draw 200) stayed on the table while the palm rose 0.13 m.
 SIDE_RIM_CLEARANCES = (0.015, 0.025)
 # Rim grasps only where the object's top lies at most this far above the detected handle's
-# upper end [m]: the little finger, ~60 mm from the index along the axis, then still holds
-# the handle. Measured: the soda can's top 26-40 mm above its handle's end; a bottle's neck
-# ~100 mm above its body's.
-RIM_MAX_ABOVE_HANDLE = 0.05
+# upper end [m]: with B 15 mm below the top, the little finger, ~60 mm from the index along
+# the axis, then still reaches the handle. Measured: the soda can's top 26-40 mm above its
+# handle's end, the food tin's 54 mm (raw draw 201, a 20 mm handle); a bottle's neck ~100 mm
+# above its body's.
+RIM_MAX_ABOVE_HANDLE = 0.07
 
 
 @dataclass(frozen=True, eq=False)
