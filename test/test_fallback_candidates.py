@@ -12,8 +12,9 @@ import pytest
 
 from ar601m_grasp.errors import UnreachableError
 from ar601m_grasp.grasp.candidates import (
+    RAISED_DEPTHS,
+    RIM_DEPTHS,
     RIM_MAX_ABOVE_HANDLE,
-    SIDE_RIM_CLEARANCES,
     candidate_orientations,
     fallback_prior_offset,
 )
@@ -75,14 +76,14 @@ def test_the_rim_family_ranks_after_the_side_grasps_and_leaves_them_unchanged(ha
     assert np.max(with_rim.prior[fallback]) < _lowest_standard(with_rim, len(without))
     assert np.max(with_rim.prior[fallback]) < np.min(without.prior) - 0.5 * \
         fallback_prior_offset(CONFIG)
-    # Where B goes: on the handle's axis, at the handle's grasp points or 15/25 mm below the
-    # object's top; approached from the side (rim heights only) or straight down.
+    # Where B goes: on the handle's axis, at the handle's grasp points or 25/35 mm below the
+    # object's top (RIM_DEPTHS); approached from the side (rim heights only) or straight down.
     points = with_rim.grasp_point[fallback]
     radial = points[:, :2] - SODA_CAN.center[:2]
     np.testing.assert_allclose(radial, 0.0, atol=1e-9)
     top = SODA_CAN.center[2] + SODA_CAN.object_span[1]
     heights = top - points[:, 2]
-    rim = np.isclose(heights[:, None], SIDE_RIM_CLEARANCES, atol=1e-9).any(axis=1)
+    rim = np.isclose(heights[:, None], RIM_DEPTHS, atol=1e-9).any(axis=1)
     assert rim.any()
     approach = with_rim.approach[fallback]
     down = np.isclose(approach[:, 2], -1.0)
@@ -118,7 +119,7 @@ def test_the_raised_family_puts_b_above_a_lying_handles_axis(hand, solvers):
     rel = candidates.grasp_point - LYING_BOTTLE.center
     off_axis = rel - np.outer(rel @ axis, axis)
     depth = LYING_BOTTLE.radius - np.linalg.norm(off_axis, axis=1)
-    assert np.isclose(depth[:, None], SIDE_RIM_CLEARANCES, atol=1e-9).any(axis=1).all()
+    assert np.isclose(depth[:, None], RAISED_DEPTHS, atol=1e-9).any(axis=1).all()
     # ... moved back along the approach (the palm normal), so above the axis.
     np.testing.assert_allclose(off_axis / np.linalg.norm(off_axis, axis=1)[:, None],
                                -candidates.approach, atol=1e-9)

@@ -69,12 +69,16 @@ _MIN_BOX_GRASP_DEPTH = 0.015
 _SWEEP_FREE_END = 0.005
 _SWEEP_STEPS = 12
 _SWEEP_POINTS_PER_CAPSULE = 4
-# The rim family's B heights below an upright object's top [m], and the raised family's B
-# depths inside a lying one's surface: the tips (radius ~8.5 mm) wholly on the object. The
-# region's side grasp also admits B 5 mm below the top (sim.reachability
-# SIDE_GRASP_RIM_CLEARANCE, the tips half on the rim): measured, a soda can so pinched
-# (raw draw 200) stayed on the table while the palm rose 0.13 m.
-SIDE_RIM_CLEARANCES = (0.015, 0.025)
+# The rim family's B heights below an upright object's top [m]: the thumb and index tips
+# (radius ~8.5 mm) wholly on the object, and the fingers below them on its body. Measured on
+# tuning raw draws: with B 5 mm below (the region's SIDE_GRASP_RIM_CLEARANCE, the tips half on
+# the rim) the soda can of draw 200 stayed on the table while the palm rose 0.13 m; with 15
+# mm the 0.8 kg food tin of draws 203 and 204 slid out of the hand, with 25 mm both held.
+RIM_DEPTHS = (0.025, 0.035)
+# The raised family's B depths inside a lying handle's surface, from its top [m]: the
+# region's top grasp heights (sim.reachability: B 15 mm below the top) and one between it
+# and the axis of the lying bottle (r 32.5 mm).
+RAISED_DEPTHS = (0.015, 0.025)
 # Rim grasps only where the object's top lies at most this far above the detected handle's
 # upper end [m]: with B 15 mm below the top, the little finger, ~60 mm from the index along
 # the axis, then still reaches the handle. Measured: the soda can's top 26-40 mm above its
@@ -338,8 +342,8 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
                config: HandTargetConfig) -> FallbackFamily:
     """Palm poses for an upright round handle that the side grasps above leave out, ranked
     after all of them (their prior less ``fallback_prior_offset``): the side-grasp rotations R
-    (K, 3, 3) (axis signs and tilts (K,)) with B high on the object, SIDE_RIM_CLEARANCES
-    below its top (``object_span``), where the upper fingers hold its rim and the lower ones
+    (K, 3, 3) (axis signs and tilts (K,)) with B high on the object, RIM_DEPTHS below its
+    top (``object_span``), where the upper fingers hold its rim and the lower ones
     the handle, approached from the side (as the side grasps); and with B at those heights
     and at the handle's own grasp points, approached straight down (the pre-grasp above the
     grasp).
@@ -359,7 +363,7 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
     top = float(object_span[1]) if up > 0.0 else -float(object_span[0])
     half = 0.5 * surface.extent
     standard = axial_shifts(surface.extent, config)
-    rim_shifts = [up * (top - c) for c in SIDE_RIM_CLEARANCES
+    rim_shifts = [up * (top - c) for c in RIM_DEPTHS
                   if top - half <= RIM_MAX_ABOVE_HANDLE and top - c > half - config.axial_margin]
     n = R @ hand.approach_palm                                                 # (K, 3)
     down = np.broadcast_to(-_UP, n.shape)
@@ -392,7 +396,7 @@ def raised_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch,
                   outward: np.ndarray, axial_centre: float, config: HandTargetConfig
                   ) -> FallbackFamily:
     """Palm poses for a lying round handle with B raised off its axis towards the palm, to
-    SIDE_RIM_CLEARANCES inside its surface (the thumb and index close across its upper part,
+    RAISED_DEPTHS inside its surface (the thumb and index close across its upper part,
     no finger passes under it), at every tilt of config.tilt_fractions and grasp point along
     it; ranked after every other candidate (their prior less ``fallback_prior_offset``).
 
@@ -412,8 +416,7 @@ def raised_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch,
         tilts += [tilt] * len(made)
     R = np.array(rotations)
     n = R @ hand.approach_palm                                                 # (K, 3)
-    depths = np.array([surface.radius - c for c in SIDE_RIM_CLEARANCES
-                       if surface.radius - c > 0.0])
+    depths = np.array([surface.radius - c for c in RAISED_DEPTHS if surface.radius - c > 0.0])
     if not len(depths):
         return _NO_FALLBACK
     shifts = axial_shifts(surface.extent, config)
