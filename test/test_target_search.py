@@ -148,13 +148,17 @@ def test_a_shorter_pregrasp_is_tried_when_no_pose_reaches_the_full_one(solvers):
     q = np.zeros(solvers.model.n_arm)
     kwargs = dict(configs=solvers.target_configs, finger_config=solvers.finger_config,
                   scene_for=lambda shape: solvers.planner_for(shape).scene)
+    # Without the object's span, so without the rim grasps (grasp.candidates.rim_family: with
+    # them this can has a pose with the full pre-grasp, its pre-grasp straight above).
+    can = replace(SODA_CAN, object_span=None)
     with pytest.raises(UnreachableError, match=f'pre-grasp {PREGRASP_DISTANCE_M} m back'):
-        checked_hand_target(solvers.hand, SODA_CAN, q, **kwargs)
+        checked_hand_target(solvers.hand, can, q, **kwargs)
+    assert checked_hand_target(solvers.hand, SODA_CAN, q, **kwargs).best.reachable
     short = 0.05
-    target = checked_hand_target(solvers.hand, SODA_CAN, q, short_pregrasp=short, **kwargs)
+    target = checked_hand_target(solvers.hand, can, q, short_pregrasp=short, **kwargs)
     best = target.best
     assert best.reachable
     back = np.asarray(best.T_base_palm)[:3, 3] - np.asarray(best.T_base_pregrasp)[:3, 3]
     assert np.isclose(np.linalg.norm(back), short)
     with pytest.raises(InvalidInputError, match='short_pregrasp'):
-        checked_hand_target(solvers.hand, SODA_CAN, q, short_pregrasp=-0.01, **kwargs)
+        checked_hand_target(solvers.hand, can, q, short_pregrasp=-0.01, **kwargs)
