@@ -143,16 +143,34 @@ def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, 
     assert scene.is_valid(np.asarray(reachable[0].q_pregrasp))
 
 
-def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
+class _WithoutRimGrasps(LocalSolvers):
+    """The hand target without the object's span, so without the rim grasps."""
+
+    def hand_target(self, handle, q_arm):
+        return super().hand_target(dataclasses.replace(handle, object_span=None), q_arm)
+
+
+def _without_span(target):
+    """``target`` (checked_hand_target) given the handle without its span."""
+    return lambda hand, handle, *args, **kwargs: target(
+        hand, dataclasses.replace(handle, object_span=None), *args, **kwargs)
+
+
+def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline, monkeypatch):
+    from ar601m_grasp.experiments import poses
     from ar601m_grasp.experiments.poses import GraspableCheck
 
     check = GraspableCheck(pipeline, 'cup')
     # The cup near the body's midline: in the reachable region and in view; our search finds
-    # a grasp pose there only with the short pre-grasp (its last try), and the check uses it.
-    without_short = LocalSolvers(pipeline.model)
+    # a grasp pose there only with the short pre-grasp (its last try) or the rim grasps (the
+    # fallbacks for an upright round handle of a short object, given its span: see
+    # grasp.candidates.rim_family), and the check uses them.
+    without_short = _WithoutRimGrasps(pipeline.model)
     without_short.short_pregrasp = None
     strict = GraspableCheck(without_short, 'cup')
-    assert not strict(TablePose(0.27, -0.03, 0.0))
+    with monkeypatch.context() as patched:
+        patched.setattr(poses, 'checked_hand_target', _without_span(poses.checked_hand_target))
+        assert not strict(TablePose(0.27, -0.03, 0.0))
     assert strict.rejected == 1 and 'no palm orientation' in strict.reasons[0]
     assert check(TablePose(0.27, -0.03, 0.0))
     assert check(default_pose('cup'))
@@ -167,7 +185,10 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline):
     assert "outside the camera's view" in bottle.reasons[0]
     # Seed 30's first draw (0.223, -0.147): in view, but our search without the short
     # pre-grasp finds no grasp there (the region, which checks the table, admits it).
-    seeded = run_trial('cup', seed=30, noise_seed=30, solvers=without_short, graspable=True)
+    with monkeypatch.context() as patched:
+        patched.setattr(poses, 'checked_hand_target', _without_span(poses.checked_hand_target))
+        seeded = run_trial('cup', seed=30, noise_seed=30, solvers=without_short,
+                           graspable=True)
     assert seeded.rejected_draws >= 1
     unchecked = run_trial('cup', seed=30, noise_seed=30, solvers=without_short,
                           graspable=False)
