@@ -187,6 +187,43 @@ def test_ladle_lying_is_approached_from_above(hand, q_home):
     assert rest == tuple(sorted(rest, key=lambda c: (not c.reachable, -c.score)))
 
 
+def test_a_lying_handle_may_also_be_approached_straight_down(hand):
+    surface = surface_from_handle(LADLE, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    config = replace(TARGET, table_height=-10.0)  # no table: compare the orientations alone
+    usual, made = candidate_orientations(hand, surface, pinch, config=config,
+                                         finger_config=FINGERS)
+    # Every palm rotation, whichever way it approaches (a palm leaning far towards the body is
+    # dropped as an approach from beyond the object; coming straight down it is not).
+    every, _ = candidate_orientations(
+        hand, surface, pinch, finger_config=FINGERS,
+        config=replace(config, max_approach_up=1.0, min_approach_outward=-1.0))
+    down, made_down = candidate_orientations(hand, surface, pinch, config=config,
+                                             finger_config=FINGERS, pregrasp_above=True)
+    straight_down = np.isclose(down.approach[:, 2], -1.0)
+    assert np.count_nonzero(straight_down) > np.count_nonzero(np.isclose(usual.approach[:, 2],
+                                                                          -1.0))
+    # Each palm that leans over the handle once more, the same rotation and grasp point, its
+    # pre-grasp straight above the target; only palms that face down.
+    assert made_down > made and len(down) > len(usual)
+    assert np.all(down.T_base_palm[straight_down][:, 2, :3] @ hand.approach_palm < 0.0)
+    for k in np.flatnonzero(straight_down)[:20]:
+        T, T_pre = down[int(k)].T_base_palm, down[int(k)].T_base_pregrasp
+        np.testing.assert_allclose(T_pre[:3, 3], T[:3, 3] + [0.0, 0.0, config.pregrasp_distance],
+                                   atol=1e-12)
+        assert any(np.allclose(T, U) for U in every.T_base_palm)
+    leaning = down.approach[~straight_down]
+    assert len(leaning) == len(usual) - np.count_nonzero(np.isclose(usual.approach[:, 2], -1.0))
+    # Not for an upright handle: there the hand comes from the side.
+    bottle = surface_from_handle(SHELF_BOTTLE, taper_threshold=FINGERS.taper_threshold)
+    bottle_pinch = solve_pinch(hand, bottle.pinch_diameter, config=FINGERS)
+    side, _ = candidate_orientations(hand, bottle, bottle_pinch, config=config,
+                                     finger_config=FINGERS)
+    side_down, _ = candidate_orientations(hand, bottle, bottle_pinch, config=config,
+                                          finger_config=FINGERS, pregrasp_above=True)
+    assert len(side_down) == len(side)
+
+
 def test_upright_bottle_is_approached_from_the_side(hand, q_home):
     result = compute_hand_target(hand, SHELF_BOTTLE, q_home, config=TARGET,
                                  finger_config=FINGERS)

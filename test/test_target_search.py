@@ -158,3 +158,38 @@ def test_a_shorter_pregrasp_is_tried_when_no_pose_reaches_the_full_one(solvers):
     assert np.isclose(np.linalg.norm(back), short)
     with pytest.raises(InvalidInputError, match='short_pregrasp'):
         checked_hand_target(solvers.hand, SODA_CAN, q, short_pregrasp=-0.01, **kwargs)
+
+
+# The ladle's handle as detected at tuning raw draw 201 (the ladle at (0.316, -0.105), yaw
+# 303 deg): lying, its centre at x 0.40 m, 0.20 m of the 0.26 m handle seen.
+FAR_LADLE = Handle(kind='cylinder', center=np.array([0.404, -0.242, -0.090]),
+                   axis=np.array([0.54, -0.84, -0.04]) / np.linalg.norm([0.54, -0.84, -0.04]),
+                   radius=0.0096, extent=0.201, score=1.0, shells=None, cluster_id=0,
+                   num_points=400, object_span=(-0.203, 0.129))
+
+
+def test_a_far_lying_handle_is_reached_by_the_wrap_from_above_as_a_last_resort(solvers):
+    from ar601m_grasp.errors import UnreachableError
+    from ar601m_grasp.pipeline.config import SHORT_PREGRASP_DISTANCE_M
+    from ar601m_grasp.pipeline.target import LYING_FALLBACK_TILTS, checked_hand_target
+
+    q = np.zeros(solvers.model.n_arm)
+    kwargs = dict(configs=solvers.target_configs, finger_config=solvers.finger_config,
+                  scene_for=lambda shape: solvers.planner_for(shape).scene,
+                  short_pregrasp=SHORT_PREGRASP_DISTANCE_M)
+    # The usual tries (tilts 1-0.5, pre-grasps back along the palm normal) reach no pose...
+    with pytest.raises(UnreachableError, match='no palm orientation reaches'):
+        checked_hand_target(solvers.hand, FAR_LADLE, q, lying_last_resort=False, **kwargs)
+    # ... the last resort does, with what it adds: a lower tilt or the hand coming straight
+    # down.
+    target = checked_hand_target(solvers.hand, FAR_LADLE, q, **kwargs)
+    best = target.best
+    assert best.reachable
+    assert best.tilt < min(solvers.target_configs[0].lying_tilt_fractions) or \
+        np.allclose(best.approach, [0.0, 0.0, -1.0])
+    assert best.tilt in LYING_FALLBACK_TILTS
+    # B on the handle's axis, within the handle.
+    offset = np.asarray(best.grasp_point) - FAR_LADLE.center
+    along = float(offset @ FAR_LADLE.axis)
+    assert np.linalg.norm(offset - along * FAR_LADLE.axis) < 1e-9
+    assert abs(along) <= 0.5 * FAR_LADLE.extent

@@ -63,6 +63,10 @@ _MIN_BOX_GRASP_DEPTH = 0.015
 _SWEEP_FREE_END = 0.005
 _SWEEP_STEPS = 12
 _SWEEP_POINTS_PER_CAPSULE = 4
+# A palm whose normal leans from straight down by more than this (1 - cos) is also approached
+# straight down when asked (``pregrasp_above``): ~3 deg, so the palms already straight down
+# are not made twice.
+LEANING_APPROACH_DOWN_MIN = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,12 +179,15 @@ def balance_shift(handle: HandleLike, config: HandTargetConfig) -> float:
 def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch, *,
                            config: HandTargetConfig, finger_config: FingerSolverConfig,
                            approach_shape: np.ndarray | None = None,
-                           axial_centre: float = 0.0) -> tuple[CandidateSet, int]:
+                           axial_centre: float = 0.0,
+                           pregrasp_above: bool = False) -> tuple[CandidateSet, int]:
     """Direction- and table-filtered candidates sorted by prior (best first), and how many
     (orientation, axial shift) pairs were generated. approach_shape: (n_fingers,) active
     angles the hand approaches with [rad] (default: ``preshape`` with
     config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
-    handle's centre; see balance_shift)."""
+    handle's centre; see balance_shift); pregrasp_above: a lying round handle's leaning
+    palms are also approached straight down, their pre-grasp above the target (see
+    LEANING_APPROACH_DOWN_MIN)."""
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
@@ -219,6 +226,20 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
         v = np.concatenate([v, between[differs]])
         signs = signs + [signs[i] for i in differs]
         tilts = tilts + [tilts[i] for i in differs]
+    elif box is None and pregrasp_above:
+        # A lying handle far out: the palm leaning over it from beyond reaches it, but backing
+        # off along its normal swings the open thumb through the handle or out of the arm's
+        # reach (tuning raw draw 208: the pre-grasp 0.02-0.05 m back along the normal hit
+        # the ladle, 0.08 m had no IK; 0.04-0.08 m straight up was clear and reached). So the
+        # same palm also comes straight down onto the handle.
+        # Only palms that face down at all: one facing sideways or up would come down onto
+        # the handle with its back or its edge.
+        downward = -v @ _UP
+        leaning = np.flatnonzero((downward > 0.0) & (downward < 1.0 - LEANING_APPROACH_DOWN_MIN))
+        R = np.concatenate([R, R[leaning]])
+        v = np.concatenate([v, np.broadcast_to(-_UP, (len(leaning), 3))])
+        signs = signs + [signs[i] for i in leaning]
+        tilts = tilts + [tilts[i] for i in leaning]
     tilt_penalty = config.weight_untilted * (1.0 - np.array(tilts))
     # Where B lands, per rotation and axial shift (K, S, 3), NaN where a rotation has fewer
     # shifts; a cylinder's handle axis is the same for every rotation, a box's grasp axis

@@ -98,7 +98,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                         config: HandTargetConfig, finger_config: FingerSolverConfig,
                         ik: IkSolver | None = None, seeds: SeedTable | None = None,
                         validity: ArmValidity | None = None,
-                        ik_memo: IkMemo | None = None) -> HandTarget:
+                        ik_memo: IkMemo | None = None,
+                        pregrasp_above: bool = False) -> HandTarget:
     """Candidate palm poses for a handle, IK-checked and ranked; the best one first.
 
     Args:
@@ -114,6 +115,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             calls for one handle with the same IK settings (another preshape's candidates
             are the same palm poses, their descents from the same seeds the same; only the
             collision verdicts differ).
+        pregrasp_above: a lying round handle's leaning palms are also approached straight
+            down (``candidate_orientations``).
     Raises:
         InvalidInputError: a bad handle or configuration (HandleTooLargeError /
             HandleTooSmallError if the pinch cannot take the diameter).
@@ -137,7 +140,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
     candidates, considered = candidate_orientations(hand, surface, pinch, config=config,
                                                     finger_config=finger_config,
                                                     approach_shape=shape,
-                                                    axial_centre=balance_shift(handle, config))
+                                                    axial_centre=balance_shift(handle, config),
+                                                    pregrasp_above=pregrasp_above)
     if not candidates:
         raise UnreachableError(
             f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '

@@ -19,12 +19,22 @@ from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
+from ar601m_grasp.scene import is_upright
+
+# A lying round handle for which no config finds a pose is tried once more with each of them,
+# with these tilts (down to the 'wrap', tilt 0: how the reachable region takes a lying
+# handle) and its leaning palms also approached straight down (grasp.candidates): far out
+# (the ladle's handle at x 0.40-0.50 m) only such poses reach. Last, so that where the
+# tilted grasps reach they are taken (tilt 0 at the handle's centre let the ladle pivot:
+# HandTargetConfig.lying_tilt_fractions).
+LYING_FALLBACK_TILTS = (1.0, 0.75, 0.5, 0.25, 0.0)
 
 
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
                         configs: Sequence[HandTargetConfig], finger_config: FingerSolverConfig,
                         scene_for: Callable[[np.ndarray], PlanningScene],
-                        short_pregrasp: float | None = None) -> HandTarget:
+                        short_pregrasp: float | None = None,
+                        lying_last_resort: bool = True) -> HandTarget:
     """compute_hand_target with the first of ``configs`` that finds a pose, its IK solutions
     checked in ``scene_for(preshape)`` (the planner's scene with the hand in that config's
     preshape (5,) [rad]) with the handle as the object.
@@ -34,6 +44,10 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     on the soda can (raw draws 200 and 201): IK reached the palm targets but no pre-grasp
     0.12 m back (the wrist's yaw and the forearm's roll at their limits); 0.04-0.06 m back
     was reached, and with 0.05 m both trials lifted and held the can.
+
+    ``lying_last_resort``: a lying round handle for which no config (nor shorter pre-grasp)
+    finds a pose is tried again with each, tilts down to 0 (LYING_FALLBACK_TILTS) and its
+    leaning palms also approached straight down (``pregrasp_above``).
 
     Raises:
         UnreachableError: no config finds a pose (the message gives each one's reason).
@@ -50,7 +64,12 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     shorter = [] if short_pregrasp is None else [
         replace(config, pregrasp_distance=short_pregrasp) for config in configs
         if short_pregrasp < config.pregrasp_distance]
-    for config in [*configs, *shorter]:
+    tries = [(config, False) for config in [*configs, *shorter]]
+    lying = handle.kind == 'cylinder' and not is_upright(np.asarray(handle.axis))
+    if lying_last_resort and lying:
+        tries += [(replace(config, lying_tilt_fractions=LYING_FALLBACK_TILTS), True)
+                  for config in [*configs, *shorter]]
+    for config, above in tries:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
         validity = _scene_validity(handle, shape, scene_for)
@@ -62,10 +81,11 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
             return compute_hand_target(hand, handle, q_arm, config=config,
                                        finger_config=finger_config, validity=validity,
                                        seeds=collision_free_seed_table(hand, config),
-                                       ik=memo.ik, ik_memo=memo)
+                                       ik=memo.ik, ik_memo=memo, pregrasp_above=above)
         except UnreachableError as exc:
+            last_resort = ', tilts to 0, also from straight above' if above else ''
             failures.append(f'(preshape clearance {config.preshape_clearance} m, pre-grasp '
-                            f'{config.pregrasp_distance} m back) {exc}')
+                            f'{config.pregrasp_distance} m back{last_resort}) {exc}')
     raise UnreachableError('; '.join(failures))
 
 
