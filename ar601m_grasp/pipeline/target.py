@@ -22,12 +22,14 @@ from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.scene import is_upright
 
 # A lying round handle for which no config finds a pose is tried once more with each of them,
-# with these tilts (down to the 'wrap', tilt 0: how the reachable region takes a lying
-# handle) and its leaning palms also approached straight down (grasp.candidates): far out
-# (the ladle's handle at x 0.40-0.50 m) only such poses reach. Last, so that where the
-# tilted grasps reach they are taken (tilt 0 at the handle's centre let the ladle pivot:
-# HandTargetConfig.lying_tilt_fractions).
-LYING_FALLBACK_TILTS = (1.0, 0.75, 0.5, 0.25, 0.0)
+# with a lower tilt as well and its leaning palms also approached straight down
+# (grasp.candidates): far out (the ladle's handle at x 0.40-0.50 m) only such poses reach.
+# Not tilt 0 (the 'wrap', how the reachable region takes a lying handle): measured on tuning
+# raw draws 201, 207, 209, 213 (the ladle, no pose without this), with tilt 0 allowed it was
+# taken at 4 of 4, and at 2 the ladle rolled about its handle in the close (18-22 deg) and
+# swung down in the hold (lifted 0.084 and 0.096 m for the palm's 0.13); with tilts down to
+# 0.25, 4 of 4 lifted >= 0.133 m and held, slip 7-15 mm.
+LYING_FALLBACK_TILTS = (1.0, 0.75, 0.5, 0.25)
 
 
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
@@ -46,7 +48,7 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     was reached, and with 0.05 m both trials lifted and held the can.
 
     ``lying_last_resort``: a lying round handle for which no config (nor shorter pre-grasp)
-    finds a pose is tried again with each, tilts down to 0 (LYING_FALLBACK_TILTS) and its
+    finds a pose is tried again with each, tilts down to 0.25 (LYING_FALLBACK_TILTS) and its
     leaning palms also approached straight down (``pregrasp_above``).
 
     Raises:
@@ -83,7 +85,8 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
                                        seeds=collision_free_seed_table(hand, config),
                                        ik=memo.ik, ik_memo=memo, pregrasp_above=above)
         except UnreachableError as exc:
-            last_resort = ', tilts to 0, also from straight above' if above else ''
+            last_resort = (f', tilts down to {min(LYING_FALLBACK_TILTS)}, also from straight '
+                           'above') if above else ''
             failures.append(f'(preshape clearance {config.preshape_clearance} m, pre-grasp '
                             f'{config.pregrasp_distance} m back{last_resort}) {exc}')
     raise UnreachableError('; '.join(failures))
