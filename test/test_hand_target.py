@@ -224,6 +224,42 @@ def test_a_lying_handle_may_also_be_approached_straight_down(hand):
     assert len(side_down) == len(side)
 
 
+def test_no_pose_puts_the_closing_hand_into_a_part_beyond_the_handle(hand):
+    from ar601m_grasp.grasp.candidates import _FINGER_CLEARANCE, PART_CHECK_CLOSURES
+    from ar601m_grasp.perception.handles import ObjectPart
+
+    # The ladle's bowl beyond the handle's -y end: a box 76 x 83 x 33 mm on the table.
+    bowl = ObjectPart(center=np.array([0.40, -0.25 - 0.10 - 0.045, TABLE_Z + 0.0165]),
+                      rotation=np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+                      size=np.array([0.083, 0.076, 0.033]))
+    surface = surface_from_handle(LADLE, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    shape = preshape(hand, surface.pinch_diameter, clearance=TARGET.preshape_clearance,
+                     config=FINGERS)
+    kwargs = dict(config=TARGET, finger_config=FINGERS, approach_shape=shape)
+    free, _ = candidate_orientations(hand, surface, pinch, **kwargs)
+    kept, _ = candidate_orientations(hand, surface, pinch, object_parts=(bowl,), **kwargs)
+
+    def in_bowl(T: np.ndarray) -> bool:
+        for f in PART_CHECK_CLOSURES:
+            points, radii = hand.hull(shape + f * (hand.model.finger_upper - shape))
+            local = np.abs((points @ T[:3, :3].T + T[:3, 3] - bowl.center) @ bowl.rotation)
+            grown = 0.5 * bowl.size + (radii + _FINGER_CLEARANCE)[:, None]
+            if np.any(np.all(local < grown, axis=1)):
+                return True
+        return False
+
+    dropped = [T for T in free.T_base_palm
+               if not any(np.allclose(T, U) for U in kept.T_base_palm)]
+    # Some poses near the bowl are dropped, each one reaching into it; none kept does; poses
+    # far from the bowl stay.
+    assert dropped and all(in_bowl(T) for T in dropped)
+    assert not any(in_bowl(T) for T in kept.T_base_palm)
+    far = free.grasp_point[:, 1] > LADLE.center[1] + 0.02
+    assert np.count_nonzero(kept.grasp_point[:, 1] > LADLE.center[1] + 0.02) \
+        == np.count_nonzero(far)
+
+
 def test_upright_bottle_is_approached_from_the_side(hand, q_home):
     result = compute_hand_target(hand, SHELF_BOTTLE, q_home, config=TARGET,
                                  finger_config=FINGERS)

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import overload
+from typing import Protocol, overload
 
 import numpy as np
 
@@ -67,6 +67,23 @@ _SWEEP_POINTS_PER_CAPSULE = 4
 # straight down when asked (``pregrasp_above``): ~3 deg, so the palms already straight down
 # are not made twice.
 LEANING_APPROACH_DOWN_MIN = 1e-3
+# The hand is checked against an object's parts beyond its handle with the fingers at these
+# fractions of the way from the approach shape to fully closed [-].
+PART_CHECK_CLOSURES = (0.0, 0.5, 1.0)
+
+
+class ObjectPartLike(Protocol):
+    """A box around part of an object (perception's ObjectPart): centre (3,) [m], rotation
+    (3, 3) R_base_part, full sides (3,) [m]."""
+
+    @property
+    def center(self) -> np.ndarray: ...
+
+    @property
+    def rotation(self) -> np.ndarray: ...
+
+    @property
+    def size(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,14 +197,18 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
                            config: HandTargetConfig, finger_config: FingerSolverConfig,
                            approach_shape: np.ndarray | None = None,
                            axial_centre: float = 0.0,
-                           pregrasp_above: bool = False) -> tuple[CandidateSet, int]:
+                           pregrasp_above: bool = False,
+                           object_parts: Sequence[ObjectPartLike] = ()
+                           ) -> tuple[CandidateSet, int]:
     """Direction- and table-filtered candidates sorted by prior (best first), and how many
     (orientation, axial shift) pairs were generated. approach_shape: (n_fingers,) active
     angles the hand approaches with [rad] (default: ``preshape`` with
     config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
     handle's centre; see balance_shift); pregrasp_above: a lying round handle's leaning
     palms are also approached straight down, their pre-grasp above the target (see
-    LEANING_APPROACH_DOWN_MIN)."""
+    LEANING_APPROACH_DOWN_MIN); object_parts: boxes around what lies beyond a round handle's
+    ends (perception's Handle.object_parts): poses whose hand, open or closing, would reach
+    into one are dropped (``_fingers_reach_parts``)."""
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
@@ -264,6 +285,8 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
         (v @ outward >= config.min_approach_outward)
     with np.errstate(invalid='ignore'):
         ok = direction_ok[:, None] & (lowest >= config.table_height + config.table_clearance)
+    if box is None and len(object_parts):
+        ok[ok] = ~_fingers_reach_parts(hand, shape, R, positions, ok, object_parts)
     if upright:
         ok[ok] = ~_thumb_sweeps_through(hand, surface, shape, R, v, positions, ok,
                                         config.pregrasp_distance)
@@ -514,6 +537,37 @@ def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndar
         + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
     distance = surface.query(placed.reshape(-1, 3)).distance.reshape(placed.shape[:3])
     return np.any(distance < radii + _FINGER_CLEARANCE, axis=(1, 2))
+
+
+def _fingers_reach_parts(hand: HandKinematics, shape: np.ndarray, R: np.ndarray,
+                         positions: np.ndarray, ok: np.ndarray,
+                         parts: Sequence[ObjectPartLike]) -> np.ndarray:
+    """(n,) for the n poses where ``ok`` (K, S): does the hand (palm rotations R (K, 3, 3) at
+    positions (K, S, 3)), its fingers anywhere from ``shape`` (n_fingers,) [rad] to fully
+    closed (PART_CHECK_CLOSURES), come within _FINGER_CLEARANCE of one of the object's
+    ``parts`` (boxes)?
+
+    The planner lets the fingers touch the object on the final approach (they must, on the
+    handle), and its boxes of the parts beyond the handle are checked against the palm only;
+    a ladle taken near its bowl with the little-finger side towards the bowl had its ring
+    finger on the bowl's wall when the fingers began to close, and the closing fingers rolled
+    the bowl into the palm and the wrist (tuning raw draws 210, 219: 'close', the wrist roll
+    link on the ladle with 9.9 and 18.2 N). The hand turned the other way round, or further
+    along the handle, leaves the bowl alone."""
+    upper = np.asarray(hand.model.finger_upper, dtype=float)
+    closures = [shape + f * (upper - shape) for f in PART_CHECK_CLOSURES]
+    spheres = [hand.hull(c) for c in closures]
+    points = np.concatenate([p for p, _ in spheres])                       # (M, 3)
+    radii = np.concatenate([r for _, r in spheres]) + _FINGER_CLEARANCE    # (M,)
+    k, j = np.nonzero(ok)
+    placed = np.einsum('nij,mj->nmi', R[k], points) + positions[k, j][:, None, :]  # (n, M, 3)
+    hit = np.zeros(len(k), dtype=bool)
+    for part in parts:
+        rotation = np.asarray(part.rotation, dtype=float)
+        local = np.abs((placed - np.asarray(part.center, dtype=float)) @ rotation)
+        grown = 0.5 * np.asarray(part.size, dtype=float)[None, None, :] + radii[None, :, None]
+        hit |= np.any(np.all(local < grown, axis=-1), axis=1)
+    return hit
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -141,7 +141,9 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                                                     finger_config=finger_config,
                                                     approach_shape=shape,
                                                     axial_centre=balance_shift(handle, config),
-                                                    pregrasp_above=pregrasp_above)
+                                                    pregrasp_above=pregrasp_above,
+                                                    object_parts=getattr(handle, 'object_parts',
+                                                                         ()))
     if not candidates:
         raise UnreachableError(
             f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '
