@@ -24,9 +24,12 @@ hand horizontal low over the table, also points A + s a along the handle (s ever
 
 Approach directions every ``approach_step`` around the axis, for both signs of the axis (a
 box: the four orientations that put the thumb-index line across its pinch width). Dropped:
-approaches from below, from beyond the object towards the torso, and poses where the
-approaching hand (pre-shaped, at the target or the pre-grasp) would dip into the table.
-The prior prefers approaches from above, then away from the shoulder.
+approaches from below, from beyond the object towards the torso, poses where the
+approaching hand (pre-shaped, at the target or the pre-grasp) would dip into the table, and
+poses where the hand, open or closing, would reach into a part of the object beyond a round
+handle's ends (the ladle's bowl). The prior prefers approaches from above, then away from
+the shoulder. On request (``pregrasp_above``, the pipeline's last resort for a lying
+handle), a palm leaning over a lying handle is also approached straight down.
 
 This hand's thumb opposes the palm, its tip well in front of it: an upright handle is also
 approached midway between the preshaped tips (not only along the palm normal), and a pose
