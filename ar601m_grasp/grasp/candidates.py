@@ -24,9 +24,12 @@ hand horizontal low over the table, also points A + s a along the handle (s ever
 
 Approach directions every ``approach_step`` around the axis, for both signs of the axis (a
 box: the four orientations that put the thumb-index line across its pinch width). Dropped:
-approaches from below, from beyond the object towards the torso, and poses where the
-approaching hand (pre-shaped, at the target or the pre-grasp) would dip into the table.
-The prior prefers approaches from above, then away from the shoulder.
+approaches from below, from beyond the object towards the torso, poses where the
+approaching hand (pre-shaped, at the target or the pre-grasp) would dip into the table, and
+poses where the hand, open or closing, would reach into a part of the object beyond a round
+handle's ends (the ladle's bowl). The prior prefers approaches from above, then away from
+the shoulder. On request (``pregrasp_above``, the pipeline's last resort for a lying
+handle), a palm leaning over a lying handle is also approached straight down.
 
 This hand's thumb opposes the palm, its tip well in front of it: an upright handle is also
 approached midway between the preshaped tips (not only along the palm normal), and a pose
@@ -37,7 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import overload
+from typing import Protocol, overload
 
 import numpy as np
 
@@ -85,6 +88,27 @@ RAISED_DEPTHS = (0.015, 0.025)
 # handle's end, the food tin's 54 mm (raw draw 201, a 20 mm handle); a bottle's neck ~100 mm
 # above its body's.
 RIM_MAX_ABOVE_HANDLE = 0.07
+# A palm whose normal leans from straight down by more than this (1 - cos) is also approached
+# straight down when asked (``pregrasp_above``): ~3 deg, so the palms already straight down
+# are not made twice.
+LEANING_APPROACH_DOWN_MIN = 1e-3
+# The hand is checked against an object's parts beyond its handle with the fingers at these
+# fractions of the way from the approach shape to fully closed [-].
+PART_CHECK_CLOSURES = (0.0, 0.5, 1.0)
+
+
+class ObjectPartLike(Protocol):
+    """A box around part of an object (perception's ObjectPart): centre (3,) [m], rotation
+    (3, 3) R_base_part, full sides (3,) [m]."""
+
+    @property
+    def center(self) -> np.ndarray: ...
+
+    @property
+    def rotation(self) -> np.ndarray: ...
+
+    @property
+    def size(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,7 +245,9 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
                            config: HandTargetConfig, finger_config: FingerSolverConfig,
                            approach_shape: np.ndarray | None = None,
                            axial_centre: float = 0.0,
-                           object_span: tuple[float, float] | None = None
+                           object_span: tuple[float, float] | None = None,
+                           pregrasp_above: bool = False,
+                           object_parts: Sequence[ObjectPartLike] = ()
                            ) -> tuple[CandidateSet, int]:
     """Direction- and table-filtered candidates sorted by prior (best first), and how many
     (orientation, axial shift) pairs were generated (a box's before its fit test, which is
@@ -231,7 +257,12 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     handle's centre; see balance_shift); object_span: (lo, hi) [m] the object's points along
     the axis from the handle's centre (Handle.object_span): an upright round handle then also
     gets the rim family (``rim_family``), and a thick lying one the raised family
-    (``raised_family``), each ranked after every other candidate."""
+    (``raised_family``), each ranked after every other candidate;
+    pregrasp_above: a lying round handle's leaning palms are also approached straight down,
+    their pre-grasp above the target (see LEANING_APPROACH_DOWN_MIN); object_parts: boxes
+    around what lies beyond a round handle's ends (perception's Handle.object_parts):
+    poses whose hand, open or closing, would reach into one are dropped
+    (``_fingers_reach_parts``)."""
     A, axis = surface.center, surface.axis
     outward = _outward(hand, A)
     box = surface if isinstance(surface, BoxSurface) else None
@@ -278,6 +309,20 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
         v = np.concatenate([v, between[differs]])
         signs = signs + [signs[i] for i in differs]
         tilts = tilts + [tilts[i] for i in differs]
+    elif box is None and pregrasp_above:
+        # A lying handle far out: the palm leaning over it from beyond reaches it, but backing
+        # off along its normal swings the open thumb through the handle or out of the arm's
+        # reach (tuning raw draw 208: the pre-grasp 0.02-0.05 m back along the normal hit
+        # the ladle, 0.08 m had no IK; 0.04-0.08 m straight up was clear and reached). So the
+        # same palm also comes straight down onto the handle.
+        # Only palms that face down at all: one facing sideways or up would come down onto
+        # the handle with its back or its edge.
+        downward = -v @ _UP
+        leaning = np.flatnonzero((downward > 0.0) & (downward < 1.0 - LEANING_APPROACH_DOWN_MIN))
+        R = np.concatenate([R, R[leaning]])
+        v = np.concatenate([v, np.broadcast_to(-_UP, (len(leaning), 3))])
+        signs = signs + [signs[i] for i in leaning]
+        tilts = tilts + [tilts[i] for i in leaning]
     tilt_penalty = config.weight_untilted * (1.0 - np.array(tilts))
     # Where B lands, per rotation and axial shift (K, S, 3), NaN where a rotation has fewer
     # shifts; a cylinder's handle axis is the same for every rotation, a box's grasp axis
@@ -302,6 +347,8 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     positions = grasp_points - (R @ hand_point(hand, pinch, config))[:, None, :]
     ok = _allowed(hand, surface, shape, (hull_points, hull_radii), R, v, v, positions,
                   outward, config, sweep=upright)
+    if box is None and len(object_parts):
+        ok[ok] = ~_fingers_reach_parts(hand, shape, R, positions, ok, object_parts)
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
              - tilt_penalty)[:, None] \
         - config.weight_axial * np.abs(shifts - axial_centre) / halves[:, None]
@@ -779,6 +826,37 @@ def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(K, 3) row-wise a x b of (K, 3) arrays, the same arithmetic as _cross."""
     return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
+
+
+def _fingers_reach_parts(hand: HandKinematics, shape: np.ndarray, R: np.ndarray,
+                         positions: np.ndarray, ok: np.ndarray,
+                         parts: Sequence[ObjectPartLike]) -> np.ndarray:
+    """(n,) for the n poses where ``ok`` (K, S): does the hand (palm rotations R (K, 3, 3) at
+    positions (K, S, 3)), its fingers anywhere from ``shape`` (n_fingers,) [rad] to fully
+    closed (PART_CHECK_CLOSURES), come within _FINGER_CLEARANCE of one of the object's
+    ``parts`` (boxes)?
+
+    The planner lets the fingers touch the object on the final approach (they must, on the
+    handle), and its boxes of the parts beyond the handle are checked against the palm only;
+    a ladle taken near its bowl with the little-finger side towards the bowl had its ring
+    finger on the bowl's wall when the fingers began to close, and the closing fingers rolled
+    the bowl into the palm and the wrist (tuning raw draws 210, 219: 'close', the wrist roll
+    link on the ladle with 9.9 and 18.2 N). The hand turned the other way round, or further
+    along the handle, leaves the bowl alone."""
+    upper = np.asarray(hand.model.finger_upper, dtype=float)
+    closures = [shape + f * (upper - shape) for f in PART_CHECK_CLOSURES]
+    spheres = [hand.hull(c) for c in closures]
+    points = np.concatenate([p for p, _ in spheres])                       # (M, 3)
+    radii = np.concatenate([r for _, r in spheres]) + _FINGER_CLEARANCE    # (M,)
+    k, j = np.nonzero(ok)
+    placed = np.einsum('nij,mj->nmi', R[k], points) + positions[k, j][:, None, :]  # (n, M, 3)
+    hit = np.zeros(len(k), dtype=bool)
+    for part in parts:
+        rotation = np.asarray(part.rotation, dtype=float)
+        local = np.abs((placed - np.asarray(part.center, dtype=float)) @ rotation)
+        grown = 0.5 * np.asarray(part.size, dtype=float)[None, None, :] + radii[None, :, None]
+        hit |= np.any(np.all(local < grown, axis=-1), axis=1)
+    return hit
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -101,7 +101,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                         config: HandTargetConfig, finger_config: FingerSolverConfig,
                         ik: IkSolver | None = None, seeds: SeedTable | None = None,
                         validity: ArmValidity | None = None,
-                        ik_memo: IkMemo | None = None) -> HandTarget:
+                        ik_memo: IkMemo | None = None,
+                        pregrasp_above: bool = False) -> HandTarget:
     """Candidate palm poses for a handle, IK-checked and ranked; the best one first.
 
     Args:
@@ -117,6 +118,8 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
             calls for one handle with the same IK settings (another preshape's candidates
             are the same palm poses, their descents from the same seeds the same; only the
             collision verdicts differ).
+        pregrasp_above: a lying round handle's leaning palms are also approached straight
+            down (``candidate_orientations``).
     Raises:
         InvalidInputError: a bad handle or configuration (HandleTooLargeError /
             HandleTooSmallError if the pinch cannot take the diameter).
@@ -142,7 +145,10 @@ def compute_hand_target(hand: HandKinematics, handle: HandleLike, q_current: np.
                                                     approach_shape=shape,
                                                     axial_centre=balance_shift(handle, config),
                                                     object_span=getattr(handle, 'object_span',
-                                                                        None))
+                                                                        None),
+                                                    pregrasp_above=pregrasp_above,
+                                                    object_parts=getattr(handle, 'object_parts',
+                                                                         ()))
     if not candidates:
         raise UnreachableError(
             f'all {considered} palm orientations for the handle at {np.round(A, 3).tolist()} '
