@@ -93,6 +93,14 @@
       # this in the palm frame by the end of the hold says the object moved in the hand (the
       # robot's own slip sense, from the measured finger angles) [m]; range [0.0, 0.2]
       slip_tip_travel: 0.015
+      # the camera's slip sense: a depth frame after the close and one after the hold, the object
+      # in each put into the palm frame, aligned (ICP): how far it moved in the hand
+      # (pipeline.slip_view). A box turning in the pinch leaves the fingers still; the camera sees
+      # it
+      slip_view: true
+      # the handle's centre moved more than this in the palm frame between the camera's two frames:
+      # the object moved in the hand [m]; range [0.0, 0.2]
+      slip_view_distance: 0.012
       # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]

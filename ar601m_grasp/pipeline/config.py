@@ -129,6 +129,15 @@ class PipelineConfig:
                        'then moved more than this in the palm frame by the end of the hold says '
                        "the object moved in the hand (the robot's own slip sense, from the "
                        'measured finger angles) [m]', 'range': (0.0, 0.2)})
+    slip_view: bool = field(default=True, metadata={
+        'description': "the camera's slip sense: a depth frame after the close and one after "
+                       'the hold, the object in each put into the palm frame, aligned (ICP): '
+                       'how far it moved in the hand (pipeline.slip_view). A box turning in the '
+                       "pinch leaves the fingers still; the camera sees it"})
+    slip_view_distance: float = field(default=0.012, metadata={
+        'description': "the handle's centre moved more than this in the palm frame between "
+                       "the camera's two frames: the object moved in the hand [m]",
+        'range': (0.0, 0.2)})
     max_attempts: int = field(default=3, metadata={
         'description': "grasps tried in motion: when the robot's own senses say the hand closed "
                        'on nothing or lost the object, it backs out, perceives again and tries '

@@ -41,6 +41,13 @@ from ar601m_grasp.pipeline.selection import (
     StageError,
     across_the_other_side,
 )
+from ar601m_grasp.pipeline.slip_view import (
+    ObjectView,
+    ViewSlip,
+    floor_plane,
+    object_view,
+    view_slip,
+)
 from ar601m_grasp.pipeline.solvers import (
     ArmPlan,
     FingerAnswer,
@@ -120,6 +127,7 @@ class HoldSense:
     short_after_hold: tuple[float, ...]
     holding: bool
     tip_travel: tuple[float, ...] = ()
+    view: ViewSlip | None = None
 
 
 @dataclass(frozen=True)
@@ -183,6 +191,18 @@ def _same_pose(T_a: np.ndarray, T_b: np.ndarray) -> bool:
         return False
     cosine = (np.trace(T_a[:3, :3].T @ T_b[:3, :3]) - 1.0) / 2.0
     return float(np.arccos(np.clip(cosine, -1.0, 1.0))) <= SAME_POSE_ANGLE_RAD
+
+
+@dataclass(frozen=True, eq=False)
+class _View:
+    """One camera view of the grasped object for the slip sense: its points in the palm frame,
+    the handle's centre and the table's plane there (those of the view after the close), and
+    the frame's stamp [s, the robot's clock]."""
+
+    view: ObjectView
+    centre_palm: np.ndarray
+    floor_palm: tuple[np.ndarray, float]
+    stamp: float
 
 
 class _CanceledError(GraspError):
@@ -325,6 +345,7 @@ class _Run:
         config, c = self.config, self.chosen
         with self.stage('perceive', "detecting handles in the robot's latest cloud") as note:
             cloud = self.robot.latest_cloud()
+            c['cloud_stamp'] = cloud.stamp
             c['handles'] = list(self.solvers.detect(cloud))
             note['message'] = f"{len(c['handles'])} handle(s)"
         with self.stage('select', f"{len(c['handles'])} handle(s)") as note:
@@ -415,6 +436,7 @@ class _Run:
                                              f'(none by {config.contact_margin} rad or more)',
                                     candidate.T_base_palm, c.get('handle_index', 0))
             note['message'] = f'fingers closed, stopped {_rad(short_close)} short'
+            view_before = self._view(handle, closed) if config.slip_view else None
         if not self.lift:
             c['verdict'] = 'grasped (no lift asked)'
             return
@@ -434,24 +456,61 @@ class _Run:
             slipped = self._slipped(short_close, short_hold)
             moved = self._moved(short_close, travel)
             touching = self._touching(short_hold)
-            holding = touching and not slipped and not moved
-            c['hold'] = HoldSense(short_close, short_hold, holding, travel)
+            view = None
+            if view_before is not None and touching:
+                after = self._view(handle, held, view_before)
+                if after is not None:
+                    view = view_slip(view_before.view, after.view, view_before.centre_palm)
+            seen = view is not None and view.known and view.distance > config.slip_view_distance
+            holding = touching and not slipped and not moved and not seen
+            c['hold'] = HoldSense(short_close, short_hold, holding, travel, view)
             if not holding:
                 why = ('the object left the hand' if not touching else
                        f'{slipped} closed further during the hold: the object moved in the hand'
                        if slipped else
                        f'the tip of {moved} moved {_mm(travel)} in the hand during the lift and '
                        f'the hold (slip_tip_travel {config.slip_tip_travel * MM:.0f} mm): the '
-                       'object moved in the hand')
+                       'object moved in the hand' if moved else
+                       f'the camera saw the object move {view.distance * MM:.0f} mm in the hand '
+                       f'during the lift and the hold (slip_view_distance '
+                       f'{config.slip_view_distance * MM:.0f} mm)' if view is not None else '')
                 raise _RegraspError('hold', f'{why}: after the hold the fingers stopped '
                                             f'{_rad(short_hold)} short of their command (after '
                                             f'the close {_rad(short_close)})',
                                     candidate.T_base_palm, c.get('handle_index', 0))
+            seen_note = '' if view is None else (
+                f', the camera saw it move {view.distance * MM:.1f} mm' if view.known else
+                f', the camera could not tell ({view.message})')
             note['message'] = c['verdict'] = (
                 f'held {config.hold_time:.1f} s: the fingers stay {_rad(short_hold)} short of '
-                f'their command, their tips moved {_mm(travel)}')
+                f'their command, their tips moved {_mm(travel)}{seen_note}')
         if c['attempt'] > 1:
             c['verdict'] += f' (attempt {c["attempt"]})'
+
+    def _view(self, handle: Handle, fingers: FingerState,
+              reference: _View | None = None) -> _View | None:
+        """The object as the camera sees it now in the palm frame (slip_view), or None when
+        the robot's latest frame is no newer than the one before (the perceived one, or
+        ``reference``'s: it cannot show what the motion since did) or carries no points (a
+        robot whose detector reads the camera itself, ros.graph_robot). With ``reference``
+        (the view after the close) its handle centre and table plane are used."""
+        cloud = self.robot.latest_cloud()
+        points = np.asarray(cloud.points, dtype=float)
+        last = self.chosen.get('cloud_stamp', 0.0) if reference is None else reference.stamp
+        if points.size == 0 or not cloud.stamp > last:
+            return None
+        q_arm = check_finite('arm joints', self.robot.arm_positions(),
+                             shape=(self.model.n_arm,))
+        T_base_palm = self.model.forward_kinematics(q_arm)
+        if reference is None:
+            R, t = T_base_palm[:3, :3], T_base_palm[:3, 3]
+            centre = R.T @ (np.asarray(handle.center, dtype=float) - t)
+            floor = floor_plane(handle, T_base_palm)
+        else:
+            centre, floor = reference.centre_palm, reference.floor_palm
+        view = object_view(points, T_base_palm, fingers.positions, hand=self.sequence.hand,
+                           handle=handle, centre_palm=centre, floor_palm=floor)
+        return _View(view, centre, floor, float(cloud.stamp))
 
     def _retreat(self, failed_stage: str) -> None:
         """Back out the way the grasp came, so that the next attempt starts from where this
