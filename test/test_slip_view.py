@@ -103,7 +103,7 @@ def _views(hand, shift_in_hand: np.ndarray, turn_deg: float = 0.0
 def test_a_box_carried_still_has_not_moved(hand):
     before, after, centre = _views(hand, np.zeros(3))
     slip = view_slip(before, after, centre)
-    assert slip.known and slip.distance < 1e-3, slip
+    assert slip.known and slip.distance < 1e-3 and slip.matched > 0.95, slip
 
 
 def test_a_box_sliding_down_in_the_hand_is_seen(hand):
@@ -136,6 +136,14 @@ def test_the_hands_own_points_are_filtered_out(hand):
     far = centres + np.array([0.0, 0.0, 0.5])  # half a metre beyond the fingers' reach
     assert hand_mask(hand, closed, centres).all()
     assert not hand_mask(hand, closed, far).any()
+
+
+def test_frames_that_do_not_align_are_no_verdict(hand):
+    before, _, centre = _views(hand, np.zeros(3))
+    rng = np.random.default_rng(0)
+    scattered = ObjectView(rng.uniform(-0.1, 0.1, size=(500, 3)) + centre)
+    slip = view_slip(before, scattered, centre)
+    assert not slip.known and slip.matched < 0.5 and 'do not align' in slip.message, slip
 
 
 def test_too_few_points_is_no_verdict(hand):

@@ -180,6 +180,11 @@ class _RegraspError(StageError):
         self.T_base_palm, self.handle_index = T_base_palm, handle_index
 
 
+# A retreat whose first point lies farther than this from the arm [rad] is delayed so that
+# the arm first moves there at 1 / RETREAT_LEAD_FACTOR of its speed limits.
+START_MATCH_RAD = 0.01
+RETREAT_LEAD_FACTOR = 2.0
+
 # Two palm poses closer than this are the same one, for not trying it again [m, rad].
 SAME_POSE_DISTANCE_M = 0.01
 SAME_POSE_ANGLE_RAD = 0.2
@@ -530,7 +535,8 @@ class _Run:
                 # goal tolerance (it rubbed the object on the way) is where the next attempt
                 # plans from (a cup's retreat once ended 0.047 rad off, which ended the grasp
                 # instead of its next attempt).
-                miss = self._move('retreat', motion.reversed(), accept_goal_miss=True)
+                miss = self._move('retreat', self._from_here(motion.reversed()),
+                                  accept_goal_miss=True)
                 if miss:
                     missed.append(miss)
 
@@ -543,6 +549,24 @@ class _Run:
             back(plan.approach)
             note['message'] = 'backed out to the start; perceiving again' + (
                 f' (ended near its goal: {"; ".join(missed)})' if missed else '')
+
+    def _from_here(self, motion: Trajectory) -> Trajectory:
+        """An arm ``motion`` started from where the arm is: when its first point lies more
+        than START_MATCH_RAD away (the arm sagged under the load in the hold: the large
+        carton's wrist lay 0.08-0.09 rad from the lift's end, and a first point at t = 0 that
+        far is rejected), its points are delayed so that the robot first moves there, at
+        1 / RETREAT_LEAD_FACTOR of the joints' speed limits (a later first point is approached
+        from the current state, as joint_trajectory_controller does)."""
+        model = self.model
+        if tuple(motion.joint_names) != tuple(model.arm_joint_names):
+            return motion
+        current = check_finite('arm joints', self.robot.arm_positions(), shape=(model.n_arm,))
+        jump = np.abs(motion.positions[0] - current)
+        if jump.max() <= START_MATCH_RAD:
+            return motion
+        lead = RETREAT_LEAD_FACTOR * float(np.max(jump / model.arm_velocity_limit))
+        return Trajectory(motion.joint_names, motion.times + lead, motion.positions,
+                          motion.velocities, motion.accelerations)
 
     def _fingers_at(self, handle: Handle, target: TargetAnswer,
                     candidate: PalmCandidate) -> FingerAnswer:

@@ -45,6 +45,12 @@ TABLE_MARGIN_M = 0.01
 ICP_ITERATIONS = 30
 ICP_MAX_PAIR_M = 0.05
 ICP_CONVERGED_M = 1e-4
+# After the alignment, a point within this of one before is matched [m]; with fewer than
+# MIN_MATCHED of them matched the frames do not show one rigid object and nothing is judged
+# (measured: 95-98 % on holds that held and on clear slips of the cartons; 5 % on a mug whose
+# 200-280 points around its handle aligned to a 112 mm 'move' while it held).
+ICP_INLIER_M = 0.005
+MIN_MATCHED = 0.5
 # Fewer object points than this in either frame: the camera does not see the object well
 # enough to judge (the hand hides it, or it left the view) [1].
 MIN_POINTS = 30
@@ -60,6 +66,7 @@ class ViewSlip:
     points_before: int
     points_after: int
     message: str = ''
+    matched: float = 0.0  # share of the points after within ICP_INLIER_M of one before
 
     @property
     def known(self) -> bool:
@@ -159,9 +166,16 @@ def view_slip(before: ObjectView, after: ObjectView, centre_palm: np.ndarray) ->
         R, t = dR @ R, dR @ t + dt
         if np.linalg.norm(dR @ centre_palm + dt - centre_palm) < ICP_CONVERGED_M:
             break
+    distance, _ = tree.query(after.points_palm @ R.T + t)
+    matched = float(np.mean(distance < ICP_INLIER_M))
+    if matched < MIN_MATCHED:
+        return ViewSlip(float('nan'), before.count, after.count,
+                        f'the frames do not align: {matched:.0%} of the points after lie within '
+                        f'{ICP_INLIER_M * 1e3:.0f} mm of one before (fewer than '
+                        f'{MIN_MATCHED:.0%})', matched=matched)
     # The transform maps the object after onto it before: the centre moved by its inverse.
     return ViewSlip(float(np.linalg.norm(R @ centre_palm + t - centre_palm)), before.count,
-                    after.count)
+                    after.count, matched=matched)
 
 
 def floor_plane(handle: Handle, T_base_palm: np.ndarray) -> tuple[np.ndarray, float]:
