@@ -352,3 +352,33 @@ def test_after_a_failed_hold_the_object_is_set_down_before_the_hand_opens(
     assert opened.joint_names == robot_model.finger_active_names
     assert opened.positions[-1].max() < close.positions[-1].max()
     np.testing.assert_allclose(backed.positions[-1], approach.positions[0])
+
+
+def test_a_retreat_starts_from_where_the_arm_sagged(robot_model, solvers, points):
+    # The large carton's wrist sagged 0.08-0.09 rad under its load in the hold; the lift
+    # reversed from the lift's end at t = 0 was rejected (start_tolerance 0.05 rad) and the
+    # failed retreat ended the grasp. Now the reversed lift is delayed so that the arm first
+    # moves from where it is to the lift's end.
+    robot = FakeRobot(robot_model, points)
+    real_execute = robot.execute
+    index = robot_model.finger_names.index('index')
+    sag = 0.09  # [rad] on the last arm joint (the wrist's yaw)
+
+    def execute(trajectory, **kwargs):
+        result = real_execute(trajectory, **kwargs)
+        if len(robot.motions) == 5:  # the first attempt's hold: the tip taken along, the sag
+            robot.fingers[index] += 0.2
+            robot.q_arm[-1] -= sag
+        return result
+
+    robot.execute = execute
+    outcome, _ = _run(robot_model, solvers, robot, max_attempts=2)
+    assert outcome.success, outcome.message
+    lift, lowered = robot.motions[3], robot.motions[5]
+    np.testing.assert_allclose(lowered.positions[0], lift.positions[-1])
+    lead = 2.0 * sag / robot_model.arm_velocity_limit[-1]  # at half the speed limit
+    assert lowered.times[0] == pytest.approx(lead)
+    assert lowered.duration == pytest.approx(lift.duration + lead)
+    # Where the arm is where the motion begins, it starts at once (t = 0).
+    backed = robot.motions[7]
+    assert backed.times[0] == 0.0
