@@ -100,7 +100,7 @@
       slip_view: true
       # the handle's centre moved more than this in the palm frame between the camera's two frames:
       # the object moved in the hand [m]; range [0.0, 0.2]
-      slip_view_distance: 0.012
+      slip_view_distance: 0.015
       # grasps tried in motion: when the robot's own senses say the hand closed on nothing or lost
       # the object, it backs out, perceives again and tries another palm pose, up to this many in
       # all; range [1, 10]

@@ -134,7 +134,11 @@ class PipelineConfig:
                        'the hold, the object in each put into the palm frame, aligned (ICP): '
                        'how far it moved in the hand (pipeline.slip_view). A box turning in the '
                        "pinch leaves the fingers still; the camera sees it"})
-    slip_view_distance: float = field(default=0.012, metadata={
+    # Between what held and what slipped, estimated on the simulator's cartons, bottles and
+    # boxes (pipeline.slip_view): holds that held 2.7-4.2 mm (true 0.7-6.2 mm); slips of 21-36
+    # mm estimated at 16.1-32.5 mm (nearest points underestimate). At 12 mm a large carton's
+    # second attempt that held (true 17.9 mm) was taken for a slip.
+    slip_view_distance: float = field(default=0.015, metadata={
         'description': "the handle's centre moved more than this in the palm frame between "
                        "the camera's two frames: the object moved in the hand [m]",
         'range': (0.0, 0.2)})
