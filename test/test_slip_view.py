@@ -13,7 +13,7 @@ from fakes import BOTTLE_RADIUS, BOTTLE_XY, FakeRobot, bottle_cloud
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.perception.shells import ShellArray
-from ar601m_grasp.pipeline import GraspSequence, LocalSolvers, PipelineConfig
+from ar601m_grasp.pipeline import GraspSequence, LocalSolvers, PipelineConfig, sequence
 from ar601m_grasp.pipeline.robot import Cloud
 from ar601m_grasp.pipeline.slip_view import (
     MIN_POINTS,
@@ -186,7 +186,21 @@ class CameraRobot(FakeRobot):
         return Cloud(points=points, frame_id='base_link', stamp=self.stamp)
 
 
-def test_the_sequence_holds_a_bottle_the_camera_sees_carried(robot_model, solvers):
+@pytest.fixture
+def bottle_judged(monkeypatch):
+    """The camera's sense on the synthetic bottle's cylinder handle too (by default it judges
+    boxes only: sequence.SLIP_VIEW_KINDS), to test it in the sequence."""
+    monkeypatch.setattr(sequence, 'SLIP_VIEW_KINDS', ('box', 'cylinder'))
+
+
+def test_the_camera_does_not_judge_a_round_handle_by_default(robot_model, solvers):
+    outcome = GraspSequence(robot_model, solvers, PipelineConfig()).run(
+        CameraRobot(robot_model, bottle_cloud(), shift=BOTTLE_SHIFT_M))
+    assert outcome.success and outcome.hold.view is None, outcome.message
+
+
+def test_the_sequence_holds_a_bottle_the_camera_sees_carried(robot_model, solvers,
+                                                            bottle_judged):
     robot = CameraRobot(robot_model, bottle_cloud())
     outcome = GraspSequence(robot_model, solvers, PipelineConfig()).run(robot)
     assert outcome.success, outcome.message
@@ -194,7 +208,8 @@ def test_the_sequence_holds_a_bottle_the_camera_sees_carried(robot_model, solver
     assert 'the camera saw it move' in outcome.message
 
 
-def test_the_sequence_fails_the_hold_of_a_bottle_the_camera_sees_move(robot_model, solvers):
+def test_the_sequence_fails_the_hold_of_a_bottle_the_camera_sees_move(robot_model, solvers,
+                                                                     bottle_judged):
     robot = CameraRobot(robot_model, bottle_cloud(), shift=BOTTLE_SHIFT_M)
     config = PipelineConfig(max_attempts=1)
     outcome = GraspSequence(robot_model, solvers, config).run(robot)

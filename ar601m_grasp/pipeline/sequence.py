@@ -180,6 +180,12 @@ class _RegraspError(StageError):
         self.T_base_palm, self.handle_index = T_base_palm, handle_index
 
 
+# The handle kinds the camera's slip sense judges: it measures the move of the handle's
+# centre, the mass centre of a box (a carton of liquid) but not of a handle beside a body (a
+# ladle's, 5 cm from it: a ladle that held, its handle centre seen to move 27 mm, was
+# regrasped and lost; tuned bench seed 5).
+SLIP_VIEW_KINDS = ('box',)
+
 # A retreat whose first point lies farther than this from the arm [rad] is delayed so that
 # the arm first moves there at 1 / RETREAT_LEAD_FACTOR of its speed limits.
 START_MATCH_RAD = 0.01
@@ -441,7 +447,8 @@ class _Run:
                                              f'(none by {config.contact_margin} rad or more)',
                                     candidate.T_base_palm, c.get('handle_index', 0))
             note['message'] = f'fingers closed, stopped {_rad(short_close)} short'
-            view_before = self._view(handle, closed) if config.slip_view else None
+            view_before = self._view(handle, closed) if config.slip_view and \
+                handle.kind in SLIP_VIEW_KINDS else None
         if not self.lift:
             c['verdict'] = 'grasped (no lift asked)'
             return
