@@ -129,6 +129,19 @@ class PipelineConfig:
                        'then moved more than this in the palm frame by the end of the hold says '
                        "the object moved in the hand (the robot's own slip sense, from the "
                        'measured finger angles) [m]', 'range': (0.0, 0.2)})
+    slip_view: bool = field(default=True, metadata={
+        'description': "the camera's slip sense: a depth frame after the close and one after "
+                       'the hold, the object in each put into the palm frame, aligned (ICP): '
+                       'how far it moved in the hand (pipeline.slip_view). A box turning in the '
+                       "pinch leaves the fingers still; the camera sees it"})
+    # Between what held and what slipped, estimated on the simulator's cartons, bottles and
+    # boxes (pipeline.slip_view): holds that held 2.7-4.2 mm (true 0.7-6.2 mm); slips of 21-36
+    # mm estimated at 16.1-32.5 mm (nearest points underestimate). At 12 mm a large carton's
+    # second attempt that held (true 17.9 mm) was taken for a slip.
+    slip_view_distance: float = field(default=0.015, metadata={
+        'description': "the handle's centre moved more than this in the palm frame between "
+                       "the camera's two frames: the object moved in the hand [m]",
+        'range': (0.0, 0.2)})
     max_attempts: int = field(default=3, metadata={
         'description': "grasps tried in motion: when the robot's own senses say the hand closed "
                        'on nothing or lost the object, it backs out, perceives again and tries '
