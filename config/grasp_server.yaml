@@ -97,7 +97,7 @@
       # in each put into the palm frame, aligned (ICP): how far it moved in the hand
       # (pipeline.slip_view). A box turning in the pinch leaves the fingers still; the camera sees
       # it
-      slip_view: true
+      slip_view: false
       # the handle's centre moved more than this in the palm frame between the camera's two frames:
       # the object moved in the hand [m]; range [0.0, 0.2]
       slip_view_distance: 0.015

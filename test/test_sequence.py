@@ -44,10 +44,8 @@ def test_the_whole_sequence_drives_the_robot_stage_by_stage(robot_model, solvers
     assert outcome.success, outcome.message
     assert [r.stage for r in outcome.records] == list(STAGES)
     # One frame, read first; the arm read for the target; five motions; the fingers sensed
-    # after the close and after the hold. The camera's slip sense reads the latest frame after
-    # the close: the fake robot's has the perceived frame's stamp (no newer frame), so it is
-    # not used and no frame is read after the hold.
-    assert robot.calls[0] == 'latest_cloud' and robot.calls.count('latest_cloud') == 2
+    # after the close and after the hold (the camera's slip sense is off by default).
+    assert robot.calls[0] == 'latest_cloud' and robot.calls.count('latest_cloud') == 1
     assert outcome.hold.view is None
     assert robot.calls.count('execute') == 5 and robot.calls.count('finger_state') == 2
     preshape, approach, close, lift, hold = robot.motions

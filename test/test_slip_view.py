@@ -194,7 +194,7 @@ def bottle_judged(monkeypatch):
 
 
 def test_the_camera_does_not_judge_a_round_handle_by_default(robot_model, solvers):
-    outcome = GraspSequence(robot_model, solvers, PipelineConfig()).run(
+    outcome = GraspSequence(robot_model, solvers, PipelineConfig(slip_view=True)).run(
         CameraRobot(robot_model, bottle_cloud(), shift=BOTTLE_SHIFT_M))
     assert outcome.success and outcome.hold.view is None, outcome.message
 
@@ -202,7 +202,7 @@ def test_the_camera_does_not_judge_a_round_handle_by_default(robot_model, solver
 def test_the_sequence_holds_a_bottle_the_camera_sees_carried(robot_model, solvers,
                                                             bottle_judged):
     robot = CameraRobot(robot_model, bottle_cloud())
-    outcome = GraspSequence(robot_model, solvers, PipelineConfig()).run(robot)
+    outcome = GraspSequence(robot_model, solvers, PipelineConfig(slip_view=True)).run(robot)
     assert outcome.success, outcome.message
     assert outcome.hold.view is not None and outcome.hold.view.distance < 0.003, outcome.hold
     assert 'the camera saw it move' in outcome.message
@@ -211,7 +211,7 @@ def test_the_sequence_holds_a_bottle_the_camera_sees_carried(robot_model, solver
 def test_the_sequence_fails_the_hold_of_a_bottle_the_camera_sees_move(robot_model, solvers,
                                                                      bottle_judged):
     robot = CameraRobot(robot_model, bottle_cloud(), shift=BOTTLE_SHIFT_M)
-    config = PipelineConfig(max_attempts=1)
+    config = PipelineConfig(max_attempts=1, slip_view=True)
     outcome = GraspSequence(robot_model, solvers, config).run(robot)
     assert not outcome.success and outcome.failed_stage == 'hold'
     assert 'the camera saw the object move' in outcome.message

@@ -129,7 +129,10 @@ class PipelineConfig:
                        'then moved more than this in the palm frame by the end of the hold says '
                        "the object moved in the hand (the robot's own slip sense, from the "
                        'measured finger angles) [m]', 'range': (0.0, 0.2)})
-    slip_view: bool = field(default=True, metadata={
+    # Off by default: on the tuning seeds (large carton 200-209) it took two holds that held
+    # for slips and their regrasps failed (2 of 10 successes to 0), and it changed no other
+    # box trial; the in-process sequence only (the ROS graph's robot has no camera frames).
+    slip_view: bool = field(default=False, metadata={
         'description': "the camera's slip sense: a depth frame after the close and one after "
                        'the hold, the object in each put into the palm frame, aligned (ICP): '
                        'how far it moved in the hand (pipeline.slip_view). A box turning in the '
