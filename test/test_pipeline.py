@@ -132,7 +132,8 @@ def test_a_handle_near_the_midline_is_reached_by_the_second_seed_pass(pipeline, 
     one_pass = LocalSolvers(robot_model)
     one_pass.target_configs = tuple(dataclasses.replace(c, retry_seed_neighbours=0)
                                     for c in pipeline.target_configs)
-    one_pass.short_pregrasp = None  # the seed passes alone, not the short pre-grasp's try
+    # The seed passes alone, not the short pre-grasp's try.
+    one_pass.fallback_pregrasp_distance = None
     with pytest.raises(UnreachableError, match='no palm orientation'):
         one_pass.hand_target(cup, q_start)
     answer = pipeline.hand_target(cup, q_start)
@@ -166,7 +167,7 @@ def test_random_poses_without_a_grasp_pose_are_drawn_again(pipeline, monkeypatch
     # fallbacks for an upright round handle of a short object, given its span: see
     # grasp.candidates.rim_family), and the check uses them.
     without_short = _WithoutRimGrasps(pipeline.model)
-    without_short.short_pregrasp = None
+    without_short.fallback_pregrasp_distance = None
     strict = GraspableCheck(without_short, 'cup')
     with monkeypatch.context() as patched:
         patched.setattr(poses, 'checked_hand_target', _without_span(poses.checked_hand_target))

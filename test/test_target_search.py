@@ -192,13 +192,13 @@ def test_a_shorter_pregrasp_is_tried_when_no_pose_reaches_the_full_one(solvers):
         checked_hand_target(solvers.hand, can, q, **kwargs)
     assert checked_hand_target(solvers.hand, SODA_CAN, q, **kwargs).best.reachable
     short = 0.05
-    target = checked_hand_target(solvers.hand, can, q, short_pregrasp=short, **kwargs)
+    target = checked_hand_target(solvers.hand, can, q, fallback_pregrasp_distance=short, **kwargs)
     best = target.best
     assert best.reachable
     back = np.asarray(best.T_base_palm)[:3, 3] - np.asarray(best.T_base_pregrasp)[:3, 3]
     assert np.isclose(np.linalg.norm(back), short)
-    with pytest.raises(InvalidInputError, match='short_pregrasp'):
-        checked_hand_target(solvers.hand, can, q, short_pregrasp=-0.01, **kwargs)
+    with pytest.raises(InvalidInputError, match='fallback_pregrasp_distance'):
+        checked_hand_target(solvers.hand, can, q, fallback_pregrasp_distance=-0.01, **kwargs)
 
 
 # The ladle's handle as detected at tuning raw draw 201 (the ladle at (0.316, -0.105), yaw
@@ -211,13 +211,13 @@ FAR_LADLE = Handle(kind='cylinder', center=np.array([0.404, -0.242, -0.090]),
 
 def test_a_far_lying_handle_is_reached_by_the_wrap_from_above_as_a_last_resort(solvers):
     from ar601m_grasp.errors import UnreachableError
-    from ar601m_grasp.pipeline.config import SHORT_PREGRASP_DISTANCE_M
+    from ar601m_grasp.pipeline.config import FALLBACK_PREGRASP_DISTANCE_M
     from ar601m_grasp.pipeline.target import LYING_FALLBACK_TILTS, checked_hand_target
 
     q = np.zeros(solvers.model.n_arm)
     kwargs = dict(configs=solvers.target_configs, finger_config=solvers.finger_config,
                   scene_for=lambda shape: solvers.planner_for(shape).scene,
-                  short_pregrasp=SHORT_PREGRASP_DISTANCE_M)
+                  fallback_pregrasp_distance=FALLBACK_PREGRASP_DISTANCE_M)
     # The usual tries (tilts 1-0.5, pre-grasps back along the palm normal) reach no pose...
     with pytest.raises(UnreachableError, match='no palm orientation reaches'):
         checked_hand_target(solvers.hand, FAR_LADLE, q, lying_last_resort=False, **kwargs)

@@ -118,7 +118,7 @@ class GraspableCheck:
                                                              rng=np.random.default_rng(0)))
             checked_hand_target(solvers.hand, handle, q_arm, configs=self.configs,
                                 finger_config=solvers.finger_config,
-                                short_pregrasp=solvers.short_pregrasp,
+                                fallback_pregrasp_distance=solvers.fallback_pregrasp_distance,
                                 scene_for=lambda shape: solvers.planner_for(shape).scene)
         except StageError:  # no handle seen: perception's failure, the trial keeps it
             return True

@@ -16,7 +16,7 @@ PREGRASP_DISTANCE_M = 0.12
 # pre-grasp 0.12 m back (the wrist's yaw and the forearm's roll at their limits, ~45 mm short);
 # tuning raw draws 200-209 of the soda can, food tin and wire-handle tin: 2 of 30 lifted,
 # 10 of 30 with 0.05 m.
-SHORT_PREGRASP_DISTANCE_M = 0.05
+FALLBACK_PREGRASP_DISTANCE_M = 0.05
 # The pipeline checks the hand target's IK solutions for collisions in the planner's scene
 # (an IK solution through the torso is no grasp: measured on the boxes and the cup), so the
 # first few reachable candidates are worth planning; the IK descends from several seed-table

@@ -23,7 +23,7 @@ from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.surfaces import finger_surface
 from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle, HandleDetectorConfig, detect_handles
-from ar601m_grasp.pipeline.config import SHORT_PREGRASP_DISTANCE_M, pipeline_target_configs
+from ar601m_grasp.pipeline.config import FALLBACK_PREGRASP_DISTANCE_M, pipeline_target_configs
 from ar601m_grasp.pipeline.robot import Cloud
 from ar601m_grasp.pipeline.target import checked_hand_target
 from ar601m_grasp.planning import ArmPlanner
@@ -151,8 +151,8 @@ class LocalSolvers:
         self.detector_config = detector or HandleDetectorConfig()
         self.target_configs = (target,) if target is not None else pipeline_target_configs()
         # Each config is tried again with this pre-grasp when none finds a pose (the
-        # hand_target node's fallback_pregrasp_distance).
-        self.short_pregrasp = SHORT_PREGRASP_DISTANCE_M
+        # hand_target node's parameter of the same name).
+        self.fallback_pregrasp_distance = FALLBACK_PREGRASP_DISTANCE_M
         self.finger_config = fingers or FingerSolverConfig()
         self.hand = HandKinematics.from_model(self.model)
         self.planners = PlannerCache(self.model, scene, planner)
@@ -174,7 +174,7 @@ class LocalSolvers:
     def hand_target(self, handle: Handle, q_arm: np.ndarray) -> TargetAnswer:
         target = checked_hand_target(self.hand, handle, q_arm, configs=self.target_configs,
                                      finger_config=self.finger_config,
-                                     short_pregrasp=self.short_pregrasp,
+                                     fallback_pregrasp_distance=self.fallback_pregrasp_distance,
                                      scene_for=lambda shape: self.planner_for(shape).scene)
         candidates = tuple(PalmCandidate(
             T_base_palm=np.asarray(c.T_base_palm), T_base_pregrasp=np.asarray(c.T_base_pregrasp),

@@ -41,14 +41,14 @@ LYING_FALLBACK_TILTS = (1.0, 0.75, 0.5, 0.25)
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
                         configs: Sequence[HandTargetConfig], finger_config: FingerSolverConfig,
                         scene_for: Callable[[np.ndarray], PlanningScene],
-                        short_pregrasp: float | None = None,
+                        fallback_pregrasp_distance: float | None = None,
                         lying_last_resort: bool = True) -> HandTarget:
     """compute_hand_target with the first of ``configs`` that finds a pose, its IK solutions
     checked in ``scene_for(preshape)`` (the planner's scene with the hand in that config's
     preshape (5,) [rad]) with the handle as the object.
 
-    ``short_pregrasp`` [m]: when no config finds a pose, each is tried again with its
-    pre-grasp this far back along the approach (where that is shorter than its own). Measured
+    ``fallback_pregrasp_distance`` [m]: when no config finds a pose, each is tried again with
+    its pre-grasp this far back along the approach (where that is shorter than its own). Measured
     on the soda can (raw draws 200 and 201): IK reached the palm targets but no pre-grasp
     0.12 m back (the wrist's yaw and the forearm's roll at their limits); 0.04-0.06 m back
     was reached, and with 0.05 m both trials lifted and held the can.
@@ -66,12 +66,12 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     # The configs' candidates are mostly the same palm poses from the same seed tables: a
     # descent made for one is not made again for the next (only its collision verdicts are).
     memos: dict[IkConfig, IkMemo] = {}
-    if short_pregrasp is not None and not 0.0 <= short_pregrasp:
-        raise InvalidInputError(f'short_pregrasp must be >= 0 m (or None: no second try), '
-                                f'got {short_pregrasp}')
-    shorter = [] if short_pregrasp is None else [
-        replace(config, pregrasp_distance=short_pregrasp) for config in configs
-        if short_pregrasp < config.pregrasp_distance]
+    if fallback_pregrasp_distance is not None and not 0.0 <= fallback_pregrasp_distance:
+        raise InvalidInputError(f'fallback_pregrasp_distance must be >= 0 m (or None: no '
+                                f'second try), got {fallback_pregrasp_distance}')
+    shorter = [] if fallback_pregrasp_distance is None else [
+        replace(config, pregrasp_distance=fallback_pregrasp_distance) for config in configs
+        if fallback_pregrasp_distance < config.pregrasp_distance]
     tries = [(config, False) for config in [*configs, *shorter]]
     lying = handle.kind == 'cylinder' and not is_upright(np.asarray(handle.axis))
     if lying_last_resort and lying:

@@ -35,8 +35,8 @@ from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.grasp.target import HandTarget
 from ar601m_grasp.perception import Handle
 from ar601m_grasp.pipeline.config import (
+    FALLBACK_PREGRASP_DISTANCE_M,
     PRESHAPE_CLEARANCES_M,
-    SHORT_PREGRASP_DISTANCE_M,
     pipeline_target_config,
 )
 from ar601m_grasp.pipeline.target import checked_hand_target, prepare_hand_target
@@ -79,7 +79,7 @@ class HandTargetParameters:
                            "same: a narrower hand fits above the ladle's low handle) [m]",
             'range': (0.0, 1.0)})
     fallback_pregrasp_distance: float = field(
-        default=SHORT_PREGRASP_DISTANCE_M, metadata={
+        default=FALLBACK_PREGRASP_DISTANCE_M, metadata={
             'description': 'when no preshape finds a pose, each is tried again with the '
                            'pre-grasp this far back, where shorter than target.'
                            'pregrasp_distance (the pipeline does the same: short cans reach '
@@ -154,9 +154,10 @@ class HandTargetNode(Node):
         the IK solutions checked in the planning scene with the hand in that preshape."""
         configs = [replace(config.target, preshape_clearance=clearance) for clearance in
                    (config.target.preshape_clearance, *config.fallback_preshape_clearances)]
+        fallback = config.fallback_pregrasp_distance or None
         return checked_hand_target(self.hand, handle, q, configs=configs,
                                    finger_config=config.fingers,
-                                   short_pregrasp=config.fallback_pregrasp_distance or None,
+                                   fallback_pregrasp_distance=fallback,
                                    scene_for=lambda shape: self._scene(config.scene, shape))
 
     def _scene(self, scene_config: PlanningSceneConfig, shape: np.ndarray) -> PlanningScene:
