@@ -250,3 +250,29 @@ def test_where_the_straight_lift_meets_a_limit_another_shape_raises_the_palm(rob
     np.testing.assert_allclose(rise, [0.0, 0.0, 0.05], atol=1e-3)
     with pytest.raises(InvalidInputError, match='lift height'):
         lift_path(ik, scene, q, height=-0.1, deadline=time.perf_counter() + 1.0, **settings)
+
+
+@pytest.mark.parametrize('joint', [0, 2, 6])
+def test_the_step_solver_converges_with_a_joint_held_at_its_limit(robot_model, scene, ik,
+                                                                  monkeypatch, joint):
+    """A step that would carry a joint past its limit is made by the other joints, fast: with
+    the limit clipped away after each iteration the error fell by only a third per iteration
+    (a 1 cm step then needed more than three); held on its limit, three suffice. (Not the
+    elbow: it alone sets the wrist's distance from the shoulder, the others cannot stand in.)"""
+    from ar601m_grasp.planning import cartesian
+
+    monkeypatch.setattr(cartesian, 'STEP_ITERATIONS', 3)
+    q = Q_OVER_TABLE.copy()
+    q[joint] = robot_model.arm_upper[joint]
+    beyond = q.copy()
+    beyond[joint] += 0.05  # the pose the joint alone would reach past its limit
+    T_goal = robot_model.forward_kinematics(beyond)
+    T_goal[:3, 3] += 0.01 * np.array([0.6, 0.0, 0.8])  # and 1 cm farther
+    stepper = cartesian._StepSolver(ik, scene)
+    solved = stepper.solve(q, T_goal)
+    assert solved is not None
+    assert np.all(solved >= robot_model.arm_lower) and np.all(solved <= robot_model.arm_upper)
+    T = robot_model.forward_kinematics(solved)
+    assert np.linalg.norm(T[:3, 3] - T_goal[:3, 3]) <= ik.config.position_tolerance
+    assert np.linalg.norm(pin.log3(T[:3, :3].T @ T_goal[:3, :3])) <= \
+        ik.config.orientation_tolerance

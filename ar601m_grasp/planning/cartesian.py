@@ -99,7 +99,16 @@ class _StepSolver:
             J = frame_jacobian(model, data, frame_id, local)
             # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
             step = J.T @ llt(J @ J.T + damped).solve(error)
-            q = np.minimum(np.maximum(q + step, lower), upper)
+            moved = q + step
+            # A joint on its limit that the step pushes further out stays there: the step is
+            # solved again by the other joints (their columns alone). Clipping the full step
+            # instead lost a third of the remaining error per iteration (linear convergence),
+            # so a quarter of the steps ran out of iterations and were halved (bench problems).
+            blocked = ((moved < lower) & (q <= lower)) | ((moved > upper) & (q >= upper))
+            if blocked.any():
+                J = J * ~blocked
+                moved = q + J.T @ llt(J @ J.T + damped).solve(error)
+            q = np.minimum(np.maximum(moved, lower), upper)
         return None
 
 
