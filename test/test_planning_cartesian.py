@@ -203,9 +203,10 @@ def test_rrt_rejects_bad_input(robot_model):
         rrt.plan(np.zeros(6), np.zeros((1, 7)), timeout=1.0, simplify_time=0.0)
 
 
-# An arm pose over the default table whose straight 0.13 m lift jumps a joint 60 mm up (found
-# by sampling: 1 of 3,000 random valid poses with the palm low over the table).
-Q_STRAIGHT_LIFT_BLOCKED = np.array([0.3054, 0.9381, 1.4181, 1.2687, -1.6421, 0.6933, -0.7514])
+# An arm pose over the default table whose straight 0.13 m lift fails (found by sampling random
+# valid poses with the palm low over the table: 3 of 6,000; the pose found first before the
+# step solver held joints on their limits lifts straight up now, a wrist joint on its limit).
+Q_STRAIGHT_LIFT_BLOCKED = np.array([-0.3576, 0.0283, -1.2498, 1.5951, 0.8662, 0.782, 0.2022])
 
 
 def test_where_the_straight_lift_meets_a_limit_another_shape_raises_the_palm(robot_model,
