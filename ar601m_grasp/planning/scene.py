@@ -103,10 +103,6 @@ class _SharedPool:
         self.data = self.pool.getGeometryData(0)
         self.geometry_model = geometry_model
         self.active = np.ones(len(geometry_model.collisionPairs), dtype=bool)
-        self.count = len(geometry_model.geometryObjects)
-        pairs = geometry_model.collisionPairs
-        self.first = np.array([pair.first for pair in pairs], dtype=int)
-        self.second = np.array([pair.second for pair in pairs], dtype=int)
         # Which checker's paddings and pairs are set: a token, not the checker (which holds
         # this pool: a reference back would make a cycle, and coal's data would wait for the
         # cyclic collector).
@@ -151,9 +147,7 @@ class BatchChecker:
     def __init__(self, shared: _SharedPool, margins: np.ndarray, active: np.ndarray,
                  counter: _CheckCounter) -> None:
         """``margins`` [m] and ``active`` (bool) per collision pair of the pool's geometry."""
-        self._margins = np.zeros((shared.count,) * 2)
-        self._margins[shared.first, shared.second] = margins
-        self._margins[shared.second, shared.first] = margins
+        self._margins = _margin_matrix(shared.geometry_model, margins)
         self._active = np.array(active, dtype=bool)
         self._shared = shared
         self._token = shared.token()
@@ -502,10 +496,13 @@ class PlanningScene:
         if not 0.0 < padding_scale <= 1.0:
             raise InvalidInputError(f'padding_scale must be in (0, 1], got {padding_scale}')
         data = pin.GeometryData(self.geometry_model)
-        for k, pair in enumerate(self.pairs):
-            data.collisionRequests[k].security_margin = pair.padding * padding_scale
-            if mode not in pair.modes:
-                data.deactivateCollisionPair(k)
+        # The paddings in one call (a Python assignment per pair request cost ~0.1 ms a mode,
+        # three modes a plan); the pairs of other modes off one by one (a few).
+        data.setSecurityMargins(self.geometry_model,
+                                _margin_matrix(self.geometry_model, self._pair_paddings
+                                               * padding_scale), True, False)
+        for k in np.flatnonzero(~self._pair_modes[mode]).tolist():
+            data.deactivateCollisionPair(k)
         return data
 
 
@@ -517,6 +514,19 @@ def _pair_memo(urdf: str, mtime_ns: int, size: int, arm_joints: tuple[str, ...],
     bodies' names, roles and joints and on the config only, alike in all of them (each
     planner per hand shape computed ~1,000 verdicts again: ~3 ms of its ~16 ms build)."""
     return {}
+
+
+def _margin_matrix(geometry_model: pin.GeometryModel, paddings: np.ndarray) -> np.ndarray:
+    """The symmetric matrix over the geometries (G, G) [m] whose entry of each collision
+    pair is its padding (``paddings``, one per pair, in order): the form
+    ``GeometryData.setSecurityMargins`` takes."""
+    pairs = geometry_model.collisionPairs
+    first = np.array([pair.first for pair in pairs], dtype=int)
+    second = np.array([pair.second for pair in pairs], dtype=int)
+    matrix = np.zeros((len(geometry_model.geometryObjects),) * 2)
+    matrix[first, second] = paddings
+    matrix[second, first] = paddings
+    return matrix
 
 
 def densify(path: np.ndarray, resolution: float) -> np.ndarray:
