@@ -146,8 +146,9 @@ class BatchChecker:
 
     def __init__(self, shared: _SharedPool, margins: np.ndarray, active: np.ndarray,
                  counter: _CheckCounter) -> None:
-        """``margins`` [m] and ``active`` (bool) per collision pair of the pool's geometry."""
-        self._margins = _margin_matrix(shared.geometry_model, margins)
+        """``margins``: the paddings as a symmetric matrix over the pool's geometries [m]
+        (``_margin_matrix``); ``active`` (bool) per collision pair."""
+        self._margins = margins
         self._active = np.array(active, dtype=bool)
         self._shared = shared
         self._token = shared.token()
@@ -246,6 +247,7 @@ class PlanningScene:
             self.geometry_model.addCollisionPair(pin.CollisionPair(
                 self.body_names.index(pair.first), self.body_names.index(pair.second)))
         self._pair_paddings = np.array([pair.padding for pair in self.pairs])
+        self._margins = _margin_matrix(self.geometry_model, self._pair_paddings)
         self._pair_modes = {mode: np.array([mode in pair.modes for pair in self.pairs],
                                            dtype=bool) for mode in CollisionMode}
         # Made on first use (a scene per plan uses one or two of the three modes here).
@@ -334,7 +336,7 @@ class PlanningScene:
             if self._shared_pool is None:
                 self._shared_pool = _SharedPool(self.pin_model, self.geometry_model)
             checker = self._batch_checkers[key] = BatchChecker(
-                self._shared_pool, self._pair_paddings * padding_scale,
+                self._shared_pool, self._margins * padding_scale,
                 self._pair_modes[mode], self._check_counter)
         return checker
 
@@ -498,9 +500,8 @@ class PlanningScene:
         data = pin.GeometryData(self.geometry_model)
         # The paddings in one call (a Python assignment per pair request cost ~0.1 ms a mode,
         # three modes a plan); the pairs of other modes off one by one (a few).
-        data.setSecurityMargins(self.geometry_model,
-                                _margin_matrix(self.geometry_model, self._pair_paddings
-                                               * padding_scale), True, False)
+        data.setSecurityMargins(self.geometry_model, self._margins * padding_scale, True,
+                                False)
         for k in np.flatnonzero(~self._pair_modes[mode]).tolist():
             data.deactivateCollisionPair(k)
         return data
