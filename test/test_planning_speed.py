@@ -6,6 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
+from ar601m_grasp.errors import PlanningError
 from ar601m_grasp.planning import (
     CollisionMode,
     JointSpacePlanner,
@@ -169,3 +170,35 @@ def test_edge_states_are_ompls_interpolation_in_bisection_order(count):
     expected = a + (b - a) * (_bisection_order(count)[:, None] / count)
     np.testing.assert_allclose(states, expected, atol=1e-15)
     np.testing.assert_array_equal(states[0], b)
+
+
+def _thin_wall(states):
+    """Valid outside a wall 0.05 rad thick across the whole space at x = 0 (rows of (M, 2))."""
+    return np.abs(np.atleast_2d(np.asarray(states, dtype=float))[:, 0]) >= 0.025
+
+
+def test_a_lazy_search_returns_no_path_that_fails_the_full_test():
+    """Edges tested at 3 times the resolution miss a wall thinner than that (a planner at that
+    resolution plans through it); the lazy planner tests its path again at the resolution,
+    then the tree's path, then searches at the resolution: here there is no path, and it
+    says so instead of returning the coarse one."""
+    lower, upper = -np.ones(2), np.ones(2)
+    start, goal = np.array([-0.5, -0.5]), np.array([0.5, -0.4])
+
+    def is_valid(state):
+        return bool(_thin_wall([state[0], state[1]])[0])
+
+    def motion_valid(states):
+        return bool(_thin_wall(states).all())
+
+    coarse = JointSpacePlanner(lower, upper, is_valid, resolution=0.12, planner_range=2.0,
+                               motion_valid=motion_valid)
+    lazy = JointSpacePlanner(lower, upper, is_valid, resolution=0.04, planner_range=2.0,
+                             motion_valid=motion_valid, lazy_coarsening=3)
+    through = coarse.plan(start, goal[None, :], timeout=1.0, simplify_time=0.1, seed=1)
+    assert not _thin_wall(densify(through.waypoints, 0.01)).all()
+    with pytest.raises(PlanningError, match='no collision-free path'):
+        lazy.plan(start, goal[None, :], timeout=0.2, simplify_time=0.1, seed=1)
+    with pytest.raises(ValueError, match='lazy_coarsening must be an integer >= 1'):
+        JointSpacePlanner(lower, upper, is_valid, resolution=0.04, planner_range=2.0,
+                          motion_valid=motion_valid, lazy_coarsening=0)

@@ -48,6 +48,10 @@ ROTATION_TOLERANCE = 1e-6
 # A smoothed segment in collision is densified (a midpoint in every piece) at most this many
 # times, 16 times the waypoints: the spline then hugs the collision-checked polyline.
 MAX_DENSIFY = 4
+# RRTConnect and the shortcutting test their edges at this many times the collision resolution
+# first, then the path found at the resolution itself (rrt.JointSpacePlanner, lazy_coarsening):
+# chosen on bench/planning.py's problems (seed 0), see docs/speed.md, third pass.
+LAZY_EDGE_COARSENING = 2
 # Planners kept per hand shape (each has its own scene, ~5 ms to build) by their users.
 MAX_HAND_SHAPES = 8
 
@@ -197,7 +201,8 @@ class ArmPlanner:
                 scene.state_checker(CollisionMode.TRANSIT),
                 resolution=self.config.collision_resolution,
                 planner_range=self.config.planner_range,
-                motion_valid=scene.batch_checker(CollisionMode.TRANSIT).all_free)
+                motion_valid=scene.batch_checker(CollisionMode.TRANSIT).all_free,
+                lazy_coarsening=LAZY_EDGE_COARSENING)
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 raise PlanningError(f'the timeout of {timeout:.3f} s passed before RRTConnect '

@@ -10,6 +10,7 @@ collision checks are the edges' of RRTConnect and the shortcutting).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Callable, Sequence
@@ -50,8 +51,9 @@ class _BatchMotionValidator(ob.MotionValidator):
 
     The states are those OMPL's validator tests: ``validSegmentCount`` pieces, at fractions
     k / count (k = 1..count, the end included; the start is valid by OMPL's contract),
-    interpolated as RealVectorStateSpace does (from + (to - from) t). It holds the batch
-    test and the state space, not the planner.
+    interpolated as RealVectorStateSpace does (from + (to - from) t). With ``coarsening``
+    c > 1, ceil(count / c) pieces instead (a lazy first pass, see JointSpacePlanner). It
+    holds the batch test and the state space, not the planner.
     """
 
     def __init__(self, si: ob.SpaceInformation, space: ob.RealVectorStateSpace, n: int,
@@ -61,10 +63,11 @@ class _BatchMotionValidator(ob.MotionValidator):
         self._n = n
         self._motion_valid = motion_valid
         self._index = range(n)
+        self.coarsening = 1
 
     def checkMotion(self, s1: ob.State, s2: ob.State) -> bool:  # noqa: N802 (OMPL's name)
         # At least the end state, as OMPL's validator (which tests it first) does.
-        count = max(1, int(self._space.validSegmentCount(s1, s2)))
+        count = max(1, -(-int(self._space.validSegmentCount(s1, s2)) // self.coarsening))
         a = np.array([s1[i] for i in self._index])
         b = np.array([s2[i] for i in self._index])
         return bool(self._motion_valid(edge_states(a, b, count)))
@@ -132,12 +135,20 @@ class JointSpacePlanner:
         planner_range: RRTConnect's longest extension [rad].
         motion_valid: optional: True if all of the states (M, n) [rad] are valid (the same
             test as ``is_valid``, in one batch): the edges are then tested with it.
+        lazy_coarsening: with ``motion_valid``, an integer c >= 1: RRTConnect and the
+            shortcutting first test their edges at c times the resolution, then the path found
+            is tested at the resolution itself (the states OMPL's validator would test on each
+            of its edges, one batch); only if that fails are both run again at the resolution.
+            The answer is a path every edge of which passed the full test, as with c = 1; most
+            of a plan's states were the edges of the trees and shortcuts that were valid, which
+            the first pass tests at 1/c of the cost.
     """
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray,
                  is_valid: Callable[[Sequence[float]], bool], *, resolution: float,
                  planner_range: float,
-                 motion_valid: Callable[[np.ndarray], bool] | None = None) -> None:
+                 motion_valid: Callable[[np.ndarray], bool] | None = None,
+                 lazy_coarsening: int = 1) -> None:
         self.lower = check_finite('lower', lower, shape=(-1,))
         self.upper = check_finite('upper', upper, shape=self.lower.shape)
         if np.any(self.upper <= self.lower):
@@ -145,7 +156,11 @@ class JointSpacePlanner:
         for name, value in (('resolution', resolution), ('planner_range', planner_range)):
             if not np.isfinite(value) or value <= 0.0:
                 raise InvalidInputError(f'{name} must be > 0 rad, got {value}')
+        if int(lazy_coarsening) != lazy_coarsening or lazy_coarsening < 1:
+            raise InvalidInputError(f'lazy_coarsening must be an integer >= 1, got '
+                                    f'{lazy_coarsening}')
         self.n = len(self.lower)
+        self.lazy_coarsening = int(lazy_coarsening) if motion_valid is not None else 1
         self.planner_range = planner_range
         self._space = ob.RealVectorStateSpace(self.n)
         bounds = ob.RealVectorBounds(self.n)
@@ -158,9 +173,10 @@ class JointSpacePlanner:
         self._si.setStateValidityCheckingResolution(
             min(1.0, resolution / self._space.getMaximumExtent()))
         self._motion_valid = motion_valid
+        self._validator: _BatchMotionValidator | None = None
         if motion_valid is not None:
-            self._si.setMotionValidator(
-                _BatchMotionValidator(self._si, self._space, self.n, motion_valid))
+            self._validator = _BatchMotionValidator(self._si, self._space, self.n, motion_valid)
+            self._si.setMotionValidator(self._validator)
         self._si.setup()
 
     def plan(self, start: np.ndarray, goals: np.ndarray, *, timeout: float,
@@ -189,6 +205,46 @@ class JointSpacePlanner:
             waypoints = np.stack([start, goals[direct]])
             return JointPath(waypoints=waypoints, goal_index=direct, planning_time=0.0,
                              simplify_time=0.0)
+        if self._validator is None or self.lazy_coarsening == 1:
+            return self._search(start, goals, timeout=timeout, simplify_time=simplify_time,
+                                shortcut_passes=shortcut_passes, seed=seed)[0]
+        began = time.perf_counter()
+        self._validator.coarsening = self.lazy_coarsening
+        try:
+            lazy, raw = self._search(start, goals, timeout=timeout, simplify_time=simplify_time,
+                                     shortcut_passes=shortcut_passes, seed=seed)
+        finally:
+            self._validator.coarsening = 1
+        if self._path_valid(lazy.waypoints):
+            # The full test of the path counts as the search's time.
+            return dataclasses.replace(lazy, planning_time=time.perf_counter() - began
+                                       - lazy.simplify_time)
+        # The shortcuts graze obstacles between the coarse states far more often than the
+        # tree's edges do (bench problems: 10 of 60 shortcut paths, 3 of 60 trees' paths):
+        # the tree's path, if it passes the full test, is shortcut again at the resolution.
+        if self._path_valid(raw):
+            stage = time.perf_counter()
+            path = self._geometric(raw)
+            if seed is not None:
+                seed_ompl(seed)
+            self._shortcut(path, stage + simplify_time, shortcut_passes)
+            simplify_seconds = time.perf_counter() - stage
+            return self._joint_path(path, start, goals, planning_time=stage - began,
+                                    simplify_time=simplify_seconds)
+        spent = time.perf_counter() - began
+        if timeout - spent <= 0.0:
+            raise PlanningError(f'RRTConnect found no collision-free path to any of '
+                                f'{len(goals)} goal configuration(s) within {timeout:.3f} s '
+                                '(its coarse first pass took it all)')
+        full = self._search(start, goals, timeout=timeout - spent, simplify_time=simplify_time,
+                            shortcut_passes=shortcut_passes, seed=seed)[0]
+        return dataclasses.replace(full, planning_time=full.planning_time + spent)
+
+    def _search(self, start: np.ndarray, goals: np.ndarray, *, timeout: float,
+                simplify_time: float, shortcut_passes: int, seed: int | None
+                ) -> tuple[JointPath, np.ndarray]:
+        """RRTConnect from ``start`` to ``goals`` and the shortcutting (see plan), with the
+        motion validator as it is set; and the tree's path before the shortcutting (N, n)."""
         problem = ob.ProblemDefinition(self._si)
         problem.addStartState(self._state(start))
         goal_states = ob.GoalStates(self._si)
@@ -208,19 +264,42 @@ class JointSpacePlanner:
             raise PlanningError(f'RRTConnect found no collision-free path to any of {len(goals)} '
                                 f'goal configuration(s) within {timeout:.3f} s ({status})')
         path = problem.getSolutionPath()
+        raw = self._waypoints(path)
         began = time.perf_counter()
         if simplify_time > 0.0 and shortcut_passes > 0:
             self._shortcut(path, began + simplify_time, shortcut_passes)
         simplify_seconds = time.perf_counter() - began
-        waypoints = np.array([[state[i] for i in range(self.n)]
-                              for state in (path.getState(k)
-                                            for k in range(path.getStateCount()))])
+        return self._joint_path(path, start, goals, planning_time=planning_time,
+                                simplify_time=simplify_seconds), raw
+
+    def _joint_path(self, path: og.PathGeometric, start: np.ndarray, goals: np.ndarray, *,
+                    planning_time: float, simplify_time: float) -> JointPath:
+        """``path`` as a JointPath, its ends exactly ``start`` and the goal it reaches."""
+        waypoints = self._waypoints(path)
         goal_index = int(np.argmin(np.linalg.norm(goals - waypoints[-1], axis=1)))
         # The tree connects to the goal state exactly; make that so to the last bit.
         waypoints[-1] = goals[goal_index]
         waypoints[0] = start
         return JointPath(waypoints=waypoints, goal_index=goal_index,
-                         planning_time=planning_time, simplify_time=simplify_seconds)
+                         planning_time=planning_time, simplify_time=simplify_time)
+
+    def _waypoints(self, path: og.PathGeometric) -> np.ndarray:
+        return np.array([[state[i] for i in range(self.n)]
+                         for state in (path.getState(k) for k in range(path.getStateCount()))])
+
+    def _geometric(self, waypoints: np.ndarray) -> og.PathGeometric:
+        path = og.PathGeometric(self._si)
+        for q in waypoints:
+            path.append(self._state(q))
+        return path
+
+    def _path_valid(self, waypoints: np.ndarray) -> bool:
+        """True if every edge of ``waypoints`` (N, n) passes the batch test at the states
+        OMPL's motion validator tests on it (one batch for the whole path)."""
+        assert self._motion_valid is not None
+        edges = [edge_states(a, b, max(1, int(self._space.validSegmentCount(
+            self._state(a), self._state(b))))) for a, b in zip(waypoints[:-1], waypoints[1:])]
+        return not edges or self._motion_valid(np.vstack(edges))
 
     def _direct(self, start: np.ndarray, goals: np.ndarray) -> int | None:
         """The first of ``goals`` whose straight edge from ``start`` is free (the states
