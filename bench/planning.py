@@ -27,8 +27,10 @@ gives both columns and their ratio.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import pickle
+import pstats
 import subprocess
 import sys
 import tempfile
@@ -39,8 +41,10 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent.parent
-# A worker imports the package of the checkout it is given (--worker ROOT), else this one's.
-CODE = Path(sys.argv[sys.argv.index('--worker') + 1]) if '--worker' in sys.argv else HERE
+# A worker imports the package of the checkout it is given (--worker ROOT, or --code ROOT for a
+# profile of another checkout), else this one's.
+_CODE_FLAG = next((flag for flag in ('--worker', '--code') if flag in sys.argv), None)
+CODE = Path(sys.argv[sys.argv.index(_CODE_FLAG) + 1]) if _CODE_FLAG else HERE
 sys.path.insert(0, str(CODE))
 
 from ar601m_grasp.planning import (  # noqa: E402
@@ -289,6 +293,52 @@ def print_comparison(baseline: Path, results: dict[str, list[dict]], problems: l
                 print(f'- {name} problem {k}: {run["message"]}')
 
 
+# The parts of a plan the profile reports: (label, module file, function, 'cumulative' or
+# 'self' time), as shares of plan_to_pose's cumulative CPU time.
+PROFILE_PARTS = (
+    ('smoothing: splines, verification, timing (`_timed`)', 'planner.py', '_timed', 'cumulative'),
+    ('- time parameterisation (`TrajectoryTimer.time`)', 'timing.py', 'time', 'cumulative'),
+    ('- - its profile solver (`reachability_profile`)', 'timing.py', 'reachability_profile',
+     'cumulative'),
+    ('- splines and their verification (`_verified_spline`)', 'planner.py', '_verified_spline',
+     'cumulative'),
+    ('goals: IK and the straight approach / lift (`_candidates`)', 'planner.py', '_candidates',
+     'cumulative'),
+    ('- straight motions (`cartesian_path`)', 'cartesian.py', 'cartesian_path', 'cumulative'),
+    ('RRTConnect and shortcutting (`JointSpacePlanner.plan`)', 'rrt.py', 'plan', 'cumulative'),
+    ('- the shortcutting (`_shortcut`)', 'rrt.py', '_shortcut', 'cumulative'),
+    ("- the lazy pass's full test of its path (`_path_valid`)", 'rrt.py', '_path_valid',
+     'cumulative'),
+    ('the scene with the object (`with_object`)', 'scene.py', 'with_object', 'cumulative'),
+    ("coal's collision checks (`BatchChecker.first_collision`, self time)", 'scene.py',
+     'first_collision', 'self'),
+)
+
+
+def profile(planner: ArmPlanner, problems: list[Problem], timeout: float, seeded: bool) -> None:
+    """cProfile on the CPU clock around plan_to_pose over ``problems``: the parts'
+    shares (the profiler inflates Python-heavy code, so the shares count, not the total)."""
+    profiler = cProfile.Profile(time.process_time)
+    profiler.enable()
+    for problem in problems:
+        plan(planner, problem, timeout, seeded)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+
+    def seconds(file: str, function: str, kind: str) -> float:
+        return sum((tottime if kind == 'self' else cumtime)
+                   for (path, _, name), (_, _, tottime, cumtime, _) in stats.items()
+                   if name == function and path.endswith(f'/{file}'))
+
+    total = seconds('planner.py', 'plan_to_pose', 'cumulative')
+    print(f'## Profile of plan_to_pose ({CODE}): {len(problems)} problems, CPU clock\n')
+    print('| part of plan_to_pose | share of CPU |')
+    print('|---|---:|')
+    for label, file, function, kind in PROFILE_PARTS:
+        print(f'| {label} | {100.0 * seconds(file, function, kind) / total:.0f} % |')
+    print(f'| profiled CPU per plan | {total / len(problems) * 1e3:.0f} ms |')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--problems', type=int, default=100)
@@ -298,6 +348,10 @@ def main() -> None:
                         help='another checkout to compare with, alternately')
     parser.add_argument('--no-seeds', action='store_true',
                         help="plan without the grasp's IK solution as a seed (from scratch)")
+    parser.add_argument('--profile', action='store_true',
+                        help="cProfile the plans (CPU clock) and print the parts' shares")
+    parser.add_argument('--code', type=Path, default=None, metavar='ROOT',
+                        help='with --profile: the checkout whose code is profiled')
     parser.add_argument('--worker', nargs=2, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     seeded = not args.no_seeds
@@ -310,6 +364,9 @@ def main() -> None:
     began = time.perf_counter()
     problems, draws = make_problems(planner, args.problems, args.seed)
     setup_seconds = time.perf_counter() - began
+    if args.profile:
+        profile(planner, problems, args.timeout, seeded)
+        return
     if args.baseline is not None:
         print_comparison(args.baseline, compare(args.baseline, problems, args.timeout, seeded),
                          problems, args.timeout, seeded)
