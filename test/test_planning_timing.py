@@ -301,3 +301,17 @@ def test_clamped_cubic_is_scipys():
         for order in range(3):
             np.testing.assert_allclose(ours(x, order), reference(x, order), atol=1e-9)
         np.testing.assert_allclose(ours(s[[0, -1]], 1), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize('kind', ['cubic', 'pchip'])
+def test_spline_values_are_scipys(kind):
+    """The evaluation without PPoly.__call__'s input handling gives its values, derivatives
+    of every order used, at knots, between them, at the ends and (extrapolated) beyond."""
+    rng = np.random.default_rng(8)
+    path = SmoothPath(np.cumsum(rng.normal(0.0, 0.3, (9, 7)), axis=0), kind)
+    spline = path.spline()
+    s = np.concatenate([path.s, rng.uniform(0.0, path.length, 50), [-0.01, path.length + 0.01]])
+    for nu in (0, 1, 2):
+        got = timing.spline_values(spline, s, nu)
+        assert got.shape == (len(s), 7)
+        np.testing.assert_array_equal(got, spline(s, nu))

@@ -114,6 +114,17 @@ def clamped_cubic(s: np.ndarray, values: np.ndarray) -> PPoly:
     return PPoly.construct_fast(coefficients, s)
 
 
+def spline_values(spline: PPoly, s: np.ndarray, nu: int = 0) -> np.ndarray:
+    """``spline(s, nu)`` for the path positions ``s`` (K,) [rad]: the values (K, n) of the
+    nu-th derivative, by scipy's own evaluation without ``PPoly.__call__``'s input handling
+    (that was three quarters of a call here, ~13 calls a segment; the test compares both:
+    ``_evaluate`` is scipy's private method, so a scipy that changed it fails that test)."""
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    out = np.empty((len(s), spline.c.shape[2]))
+    spline._evaluate(s, nu, spline.extrapolate, out)
+    return out
+
+
 class SmoothPath:
     """A smooth interpolant of joint waypoints (N, n) [rad], parameterised by chord length
     s [rad] (the L2 distance along the polyline).
@@ -164,7 +175,7 @@ class SmoothPath:
         fine_step = resolution / FINE_SAMPLING
         count = max(2, int(np.ceil(self.length / fine_step)) + 1)
         while True:
-            fine = self._spline(np.linspace(0.0, self.length, count))
+            fine = spline_values(self._spline, np.linspace(0.0, self.length, count))
             steps = np.abs(np.diff(fine, axis=0)).max(axis=1)
             if steps.max() <= fine_step:
                 break
@@ -258,7 +269,7 @@ class TrajectoryTimer:
         else:
             raise PlanningError(f'the timed path still exceeds its limits by a factor '
                                 f'{ratio:.4f} after {MAX_STRETCHES} stretches')
-        positions = spline(s)
+        positions = spline_values(spline, s)
         positions[0], positions[-1] = path.waypoints[0], path.waypoints[-1]
         velocities[0] = velocities[-1] = 0.0
         return Trajectory(self.joint_names, times, positions, velocities, accelerations)
@@ -308,7 +319,8 @@ class TrajectoryTimer:
         its stretched duration [s] (see _optimal_profile); None if it stalls on ``grid``."""
         best: tuple[float, _ConstantAcceleration, _Samples] | None = None
         for _ in range(MAX_REFINEMENTS + 1):
-            sd = reachability_profile(spline(grid, 1), spline(grid, 2), np.diff(grid),
+            sd = reachability_profile(spline_values(spline, grid, 1),
+                                      spline_values(spline, grid, 2), np.diff(grid),
                                       velocity_limits=self.velocity_limits,
                                       acceleration_limits=self.acceleration_limits,
                                       end_speeds=ends)
@@ -338,9 +350,10 @@ class TrajectoryTimer:
         """The path speed ds/dt [rad/s] allowed at the end ``s`` [rad]: 0 where the tangent
         dq/ds is nonzero; where it vanishes, the largest speed with |d2q/ds2| (ds/dt)^2
         within the acceleration limits (times END_SPEED_FRACTION)."""
-        if np.abs(spline(s, 1)).max() > REST_TANGENT:
+        at = np.array([s])
+        if np.abs(spline_values(spline, at, 1)).max() > REST_TANGENT:
             return 0.0
-        curvature = np.abs(spline(s, 2))
+        curvature = np.abs(spline_values(spline, at, 2)[0])
         curved = curvature > 0.0
         if not curved.any():
             return 0.0
@@ -355,8 +368,8 @@ class TrajectoryTimer:
         the largest |dq/ds| and |d2q/ds2| of each joint along the path [rad/rad, rad/rad^2]
         (sampled, with the knots ``knots``, where a cubic's |d2q/ds2| peaks)."""
         s = np.union1d(np.linspace(0.0, length, FALLBACK_SAMPLES), knots)
-        tangent = np.abs(spline(s, 1)).max(axis=0)
-        curvature = np.abs(spline(s, 2)).max(axis=0)
+        tangent = np.abs(spline_values(spline, s, 1)).max(axis=0)
+        curvature = np.abs(spline_values(spline, s, 2)).max(axis=0)
         vmax, amax = self.velocity_limits, self.acceleration_limits
         moving, curved = tangent > 0.0, curvature > 0.0
         speed = min(np.min(vmax[moving] / tangent[moving], initial=np.inf),
@@ -379,9 +392,9 @@ def _evaluate(spline: PPoly,
     """Path positions s (K,) [rad], joint velocities and accelerations (K, n) of ``profile``
     slowed by ``stretch`` at ``times`` (K,) [s] within [0, stretch * duration]."""
     s, s_dot, s_ddot = profile(np.minimum(times / stretch, profile.duration))
-    tangent = spline(s, 1)
+    tangent = spline_values(spline, s, 1)
     velocities = tangent * (s_dot / stretch)[:, None]
-    accelerations = (spline(s, 2) * (s_dot ** 2)[:, None]
+    accelerations = (spline_values(spline, s, 2) * (s_dot ** 2)[:, None]
                      + tangent * s_ddot[:, None]) / stretch ** 2
     return s, velocities, accelerations
 
