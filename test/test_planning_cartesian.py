@@ -257,8 +257,8 @@ def test_where_the_straight_lift_meets_a_limit_another_shape_raises_the_palm(rob
 def test_the_step_solver_converges_with_a_joint_held_at_its_limit(robot_model, scene, ik,
                                                                   monkeypatch, joint):
     """A step that would carry a joint past its limit is made by the other joints, fast: with
-    the limit clipped away after each iteration the error fell by only a third per iteration
-    (a 1 cm step then needed more than three); held on its limit, three suffice. (Not the
+    the limit clipped away after each iteration the error falls by only a third per iteration
+    (a 1 cm step then needs more than three); held on its limit, three suffice. (Not the
     elbow: it alone sets the wrist's distance from the shoulder, the others cannot stand in.)"""
     from ar601m_grasp.planning import cartesian
 
@@ -270,7 +270,8 @@ def test_the_step_solver_converges_with_a_joint_held_at_its_limit(robot_model, s
     T_goal = robot_model.forward_kinematics(beyond)
     T_goal[:3, 3] += 0.01 * np.array([0.6, 0.0, 0.8])  # and 1 cm farther
     stepper = cartesian._StepSolver(ik, scene)
-    solved = stepper.solve(q, T_goal)
+    assert stepper.solve(q, T_goal) is None  # clipped: not within three iterations
+    solved = stepper.solve(q, T_goal, hold_limits=True)
     assert solved is not None
     assert np.all(solved >= robot_model.arm_lower) and np.all(solved <= robot_model.arm_upper)
     T = robot_model.forward_kinematics(solved)

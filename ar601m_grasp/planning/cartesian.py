@@ -75,8 +75,16 @@ class _StepSolver:
         self.orientation_tolerance = ik.config.orientation_tolerance
         self.eye = np.eye(6)
 
-    def solve(self, q: np.ndarray, T: np.ndarray) -> np.ndarray | None:
-        """Joints putting the frame at ``T`` near ``q``, or None if the descent stalls."""
+    def solve(self, q: np.ndarray, T: np.ndarray, *,
+              hold_limits: bool = False) -> np.ndarray | None:
+        """Joints putting the frame at ``T`` near ``q``, or None if the descent stalls.
+
+        Each iteration's step is clipped to the joint limits; with ``hold_limits``, a joint
+        on its limit that the step pushes further out is held there instead and the step
+        solved again by the other joints (their columns alone): clipping loses part of the
+        step each iteration (linear convergence), so on a limit the plain descent often runs
+        out of iterations where the held one converges in two or three.
+        """
         goal = pin.SE3(T[:3, :3], T[:3, 3])
         goal_translation = goal.translation
         model, data, frame_id = self.model, self.data, self.frame_id
@@ -100,12 +108,8 @@ class _StepSolver:
             # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
             step = J.T @ llt(J @ J.T + damped).solve(error)
             moved = q + step
-            # A joint on its limit that the step pushes further out stays there: the step is
-            # solved again by the other joints (their columns alone). Clipping the full step
-            # instead lost a third of the remaining error per iteration (linear convergence),
-            # so a quarter of the steps ran out of iterations and were halved (bench problems).
             blocked = ((moved < lower) & (q <= lower)) | ((moved > upper) & (q >= upper))
-            if blocked.any():
+            if hold_limits and blocked.any():
                 J = J * ~blocked
                 moved = q + J.T @ llt(J @ J.T + damped).solve(error)
             q = np.minimum(np.maximum(moved, lower), upper)
@@ -148,6 +152,12 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
             raise PlanningError(f'{mode.value}: ran out of time at step {k} of {len(poses) - 1}')
         travelled = float(np.linalg.norm(T[:3, 3] - T_from[:3, 3]))
         steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump, REFINE_DEPTH)
+        if steps is None:
+            # Joints held on their limits before the full IK: the plain descent's steps are
+            # kept wherever it makes them (a changed approach changed a marginal grasp's
+            # hold on the grasp bench), and this makes most of those it cannot.
+            steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump,
+                            REFINE_DEPTH, hold_limits=True)
         if steps is None:
             # Off the branch (a joint limit, a singularity): the full IK, with restarts.
             result = ik.solve(T, seed=waypoints[-1], rng=rng,
@@ -195,20 +205,22 @@ def _check_collisions(scene: PlanningScene, waypoints: list[np.ndarray], made: l
 
 
 def _follow(stepper: _StepSolver, q: np.ndarray, T_from: np.ndarray, T_to: np.ndarray,
-            max_joint_jump: float, depth: int) -> list[np.ndarray] | None:
+            max_joint_jump: float, depth: int,
+            hold_limits: bool = False) -> list[np.ndarray] | None:
     """Joints from ``q`` (at ``T_from``) to ``T_to`` by the step solver, the step halved (up
     to ``depth`` times) where it does not converge or moves a joint more than
     ``max_joint_jump``: fast but continuous joint motion passes, a branch switch does not."""
-    q_next = stepper.solve(q, T_to)
+    q_next = stepper.solve(q, T_to, hold_limits=hold_limits)
     if q_next is not None and np.abs(q_next - q).max() <= max_joint_jump:
         return [q_next]
     if depth == 0:
         return None
     T_middle = _middle(T_from, T_to)
-    first = _follow(stepper, q, T_from, T_middle, max_joint_jump, depth - 1)
+    first = _follow(stepper, q, T_from, T_middle, max_joint_jump, depth - 1, hold_limits)
     if first is None:
         return None
-    second = _follow(stepper, first[-1], T_middle, T_to, max_joint_jump, depth - 1)
+    second = _follow(stepper, first[-1], T_middle, T_to, max_joint_jump, depth - 1,
+                     hold_limits)
     return None if second is None else first + second
 
 
