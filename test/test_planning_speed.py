@@ -202,3 +202,16 @@ def test_a_lazy_search_returns_no_path_that_fails_the_full_test():
     with pytest.raises(ValueError, match='lazy_coarsening must be an integer >= 1'):
         JointSpacePlanner(lower, upper, is_valid, resolution=0.04, planner_range=2.0,
                           motion_valid=motion_valid, lazy_coarsening=0)
+
+
+@pytest.mark.parametrize('mode', list(CollisionMode))
+@pytest.mark.parametrize('padding_scale', [1.0, 0.5])
+def test_a_modes_data_has_each_pairs_padding_and_activity(scene, mode, padding_scale):
+    """The paddings set in one call (the matrix the batch checkers share, so their agreement
+    test would not catch a wrong one) are each pair's, scaled; only the mode's pairs are on."""
+    data = scene._mode_data(mode, padding_scale)
+    assert len(scene.pairs) == len(scene.geometry_model.collisionPairs) > 0
+    for k, pair in enumerate(scene.pairs):
+        assert data.collisionRequests[k].security_margin == pytest.approx(
+            pair.padding * padding_scale, abs=1e-15)
+        assert bool(data.activeCollisionPairs[k]) == (mode in pair.modes)
