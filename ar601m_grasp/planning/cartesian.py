@@ -127,7 +127,8 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
     Each step is first solved by a few Gauss-Newton iterations from the previous step (halving
     the step where they do not converge or move a joint more than ``max_joint_jump``); failing
     that, by the full IK solver (seeded the same way, with restarts), whose answer must not
-    jump more than ``max_joint_jump`` either.
+    jump more than ``max_joint_jump`` either; failing that too, by the few iterations with
+    the joints on their limits held there (``_StepSolver.solve``'s ``hold_limits``).
 
     Args:
         resolution: joint step between collision checks along the path [rad].
@@ -153,33 +154,35 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
         travelled = float(np.linalg.norm(T[:3, 3] - T_from[:3, 3]))
         steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump, REFINE_DEPTH)
         if steps is None:
-            # Joints held on their limits before the full IK: the plain descent's steps are
-            # kept wherever it makes them (a changed approach changed a marginal grasp's
-            # hold on the grasp bench), and this makes most of those it cannot.
-            steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump,
-                            REFINE_DEPTH, hold_limits=True)
-        if steps is None:
             # Off the branch (a joint limit, a singularity): the full IK, with restarts.
             result = ik.solve(T, seed=waypoints[-1], rng=rng,
                               time_budget=min(remaining, ik.config.time_budget))
             jump = float(np.abs(result.q - waypoints[-1]).max())
-            if not result.success or jump > max_joint_jump:
-                gone = float(np.linalg.norm(poses[k - 1][:3, 3] - T_from[:3, 3]))
-                if min_distance is not None and gone >= min_distance:
-                    break  # far enough: the motion ends where the branch does
-                # A collision before this step is what a step-by-step check met first.
-                _check_collisions(scene, waypoints, made, poses, T_from, mode, resolution)
+            if result.success and jump <= max_joint_jump:
+                steps = [result.q]
+            else:
+                # Last, the descent with the joints held on their limits: it follows the line
+                # where a joint meets its limit and the full IK jumps. Only here, so every
+                # motion found without it is unchanged (made first, it changed approaches and
+                # lost a marginal grasp of the grasp bench: vitamin box seed 9, slip 20.0 mm
+                # against 16.8 mm at a 20 mm limit).
+                steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump,
+                                REFINE_DEPTH, hold_limits=True)
+        if steps is None:
+            gone = float(np.linalg.norm(poses[k - 1][:3, 3] - T_from[:3, 3]))
+            if min_distance is not None and gone >= min_distance:
+                break  # far enough: the motion ends where the branch does
+            # A collision before this step is what a step-by-step check met first.
+            _check_collisions(scene, waypoints, made, poses, T_from, mode, resolution)
             if not result.success:
                 raise PlanningError(
                     f'{mode.value}: no IK solution {travelled * 1e3:.0f} mm along the straight '
                     f'motion (step {k} of {len(poses) - 1}; error '
                     f'{result.position_error * 1e3:.2f} mm)')
-            if jump > max_joint_jump:
-                raise PlanningError(
-                    f'{mode.value}: the joints jump {jump:.2f} rad (> max_joint_jump '
-                    f'{max_joint_jump} rad) {travelled * 1e3:.0f} mm along the straight '
-                    'motion: a singularity or a joint limit is in the way')
-            steps = [result.q]
+            raise PlanningError(
+                f'{mode.value}: the joints jump {jump:.2f} rad (> max_joint_jump '
+                f'{max_joint_jump} rad) {travelled * 1e3:.0f} mm along the straight '
+                'motion: a singularity or a joint limit is in the way')
         waypoints.extend(steps)
         made.extend([k] * len(steps))
     # All segments in one batch (the straight motions are rarely in collision: a check per
