@@ -189,7 +189,7 @@ class ArmPlanner:
                               timings=MappingProxyType(timings),
                               collision_checks=scene.checks - checks_before)
 
-        if not scene.is_valid(start_q, CollisionMode.TRANSIT):
+        if not _valid(scene, start_q, CollisionMode.TRANSIT):
             return failure('start state in collision: '
                            f'{scene.describe_collision(start_q, CollisionMode.TRANSIT)}')
         try:
@@ -285,7 +285,7 @@ class ArmPlanner:
             if result.success and all(np.linalg.norm(result.q - q) > config.goal_separation
                                       for q in seen):
                 seen.append(result.q)
-                if scene.is_valid(result.q, CollisionMode.APPROACH):
+                if _valid(scene, result.q, CollisionMode.APPROACH):
                     batch.append(result.q)
                 else:
                     reasons.append('grasp in ' + scene.describe_collision(
@@ -303,7 +303,7 @@ class ArmPlanner:
                     approach = self._straight(scene, q, T_pregrasp, CollisionMode.APPROACH,
                                               deadline, rng,
                                               min_distance=config.min_approach_distance)[::-1]
-                    if not scene.is_valid(approach[0], CollisionMode.TRANSIT):
+                    if not _valid(scene, approach[0], CollisionMode.TRANSIT):
                         raise PlanningError('pre-grasp in '
                                             + scene.describe_collision(approach[0]))
                     lift = (self._lift(scene, q, lift_height, deadline, rng)
@@ -419,6 +419,13 @@ class ArmPlanner:
             raise InvalidInputError(f'start state outside the joint limits by more than '
                                     f'{tolerance} rad: ' + ', '.join(outside))
         return np.clip(q, model.arm_lower, model.arm_upper)
+
+
+def _valid(scene: PlanningScene, q: np.ndarray, mode: CollisionMode) -> bool:
+    """``scene.is_valid(q, mode)`` through the scene's batch checker: the same limits, pairs
+    and paddings (the tests compare both), without a GeometryData of the mode's own, which
+    costs ~0.3 ms to make for a plan's scene (its three states checked so cost ~1 ms)."""
+    return scene.first_invalid_index(q[None, :], mode) is None
 
 
 def _check_pose(name: str, T: np.ndarray) -> np.ndarray:
