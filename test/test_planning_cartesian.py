@@ -203,9 +203,10 @@ def test_rrt_rejects_bad_input(robot_model):
         rrt.plan(np.zeros(6), np.zeros((1, 7)), timeout=1.0, simplify_time=0.0)
 
 
-# An arm pose over the default table whose straight 0.13 m lift jumps a joint 60 mm up (found
-# by sampling: 1 of 3,000 random valid poses with the palm low over the table).
-Q_STRAIGHT_LIFT_BLOCKED = np.array([0.3054, 0.9381, 1.4181, 1.2687, -1.6421, 0.6933, -0.7514])
+# An arm pose over the default table whose straight 0.13 m lift fails (found by sampling random
+# valid poses with the palm low over the table: 3 of 6,000; the pose found first before the
+# step solver held joints on their limits lifts straight up now, a wrist joint on its limit).
+Q_STRAIGHT_LIFT_BLOCKED = np.array([-0.3576, 0.0283, -1.2498, 1.5951, 0.8662, 0.782, 0.2022])
 
 
 def test_where_the_straight_lift_meets_a_limit_another_shape_raises_the_palm(robot_model,
@@ -250,3 +251,30 @@ def test_where_the_straight_lift_meets_a_limit_another_shape_raises_the_palm(rob
     np.testing.assert_allclose(rise, [0.0, 0.0, 0.05], atol=1e-3)
     with pytest.raises(InvalidInputError, match='lift height'):
         lift_path(ik, scene, q, height=-0.1, deadline=time.perf_counter() + 1.0, **settings)
+
+
+@pytest.mark.parametrize('joint', [0, 2, 6])
+def test_the_step_solver_converges_with_a_joint_held_at_its_limit(robot_model, scene, ik,
+                                                                  monkeypatch, joint):
+    """A step that would carry a joint past its limit is made by the other joints, fast: with
+    the limit clipped away after each iteration the error falls by only a third per iteration
+    (a 1 cm step then needs more than three); held on its limit, three suffice. (Not the
+    elbow: it alone sets the wrist's distance from the shoulder, the others cannot stand in.)"""
+    from ar601m_grasp.planning import cartesian
+
+    monkeypatch.setattr(cartesian, 'STEP_ITERATIONS', 3)
+    q = Q_OVER_TABLE.copy()
+    q[joint] = robot_model.arm_upper[joint]
+    beyond = q.copy()
+    beyond[joint] += 0.05  # the pose the joint alone would reach past its limit
+    T_goal = robot_model.forward_kinematics(beyond)
+    T_goal[:3, 3] += 0.01 * np.array([0.6, 0.0, 0.8])  # and 1 cm farther
+    stepper = cartesian._StepSolver(ik, scene)
+    assert stepper.solve(q, T_goal) is None  # clipped: not within three iterations
+    solved = stepper.solve(q, T_goal, hold_limits=True)
+    assert solved is not None
+    assert np.all(solved >= robot_model.arm_lower) and np.all(solved <= robot_model.arm_upper)
+    T = robot_model.forward_kinematics(solved)
+    assert np.linalg.norm(T[:3, 3] - T_goal[:3, 3]) <= ik.config.position_tolerance
+    assert np.linalg.norm(pin.log3(T[:3, :3].T @ T_goal[:3, :3])) <= \
+        ik.config.orientation_tolerance

@@ -75,8 +75,16 @@ class _StepSolver:
         self.orientation_tolerance = ik.config.orientation_tolerance
         self.eye = np.eye(6)
 
-    def solve(self, q: np.ndarray, T: np.ndarray) -> np.ndarray | None:
-        """Joints putting the frame at ``T`` near ``q``, or None if the descent stalls."""
+    def solve(self, q: np.ndarray, T: np.ndarray, *,
+              hold_limits: bool = False) -> np.ndarray | None:
+        """Joints putting the frame at ``T`` near ``q``, or None if the descent stalls.
+
+        Each iteration's step is clipped to the joint limits; with ``hold_limits``, a joint
+        on its limit that the step pushes further out is held there instead and the step
+        solved again by the other joints (their columns alone): clipping loses part of the
+        step each iteration (linear convergence), so on a limit the plain descent often runs
+        out of iterations where the held one converges in two or three.
+        """
         goal = pin.SE3(T[:3, :3], T[:3, 3])
         goal_translation = goal.translation
         model, data, frame_id = self.model, self.data, self.frame_id
@@ -99,7 +107,12 @@ class _StepSolver:
             J = frame_jacobian(model, data, frame_id, local)
             # eigenpy's Cholesky: a third of numpy.linalg.solve's call overhead on 6x6.
             step = J.T @ llt(J @ J.T + damped).solve(error)
-            q = np.minimum(np.maximum(q + step, lower), upper)
+            moved = q + step
+            blocked = ((moved < lower) & (q <= lower)) | ((moved > upper) & (q >= upper))
+            if hold_limits and blocked.any():
+                J = J * ~blocked
+                moved = q + J.T @ llt(J @ J.T + damped).solve(error)
+            q = np.minimum(np.maximum(moved, lower), upper)
         return None
 
 
@@ -114,7 +127,8 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
     Each step is first solved by a few Gauss-Newton iterations from the previous step (halving
     the step where they do not converge or move a joint more than ``max_joint_jump``); failing
     that, by the full IK solver (seeded the same way, with restarts), whose answer must not
-    jump more than ``max_joint_jump`` either.
+    jump more than ``max_joint_jump`` either; failing that too, by the few iterations with
+    the joints on their limits held there (``_StepSolver.solve``'s ``hold_limits``).
 
     Args:
         resolution: joint step between collision checks along the path [rad].
@@ -144,23 +158,31 @@ def cartesian_path(ik: IkSolver, scene: PlanningScene, q_start: np.ndarray,
             result = ik.solve(T, seed=waypoints[-1], rng=rng,
                               time_budget=min(remaining, ik.config.time_budget))
             jump = float(np.abs(result.q - waypoints[-1]).max())
-            if not result.success or jump > max_joint_jump:
-                gone = float(np.linalg.norm(poses[k - 1][:3, 3] - T_from[:3, 3]))
-                if min_distance is not None and gone >= min_distance:
-                    break  # far enough: the motion ends where the branch does
-                # A collision before this step is what a step-by-step check met first.
-                _check_collisions(scene, waypoints, made, poses, T_from, mode, resolution)
+            if result.success and jump <= max_joint_jump:
+                steps = [result.q]
+            else:
+                # Last, the descent with the joints held on their limits: it follows the line
+                # where a joint meets its limit and the full IK jumps. Only here, so every
+                # motion found without it is unchanged (made first, it changed approaches and
+                # lost a marginal grasp of the grasp bench: vitamin box seed 9, slip 20.0 mm
+                # against 16.8 mm at a 20 mm limit).
+                steps = _follow(stepper, waypoints[-1], poses[k - 1], T, max_joint_jump,
+                                REFINE_DEPTH, hold_limits=True)
+        if steps is None:
+            gone = float(np.linalg.norm(poses[k - 1][:3, 3] - T_from[:3, 3]))
+            if min_distance is not None and gone >= min_distance:
+                break  # far enough: the motion ends where the branch does
+            # A collision before this step is what a step-by-step check met first.
+            _check_collisions(scene, waypoints, made, poses, T_from, mode, resolution)
             if not result.success:
                 raise PlanningError(
                     f'{mode.value}: no IK solution {travelled * 1e3:.0f} mm along the straight '
                     f'motion (step {k} of {len(poses) - 1}; error '
                     f'{result.position_error * 1e3:.2f} mm)')
-            if jump > max_joint_jump:
-                raise PlanningError(
-                    f'{mode.value}: the joints jump {jump:.2f} rad (> max_joint_jump '
-                    f'{max_joint_jump} rad) {travelled * 1e3:.0f} mm along the straight '
-                    'motion: a singularity or a joint limit is in the way')
-            steps = [result.q]
+            raise PlanningError(
+                f'{mode.value}: the joints jump {jump:.2f} rad (> max_joint_jump '
+                f'{max_joint_jump} rad) {travelled * 1e3:.0f} mm along the straight '
+                'motion: a singularity or a joint limit is in the way')
         waypoints.extend(steps)
         made.extend([k] * len(steps))
     # All segments in one batch (the straight motions are rarely in collision: a check per
@@ -186,20 +208,22 @@ def _check_collisions(scene: PlanningScene, waypoints: list[np.ndarray], made: l
 
 
 def _follow(stepper: _StepSolver, q: np.ndarray, T_from: np.ndarray, T_to: np.ndarray,
-            max_joint_jump: float, depth: int) -> list[np.ndarray] | None:
+            max_joint_jump: float, depth: int,
+            hold_limits: bool = False) -> list[np.ndarray] | None:
     """Joints from ``q`` (at ``T_from``) to ``T_to`` by the step solver, the step halved (up
     to ``depth`` times) where it does not converge or moves a joint more than
     ``max_joint_jump``: fast but continuous joint motion passes, a branch switch does not."""
-    q_next = stepper.solve(q, T_to)
+    q_next = stepper.solve(q, T_to, hold_limits=hold_limits)
     if q_next is not None and np.abs(q_next - q).max() <= max_joint_jump:
         return [q_next]
     if depth == 0:
         return None
     T_middle = _middle(T_from, T_to)
-    first = _follow(stepper, q, T_from, T_middle, max_joint_jump, depth - 1)
+    first = _follow(stepper, q, T_from, T_middle, max_joint_jump, depth - 1, hold_limits)
     if first is None:
         return None
-    second = _follow(stepper, first[-1], T_middle, T_to, max_joint_jump, depth - 1)
+    second = _follow(stepper, first[-1], T_middle, T_to, max_joint_jump, depth - 1,
+                     hold_limits)
     return None if second is None else first + second
 
 
