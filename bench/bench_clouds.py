@@ -101,10 +101,32 @@ def detect(folder: Path, out: Path) -> None:
     print(f'{count} inputs of {len(results)} trials; detect_handles CPU {cpu:.2f} s')
 
 
+# A handle's row in the detect output: kind, cluster, score, centre (3), axis (3), radius,
+# extent.
+_CENTRE, _AXIS, _RADIUS = slice(3, 6), slice(6, 9), 9
+
+
+def handle_deltas(old: list, new: list) -> tuple[list[tuple[float, float, float]], int]:
+    """How far one input's handles moved, handle by handle in rank order: ((radius [mm],
+    centre [mm], axis [deg]) per pair of the same kind, pairs of another kind or without a
+    partner)."""
+    moved, unmatched = [], abs(len(old) - len(new))
+    for first, second in zip(old, new, strict=False):
+        if first[0] != second[0]:
+            unmatched += 1
+            continue
+        cos = abs(float(np.dot(first[_AXIS], second[_AXIS])))
+        moved.append((abs(first[_RADIUS] - second[_RADIUS]) * 1e3,
+                      float(np.linalg.norm(np.subtract(first[_CENTRE], second[_CENTRE]))) * 1e3,
+                      float(np.degrees(np.arccos(min(1.0, cos))))))
+    return moved, unmatched
+
+
 def diff(a_path: Path, b_path: Path) -> int:
-    """Print the inputs whose handles differ; 1 if any do."""
+    """Print the inputs whose handles differ, and by how much; 1 if any do."""
     a, b = json.loads(a_path.read_text()), json.loads(b_path.read_text())
-    same = differ = 0
+    same = differ = unmatched = 0
+    moved: list[tuple[float, float, float]] = []
     for trial in sorted(set(a) | set(b)):
         if trial not in a or trial not in b:
             print(f'{trial}: only in {a_path if trial in a else b_path}')
@@ -116,7 +138,18 @@ def diff(a_path: Path, b_path: Path) -> int:
             else:
                 differ += 1
                 print(f'{trial} ({kind}):\n  {a_path.name}: {old}\n  {b_path.name}: {new}')
+                pairs, lone = handle_deltas(old, new)
+                moved += pairs
+                unmatched += lone
     print(f'{same} inputs with the same handles, {differ} different')
+    if differ:
+        print(f'in those: {len(moved)} handles of the same kind and rank, {unmatched} of '
+              'another kind or without a partner')
+    if moved:
+        table = np.array(moved)
+        for name, column in zip(('radius [mm]', 'centre [mm]', 'axis [deg]'), table.T,
+                                strict=True):
+            print(f'  {name}: median {np.median(column):.2f}, max {column.max():.2f}')
     return 1 if differ else 0
 
 
