@@ -7,7 +7,7 @@ handles on every input leaves the bench's trials as they were.
         each trial's first noisy frame), one pickle per object and seed; a trial stops at its
         first detection (later ones, after a regrasp, are not captured)
     detect DIR OUT.json    the handles of the code on the path for every captured input
-    diff A.json B.json     which inputs' handles differ (exit 1 if any)
+    diff A.json B.json     which inputs' handles differ and how far they moved (exit 1 if any)
 
 The code detected with is the one Python imports: run ``detect`` once with this checkout and
 once with ``PYTHONPATH=<other checkout>`` to compare two versions. One thread.
