@@ -79,6 +79,12 @@ def check_ended_cleanly(outcome: GraspOutcome) -> None:
         assert result.message.startswith(f'{result.failed_stage}: ')
 
 
+def _last_attempt(stages: list[str]) -> list[str]:
+    """The stages after the last regrasp's 'retreat' (all of them when there was none)."""
+    retreats = [i for i, stage in enumerate(stages) if stage == 'retreat']
+    return stages[retreats[-1] + 1:] if retreats else stages
+
+
 def describe(what: str, outcome: GraspOutcome) -> str:
     """One line: the outcome, the goal's wall time and each stage's time and message."""
     result = outcome.result
@@ -111,16 +117,20 @@ def grasp_at_default_pose(client: GraspClient, name: str) -> GraspOutcome:
 
 def check_lifted(name: str, outcome: GraspOutcome) -> None:
     """A result that reports what was done (the lift itself is scored by the ground truth
-    in grasp_at_default_pose)."""
+    in grasp_at_default_pose), judged on the attempt that lifted: a regrasp (the robot's own
+    slip sense fired, 'retreat') may come before it."""
     result = outcome.result
     kind = HandleMsg.KIND_BOX if name in BOX_OBJECTS else HandleMsg.KIND_CYLINDER
     assert result.handle.kind == kind
     trajectory = msg_to_trajectory(result.arm_trajectory)
     assert trajectory.times[-1] > 0.0 and len(result.fingers.active_angles) == 5
-    assert [t.stage for t in result.timings] == list(STAGES)
-    stages = [f.stage for _, f in outcome.feedback]
+    timings = [t.stage for t in result.timings]
+    assert _last_attempt(timings) == list(STAGES), timings
+    feedback = outcome.feedback[len(outcome.feedback) - len(_last_attempt(
+        [f.stage for _, f in outcome.feedback])):]
+    stages = [f.stage for _, f in feedback]
     assert list(dict.fromkeys(stages)) == list(STAGES)
-    progress = [f.progress for _, f in outcome.feedback]
+    progress = [f.progress for _, f in feedback]
     assert progress == sorted(progress) and 0.0 <= progress[0] and progress[-1] < 1.0
     # During the motions the feedback reports the fraction of the motion done, often: the
     # messages of the approach and the lift (received, wall time) come at
@@ -128,7 +138,7 @@ def check_lifted(name: str, outcome: GraspOutcome) -> None:
     # start, is no motion's). The lift, simulated faster than real time here, may last a
     # tenth of a second of wall time: its rate is judged when it gave three messages or more.
     for stage in ('approach', 'lift'):
-        stamps = [t for t, f in outcome.feedback
+        stamps = [t for t, f in feedback
                   if f.stage == stage and 'of the motion done' in f.detail]
         if stage == 'lift' and len(stamps) < 3:
             continue
