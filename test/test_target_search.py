@@ -55,18 +55,25 @@ def test_every_pose_the_arm_takes_passes(robot_model, reach):
     assert reach.possible(_poses(robot_model, q)).all()
 
 
+def _turned_at_random(T: np.ndarray, rng: np.random.Generator, *, min_angle: float
+                      ) -> np.ndarray:
+    """The poses T (N, 4, 4) each turned about a random axis by min_angle..pi [rad], in place
+    (their positions kept)."""
+    from scipy.spatial.transform import Rotation
+    axes = rng.normal(size=(len(T), 3))
+    angles = rng.uniform(min_angle, np.pi, size=len(T))
+    T[:, :3, :3] = Rotation.from_rotvec(
+        axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]).as_matrix() \
+        @ T[:, :3, :3]
+    return T
+
+
 def test_poses_it_rejects_have_no_ik_solution(robot_model, reach):
     # Reachable positions with random orientations: the test rejects some, and IK with
     # restarts finds none of those.
     rng = np.random.default_rng(5)
     q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(400, robot_model.n_arm))
-    T = _poses(robot_model, q)
-    axes = rng.normal(size=(len(T), 3))
-    angles = rng.uniform(0.5, np.pi, size=len(T))
-    from scipy.spatial.transform import Rotation
-    T[:, :3, :3] = Rotation.from_rotvec(
-        axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]).as_matrix() \
-        @ T[:, :3, :3]
+    T = _turned_at_random(_poses(robot_model, q), rng, min_angle=0.5)
     possible = reach.possible(T)
     rejected = np.flatnonzero(~possible)
     assert 0.1 * len(T) < len(rejected) < len(T)
@@ -100,13 +107,7 @@ def test_the_swivel_test_rejects_poses_the_first_test_passes_and_ik_cannot_reach
     # test rejects a good share of them, and IK with restarts reaches none of those.
     rng = np.random.default_rng(7)
     q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(300, robot_model.n_arm))
-    T = _poses(robot_model, q)
-    from scipy.spatial.transform import Rotation
-    axes = rng.normal(size=(len(T), 3))
-    angles = rng.uniform(0.3, np.pi, size=len(T))
-    T[:, :3, :3] = Rotation.from_rotvec(
-        axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]).as_matrix() \
-        @ T[:, :3, :3]
+    T = _turned_at_random(_poses(robot_model, q), rng, min_angle=0.3)
     first = np.flatnonzero(reach.possible(T))
     rejected = [i for i in first if not reach.swivel.possible(T[i])]
     assert 0.05 * len(first) < len(rejected) < len(first)
