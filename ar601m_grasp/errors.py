@@ -17,6 +17,11 @@ class UnreachableError(GraspError):
     """A pose lies outside what the arm can reach (IK found no solution within budget)."""
 
 
+class EmptyRegionError(UnreachableError):
+    """No table pose of an object lies in its reachable region (sim.reachability): there is
+    no pose to draw, whatever the grasp search would do."""
+
+
 class PlanningError(GraspError):
     """No collision-free motion was found within the time allowed."""
 

@@ -174,6 +174,24 @@ def test_a_trial_that_raises_in_the_worker_is_an_error_record(monkeypatch):
     assert record.message == 'ValueError: a broken simulator'
 
 
+def test_an_object_with_an_empty_region_fails_at_region_not_as_an_error(monkeypatch):
+    from ar601m_grasp.errors import EmptyRegionError
+    from ar601m_grasp.experiments import trial
+
+    monkeypatch.setattr(bench_module, '_worker_solvers', object())
+
+    def no_region(*args, **kwargs):
+        raise EmptyRegionError('no cell of the table admits a grasp of this object')
+
+    monkeypatch.setattr(trial, 'run_trial', no_region)
+    record = bench_module._run_task((0, 'thin_rod', 3, False))
+    assert not record.success and record.failed_stage == bench_module.REGION_STAGE
+    assert record.message.startswith('no pose to draw: no cell of the table')
+    assert not record.planned
+    row = bench_module.BenchRow.of('thin_rod', [record])
+    assert row.failures == {bench_module.REGION_STAGE: 1}
+
+
 @pytest.mark.parametrize(('argv', 'words'), [
     (['--trials', '0'], 'trials must be an integer >= 1'),
     (['--jobs', '0'], 'jobs must be an integer >= 1'),

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ar601m_grasp.errors import InvalidInputError
+from ar601m_grasp.errors import EmptyRegionError, InvalidInputError
 from ar601m_grasp.pipeline.selection import PLAN_STAGES, STAGES
 from ar601m_grasp.sim.objects import OBJECT_NAMES
 
@@ -37,6 +37,9 @@ if TYPE_CHECKING:  # the workers import the simulator, the parent need not
     from ar601m_grasp.sim.placement import TablePose
 
 ERROR_STAGE = 'error'  # a trial that raised or whose worker process died
+# The object's reachable region is empty: no pose to draw (a failure, not an error: e.g. the
+# thin rod, whose centre no open hand reaches clear of the table).
+REGION_STAGE = 'region'
 TIMED_STAGES = ('capture', *STAGES)  # run_trial times the Kinect capture too
 LATENCY_TARGET_S = 0.300  # issue 7: cloud to planned arm trajectory, median
 LATENCY_PERCENTILE = 95.0
@@ -94,15 +97,16 @@ class BenchRecord:
 
     @classmethod
     def error(cls, object_name: str, seed: int, message: str,
-              seconds: float = math.nan) -> BenchRecord:
-        """A trial that raised or whose worker died."""
-        return cls(object=object_name, seed=seed, success=False, failed_stage=ERROR_STAGE,
+              seconds: float = math.nan, stage: str = ERROR_STAGE) -> BenchRecord:
+        """A trial that raised or whose worker died (``stage`` REGION_STAGE: one that had no
+        pose to draw)."""
+        return cls(object=object_name, seed=seed, success=False, failed_stage=stage,
                    message=message, seconds=seconds)
 
     @property
     def planned(self) -> bool:
         """An arm trajectory was planned: every planning stage ran and none failed."""
-        return (self.failed_stage not in (*PLAN_STAGES, ERROR_STAGE)
+        return (self.failed_stage not in (*PLAN_STAGES, ERROR_STAGE, REGION_STAGE)
                 and all(stage in self.stage_times for stage in PLAN_STAGES))
 
     @property
@@ -145,10 +149,11 @@ class BenchRecord:
 class BenchRow:
     """One object's (or 'all' objects') figures.
 
-    trials, planned, lifted, successes: counts; failures: failed trials per stage (pipeline
-    order, then 'error'); stage_medians: median wall time [s] of each stage over the trials
-    that ran it; latency_median, latency_p95: cloud to trajectory [s] over the planned trials
-    (NaN if none); rejected_draws: random poses turned down (no grasp pose there).
+    trials, planned, lifted, successes: counts; failures: failed trials per stage ('region'
+    first, the pipeline's order, then 'error'); stage_medians: median wall time [s] of each
+    stage over the trials that ran it; latency_median, latency_p95: cloud to trajectory [s]
+    over the planned trials (NaN if none); rejected_draws: random poses turned down (no
+    grasp pose there).
     """
 
     object: str
@@ -169,7 +174,7 @@ class BenchRow:
     def of(cls, name: str, records: Sequence[BenchRecord]) -> BenchRow:
         """Aggregate ``records`` under the row name ``name``."""
         counts = Counter(r.failed_stage for r in records if not r.success)
-        order = [*STAGES, ERROR_STAGE]
+        order = [REGION_STAGE, *STAGES, ERROR_STAGE]
         failures = {s: counts[s] for s in sorted(
             counts, key=lambda s: (order.index(s) if s in order else len(order), s))}
         medians = {s: float(np.median(times)) for s in TIMED_STAGES
@@ -463,6 +468,9 @@ def _run_task(task: _Task) -> BenchRecord:
     try:
         result = run_trial(name, seed=seed, noise_seed=seed, solvers=_worker_solvers,
                            graspable=graspable)
+    except EmptyRegionError as exc:
+        return BenchRecord.error(name, seed, f'no pose to draw: {exc}', stage=REGION_STAGE,
+                                 seconds=time.perf_counter() - started)
     except Exception as exc:  # noqa: BLE001 - a bench records every failure and goes on
         return BenchRecord.error(name, seed, f'{type(exc).__name__}: {exc}',
                                  seconds=time.perf_counter() - started)

@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ar601m_grasp.errors import UnreachableError
+from ar601m_grasp.errors import EmptyRegionError
 from ar601m_grasp.robot.hand_frame import HandFrame, measure_hand_frame
 from ar601m_grasp.robot.ik import IkConfig, IkResult, IkSolver
 from ar601m_grasp.robot.model import RobotModel
@@ -194,7 +194,7 @@ class ReachableRegion:
         """(x [m], y [m], yaw [rad]) uniform over the reachable (cell, yaw) pairs."""
         pairs = np.argwhere(self.reachable)
         if len(pairs) == 0:
-            raise UnreachableError(
+            raise EmptyRegionError(
                 'no cell of the table admits a grasp of this object (the reachable region is '
                 'empty): the table may be too low or too far for the arm; see '
                 'ar601m_grasp.sim.reachability')
