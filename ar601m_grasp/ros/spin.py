@@ -215,8 +215,11 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     """
     use_dds_profile()
     # SIGUSR1 prints every thread's stack to stderr (the node's log): what a node that does not
-    # end after Ctrl-C is waiting on (the test kit sends it before it kills such a node).
+    # end after Ctrl-C is waiting on (the test kit sends it before it kills such a node). A
+    # fatal signal prints them too: a state_publisher once died of SIGSEGV after Ctrl-C (1 in
+    # ~30 downstream-example runs), and its log said nothing of where.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    faulthandler.enable(all_threads=True)
     rclpy.init(args=args)
     nodes: list[Node] = []
     executor = MultiThreadedExecutor(num_threads=threads)
