@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ar601m_grasp.errors import InvalidInputError, check_finite
+from ar601m_grasp.errors import check_finite
 from ar601m_grasp.grasp.hand import HandKinematics
 from ar601m_grasp.perception import Handle
 
@@ -103,8 +103,14 @@ def object_radius(handle: Handle) -> float:
     its cylinder over the object's span along the axis."""
     if handle.box_size is not None:
         return 0.5 * float(np.linalg.norm(handle.box_size))
-    lo, hi = handle.object_span or (-handle.extent / 2.0, handle.extent / 2.0)
+    lo, hi = _span(handle)
     return float(np.hypot(max(abs(lo), abs(hi)), handle.radius))
+
+
+def _span(handle: Handle) -> tuple[float, float]:
+    """(lo, hi) [m] of the object along the handle's axis from its centre: its object span,
+    or the handle's own extent where perception gave none."""
+    return handle.object_span or (-handle.extent / 2.0, handle.extent / 2.0)
 
 
 @dataclass(frozen=True)
@@ -181,7 +187,7 @@ def view_slip(before: ObjectView, after: ObjectView, centre_palm: np.ndarray) ->
 def floor_plane(handle: Handle, T_base_palm: np.ndarray) -> tuple[np.ndarray, float]:
     """The table under the object at the close as a plane in the palm frame: up (3,) and the
     height [m] of the handle's lowest end (its object span) plus TABLE_MARGIN_M."""
-    lo, hi = handle.object_span or (-handle.extent / 2.0, handle.extent / 2.0)
+    lo, hi = _span(handle)
     ends = handle.center[None] + np.outer([lo, hi], handle.axis)
     bottom = ends[np.argmin(ends[:, 2])]
     if handle.box_size is None and abs(handle.axis[2]) < 0.5:  # lying: its lower side
@@ -189,11 +195,3 @@ def floor_plane(handle: Handle, T_base_palm: np.ndarray) -> tuple[np.ndarray, fl
     R, t = T_base_palm[:3, :3], T_base_palm[:3, 3]
     up = R.T @ np.array([0.0, 0.0, 1.0])
     return up, float(up @ (R.T @ (bottom - t))) + TABLE_MARGIN_M
-
-
-def check_transform(name: str, T: np.ndarray) -> np.ndarray:
-    """A finite (4, 4) pose; InvalidInputError otherwise."""
-    T = check_finite(name, T, shape=(4, 4))
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
-        raise InvalidInputError(f'{name} must be a homogeneous transform (last row 0 0 0 1)')
-    return T
