@@ -66,6 +66,9 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     # The configs' candidates are mostly the same palm poses from the same seed tables: a
     # descent made for one is not made again for the next (only its collision verdicts are).
     memos: dict[IkConfig, IkMemo] = {}
+    # The shorter pre-grasp's and the last resort's tries repeat the configs' preshapes: one
+    # scene and one set of remembered verdicts per preshape.
+    validities: dict[tuple[float, ...], ArmValidity] = {}
     if fallback_pregrasp_distance is not None and not 0.0 <= fallback_pregrasp_distance:
         raise InvalidInputError(f'fallback_pregrasp_distance must be >= 0 m (or None: no '
                                 f'second try), got {fallback_pregrasp_distance}')
@@ -80,7 +83,10 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     for config, above in tries:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
-        validity = _scene_validity(handle, shape, scene_for)
+        key = tuple(np.asarray(shape, dtype=float).tolist())
+        if key not in validities:
+            validities[key] = _scene_validity(handle, shape, scene_for)
+        validity = validities[key]
         try:
             ik_config = config.ik_config()
             if ik_config not in memos:
