@@ -193,21 +193,36 @@ def test_objects_are_found_from_0_6_to_1_m_with_lateral_noise_too(kind, distance
 SIM_VITAMIN_BOX = Path(__file__).parent / 'fixtures' / 'sim_vitamin_box_seed10.npz'
 
 
-def test_a_retry_cylinder_at_a_box_foot_does_not_replace_the_box(monkeypatch):
+def test_a_retry_cylinder_at_a_box_foot_does_not_replace_the_box():
     # The simulated Kinect's frame of the vitamin box (62 x 35 x 110 mm) in the grasp
     # bench's trial of seed 10, a window round the box (test/fixtures): its upright shells
-    # at the foot, ignoring the table, align into a cylinder 64 mm across, wider than the
+    # at the foot, ignoring the table, aligned into a cylinder 64 mm across, wider than the
     # box by 45 %: the box must stay its handle (the retry's cylinder failed a bench trial).
     with np.load(SIM_VITAMIN_BOX) as data:
         cloud = data['points_base']
     handles = detect_handles(cloud, HandleDetectorConfig())
     assert [h.kind for h in handles] == ['box']
     assert handles[0].radius == pytest.approx(0.035 / 2, abs=0.002)
-    # The fixture does reach the footprint test: without it the cylinder replaces the box.
-    monkeypatch.setattr(detector_module, 'FOOTPRINT_TOLERANCE', 10.0)
-    unchecked = detect_handles(cloud, HandleDetectorConfig())
-    assert [h.kind for h in unchecked] == ['cylinder']
-    assert unchecked[0].diameter > 1.4 * 0.035
+
+
+@pytest.mark.parametrize(('box_sides', 'diameter', 'fits'), [
+    ((0.062, 0.035), 0.0634, False),  # the vitamin box's foot cylinder (45 % off)
+    ((0.067, 0.066), 0.0738, True),  # real mugs' boxes and retry cylinders (docs/perception)
+    ((0.064, 0.063), 0.0632, True),
+    ((0.065, 0.060), 0.0754, True),
+])
+def test_a_retry_cylinder_replaces_a_box_only_if_it_fits_its_footprint(box_sides, diameter,
+                                                                     fits):
+    # The footprint rule itself, on the measured cases: the vitamin-box fixture above no
+    # longer gets a cylinder at its foot since the first pass's grid left the table out
+    # (percep6), so it does not reach the rule.
+    empty = detector_module.ShellArray.concatenate([])
+    cylinder = detector_module.Handle('cylinder', np.zeros(3), UP, diameter / 2, 0.05, 0.8,
+                                      empty, 0, 100)
+    box = detector_module.Handle('box', np.zeros(3), UP, min(box_sides) / 2, 0.1, 0.6, empty,
+                                 0, 100, box_size=np.array([*box_sides, 0.1]),
+                                 box_rotation=np.eye(3))
+    assert detector_module._fits_footprint(cylinder, box) is fits
 
 
 def test_a_table_alone_gives_no_handle():

@@ -61,6 +61,12 @@ from ar601m_grasp.perception.table import TablePlane, cluster_on_grid, fit_table
 # mugs (a Kinect flattens curved surfaces; the handle loop widens the long side by 9-14 %);
 # a simulated vitamin box (62 x 35 mm) got a cylinder 63 mm across at its foot: 45 % off.
 FOOTPRINT_TOLERANCE = 0.3
+# A box is fitted to at most this many of an object's voxel points, an even stride over
+# them: the fit's cost grows with the points (2.5 ms for a 5,200-point tin on a real scan,
+# 1.4 ms for every second point) and a strided half gave the same box to 0.5 mm and its fit
+# fraction to 0.01 (measured on learn33's four objects). Simulated grasp objects have fewer
+# points (their boxes are unchanged).
+BOX_FIT_MAX_POINTS = 2_000
 
 
 class _Clock:
@@ -189,7 +195,8 @@ def detect_handles(points_base, config: HandleDetectorConfig | None = None, *,
         count = len(chosen)
         samples, sample_labels = object_points[chosen], object_labels[chosen]
         patches, curvature_radius, curved = _first_pass(
-            samples, sample_labels, base_points, base_labels, base_weights, config)
+            samples, sample_labels, object_points, object_labels, grid.counts[on_object],
+            config)
     clock.count('samples', count)
     clock.count('curved', int(np.count_nonzero(curved)))
     with clock('quadric2'):
@@ -364,14 +371,18 @@ def _sample_per_cluster(labels: np.ndarray, num_clusters: int, config: HandleDet
     return np.sort(np.concatenate([chosen, *extra]))
 
 
-def _first_pass(samples, labels, base_points, base_labels, base_weights,
+def _first_pass(samples, labels, object_points, object_labels, object_weights,
                 config: HandleDetectorConfig):
     """Quadrics at the first radius: (patches, curvature radius [m], which go on).
 
+    Its grid holds the objects' points only, not the table near them: a fit reads its own
+    cluster's points, so the table's only took places among a neighbourhood's
+    max_neighbours nearest (at an object's foot), and they are most of a real scan's base
+    grid (that grid, with the table, took about a tenth of a real frame's CPU time).
     A sample goes on to the second pass if its curvature radius is near the target's, or
     if its patch is too flat to tell at this radius (then it is looked at with the largest).
     """
-    level = build_level(base_points, base_labels, base_weights,
+    level = build_level(object_points, object_labels, object_weights,
                         radius=config.neighbourhood_radius,
                         points_per_radius=config.points_per_radius,
                         min_voxel=config.voxel_size)
@@ -435,7 +446,11 @@ def _second_pass(samples, labels, curvature_radius, base_points, base_labels, ba
 
 def _box_handle(points: np.ndarray, normals: np.ndarray, table: TablePlane, cluster_id: int,
                 config: HandleDetectorConfig) -> Handle | None:
-    box = fit_upright_box(points, normals, table, side_normal_cos=config.box_side_normal_cos,
+    """The box handle of an object's points (N, 3) [m] (a stride of at most
+    BOX_FIT_MAX_POINTS of them fitted) with normals (M, 3) of its samples, or None."""
+    stride = max(1, -(-len(points) // BOX_FIT_MAX_POINTS))
+    box = fit_upright_box(points[::stride], normals, table,
+                          side_normal_cos=config.box_side_normal_cos,
                           fit_distance=config.box_fit_distance)
     if box is None or box.fit_fraction < config.box_min_fit_fraction:
         return None
@@ -445,5 +460,5 @@ def _box_handle(points: np.ndarray, normals: np.ndarray, table: TablePlane, clus
     return Handle('box', frozen_array(box.center),
                   frozen_array(canonical_axis(box.rotation[:, 2])), short_side / 2, height,
                   box.fit_fraction * config.box_score_scale, ShellArray.concatenate([]),
-                  cluster_id, box.num_points,
+                  cluster_id, len(points),
                   box_size=frozen_array(box.size), box_rotation=frozen_array(box.rotation))
