@@ -128,6 +128,27 @@ def test_boxes_give_a_box_handle_with_the_right_width(size, yaw):
     assert len(handle.shells) == 0
 
 
+def test_a_big_box_is_fitted_to_a_stride_of_its_points_with_the_same_answer(monkeypatch):
+    # A carton 90 x 60 x 200 mm has more voxel points than the box fit takes (the stride is
+    # exercised); its box from the stride agrees with the fit to every point, and the
+    # handle still counts all of the object's points.
+    size = (0.090, 0.060, 0.200)
+    box = synthetic.upright_box(XY, size, 0.4)
+    cloud = _render(box, seed=5)
+    cap = detector_module.BOX_FIT_MAX_POINTS
+    strided = detect_handles(cloud, CONFIG)
+    monkeypatch.setattr(detector_module, 'BOX_FIT_MAX_POINTS', 10**9)
+    full = detect_handles(cloud, CONFIG)
+    assert [h.kind for h in strided] == [h.kind for h in full] == ['box']
+    assert full[0].num_points > cap
+    assert strided[0].num_points == full[0].num_points
+    np.testing.assert_allclose(strided[0].box_size, full[0].box_size, atol=0.001)
+    np.testing.assert_allclose(strided[0].center, full[0].center, atol=0.001)
+    assert strided[0].score == pytest.approx(full[0].score, abs=0.02)
+    np.testing.assert_allclose(strided[0].box_size, [max(size[:2]), min(size[:2]), size[2]],
+                               atol=0.005)
+
+
 def test_a_scene_with_a_bottle_and_a_box_gives_one_handle_per_object():
     bottle = synthetic.upright_cylinder(XY, 0.0325, 0.2)
     box = synthetic.upright_box((XY[0] + 0.05, XY[1] - 0.15), (0.06, 0.035, 0.11), 0.4)
