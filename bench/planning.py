@@ -22,6 +22,14 @@ commit before a change): the problems are drawn once (with this checkout's code)
 worker processes, one importing ``ar601m_grasp`` from ROOT and one from this checkout, plan
 them alternately, problem by problem, so that both see the same machine load; one table
 gives both columns and their ratio.
+
+``--learn-via-points K1,K2 --seed 1,2`` learns the planner's transit via points
+(``planner.VIA_POINTS``) on the problems of the seeds given (tuning seeds, not the reported
+seed 0) and prints them: each plan is made without via points; then K1 via points, each the one
+under which the most problems left have both straight edges (from the start, to the goal) free
+and a transit no slower than ``VIA_DURATION_RATIO`` times RRTConnect's (greedy cover: the best of
+the plans' waypoints, then ``VIA_SEARCH_STEPS`` random steps kept where they cover more); then
+K2 more by free edges alone, for the problems still left.
 """
 
 from __future__ import annotations
@@ -54,6 +62,8 @@ from ar601m_grasp.planning import (  # noqa: E402
     SceneConfig,
     SceneObject,
 )
+from ar601m_grasp.planning.rrt import edge_states  # noqa: E402
+from ar601m_grasp.planning.timing import SmoothPath  # noqa: E402
 from ar601m_grasp.robot.ik import IkConfig, IkSolver  # noqa: E402
 from ar601m_grasp.robot.model import RobotModel  # noqa: E402
 
@@ -68,6 +78,11 @@ REACH_IK = IkConfig(time_budget=0.01)  # the reachability test's IK: more time t
 TARGET_MEDIAN_MS = 10.0  # issue 17 (p95: TARGET_P95_MS)
 TARGET_P95_MS = 25.0
 CHECKER_SAMPLES = 5000
+# --learn-via-points: see the module docstring.
+VIA_DURATION_RATIO = 1.03
+VIA_MARGIN = 0.1  # [rad] via points kept this far inside the joint limits
+VIA_SEARCH_STEPS = 150
+VIA_STEP_RAD = (0.3, 0.1)  # random step size, in the first and the second half of the search
 
 
 @dataclass(frozen=True)
@@ -176,6 +191,62 @@ def checker_rate(planner: ArmPlanner, seed: int) -> tuple[float, float]:
 
 
 STAGES = ('ik', 'rrt', 'simplify', 'cartesian', 'smoothing')
+
+
+def learn_via_points(problems: list[Problem], counts: tuple[int, int], seed: int = 0
+                     ) -> list[np.ndarray]:
+    """Via points for the transit (see the module docstring): ``counts[0]`` that keep the
+    transit within VIA_DURATION_RATIO of RRTConnect's, then ``counts[1]`` by free edges."""
+    model = RobotModel()
+    planner = ArmPlanner(model, SceneConfig(), PlannerConfig(), via_points=np.empty((0, 7)))
+    resolution = planner.config.collision_resolution
+    goals, durations, waypoints, checkers = [], [], [], []
+    for problem in problems:
+        result = plan(planner, problem, 1.0, True)
+        if not result.success:
+            continue
+        transit = result.segments[0]
+        goals.append(transit.waypoints[-1])
+        durations.append(float(result.trajectory.times[transit.last_sample]))
+        waypoints += list(transit.waypoints[1:-1])
+        checkers.append(planner.scene.with_object(problem.target_object).batch_checker(
+            CollisionMode.TRANSIT))
+    start = problems[0].start
+    low, high = model.arm_lower + VIA_MARGIN, model.arm_upper - VIA_MARGIN
+    candidates = [q for q in waypoints if np.all(q >= low) and np.all(q <= high)]
+
+    def free(checker, a: np.ndarray, b: np.ndarray) -> bool:
+        count = max(1, int(np.ceil(np.linalg.norm(b - a) / resolution)))
+        return checker.all_free(edge_states(a, b, count))
+
+    def covers(via: np.ndarray, left: np.ndarray, timed: bool) -> np.ndarray:
+        out = np.zeros(len(goals), dtype=bool)
+        if np.any(via < low) or np.any(via > high):
+            return out
+        for j in np.flatnonzero(left):
+            if free(checkers[j], via, goals[j]) and free(checkers[j], start, via):
+                out[j] = not timed or planner.timer.time(SmoothPath(np.stack(
+                    [start, via, goals[j]]))).duration <= VIA_DURATION_RATIO * durations[j]
+        return out
+
+    rng = np.random.default_rng(seed)
+    covered = np.zeros(len(goals), dtype=bool)
+    chosen = []
+    for timed in [True] * counts[0] + [False] * counts[1]:
+        gains = [int(covers(q, ~covered, timed).sum()) for q in candidates]
+        best, gain = candidates[int(np.argmax(gains))], max(gains)
+        for step in range(VIA_SEARCH_STEPS):
+            sigma = VIA_STEP_RAD[0] if step < VIA_SEARCH_STEPS // 2 else VIA_STEP_RAD[1]
+            trial = best + rng.normal(0.0, sigma, model.n_arm)
+            trial_gain = int(covers(trial, ~covered, timed).sum())
+            if trial_gain > gain:
+                best, gain = trial, trial_gain
+        covered |= covers(best, ~covered, timed)
+        chosen.append(np.round(best, 3))
+        print(f'via point {np.round(best, 3).tolist()}: {gain} more problems '
+              f'({"timed" if timed else "free edges"}), {int(covered.sum())} of {len(goals)}',
+              flush=True)
+    return chosen
 
 
 def plan(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool):
@@ -342,7 +413,8 @@ def profile(planner: ArmPlanner, problems: list[Problem], timeout: float, seeded
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--problems', type=int, default=100)
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--seed', type=str, default='0',
+                        help='problem seed; with --learn-via-points, several: 1,2')
     parser.add_argument('--timeout', type=float, default=1.0, help='per plan [s]')
     parser.add_argument('--baseline', type=Path, default=None, metavar='ROOT',
                         help='another checkout to compare with, alternately')
@@ -352,9 +424,23 @@ def main() -> None:
                         help="cProfile the plans (CPU clock) and print the parts' shares")
     parser.add_argument('--code', type=Path, default=None, metavar='ROOT',
                         help='with --profile: the checkout whose code is profiled')
+    parser.add_argument('--learn-via-points', type=str, default=None, metavar='K1,K2',
+                        help='learn K1 timed and K2 free-edge via points (module docstring)')
     parser.add_argument('--worker', nargs=2, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     seeded = not args.no_seeds
+    seeds = [int(seed) for seed in args.seed.split(',')]
+    if args.learn_via_points is not None:
+        first, second = (int(k) for k in args.learn_via_points.split(','))
+        drafter = ArmPlanner(RobotModel(), SceneConfig(), PlannerConfig())
+        problems = [p for seed in seeds for p in make_problems(drafter, args.problems, seed)[0]]
+        via_points = learn_via_points(problems, (first, second))
+        print('VIA_POINTS = (\n' + ''.join(f'    {tuple(q.tolist())},\n' for q in via_points)
+              + ')')
+        return
+    if len(seeds) != 1:
+        parser.error('--seed takes one seed unless --learn-via-points is given')
+    args.seed = seeds[0]
     if args.worker is not None:
         worker(Path(args.worker[1]), args.timeout, seeded)
         return

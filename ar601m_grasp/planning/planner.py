@@ -52,6 +52,23 @@ MAX_DENSIFY = 4
 # first, then the path found at the resolution itself (rrt.JointSpacePlanner, lazy_coarsening):
 # chosen on bench/planning.py's problems (seed 0), see docs/speed.md, third pass.
 LAZY_EDGE_COARSENING = 2
+# Via points of the transit (rrt.JointSpacePlanner, via_points), tried in this order before
+# RRTConnect: the AR-601M's arm starts hanging beside the table and its goals lie above it, and
+# shortcut RRTConnect paths between the two pass near a few configurations (the arm raised and
+# turned out over the table edge). Learned on bench/planning.py's tuning problems (seeds 1-2,
+# 200 problems; `bench/planning.py --learn-via-points 3 --seed 1,2`): each is the configuration
+# whose edges from the start and to the goals are free for the most problems the ones before it
+# leave (greedy cover, then a random local search, 0.1 rad inside the limits). They cost two
+# edges where they fit; where none does, the search runs as before. See docs/speed.md, fourth
+# pass.
+VIA_POINTS = (
+    (-0.574, 0.774, -1.003, 1.034, -0.968, -0.752, -0.337),
+    (-0.192, 1.22, -0.511, 0.572, 0.939, -0.574, 0.299),
+    (-0.636, 0.983, -0.947, 1.033, 0.169, -0.226, 0.218),
+    (-0.639, 1.367, -1.579, 0.871, -1.32, 0.773, -0.787),
+    (-0.667, 1.837, -1.561, 1.256, -1.074, -1.022, -0.254),
+    (-0.799, 0.038, -0.457, 1.831, 0.618, -0.997, 0.799),
+)
 # Planners kept per hand shape (each has its own scene, ~5 ms to build) by their users.
 MAX_HAND_SHAPES = 8
 
@@ -113,12 +130,16 @@ class ArmPlanner:
         ik_config: the IK solver's tolerances and budget.
         finger_active: the hand's active finger angles while the arm moves (5,) [rad]
             (its scene's hand hulls); default: the open hand.
+        via_points: the transit's via points (K, n_arm) [rad] within the joint limits, tried
+            in order before RRTConnect (see VIA_POINTS, the default for a 7-joint arm; an
+            empty array: none, RRTConnect for every transit).
     """
 
     def __init__(self, model: RobotModel, scene_config: SceneConfig | None = None,
                  planner_config: PlannerConfig | None = None, *,
                  ik_config: IkConfig | None = None,
-                 finger_active: np.ndarray | None = None) -> None:
+                 finger_active: np.ndarray | None = None,
+                 via_points: np.ndarray | None = None) -> None:
         self.model = model
         self.config = planner_config or PlannerConfig()
         if len(self.config.acceleration_limits) != model.n_arm:
@@ -127,6 +148,18 @@ class ArmPlanner:
                 f'{list(model.arm_joint_names)}), got {len(self.config.acceleration_limits)}')
         self.scene = PlanningScene(model, scene_config, finger_active=finger_active)
         self.ik = IkSolver(model, config=ik_config)
+        if via_points is None:  # the AR-601M's, for an arm of its joint count
+            via_points = np.array([q for q in VIA_POINTS if len(q) == model.n_arm])
+        via_points = check_finite('via_points', via_points)
+        self.via_points = check_finite(
+            'via_points', via_points.reshape(0, model.n_arm) if via_points.size == 0
+            else via_points, shape=(-1, model.n_arm))
+        outside = np.flatnonzero(np.any((self.via_points < model.arm_lower)
+                                        | (self.via_points > model.arm_upper), axis=1))
+        if len(outside):
+            raise InvalidInputError(f'via points {outside.tolist()} lie outside the joint '
+                                    f'limits of {list(model.arm_joint_names)}: '
+                                    f'[{model.arm_lower.tolist()}, {model.arm_upper.tolist()}]')
         self.palm_normal = palm_normal(model, self.scene.config.palm_hull_fingers)
         self.pinch_palm = pinch_point(model)
         self.timer = TrajectoryTimer(
@@ -202,7 +235,7 @@ class ArmPlanner:
                 resolution=self.config.collision_resolution,
                 planner_range=self.config.planner_range,
                 motion_valid=scene.batch_checker(CollisionMode.TRANSIT).all_free,
-                lazy_coarsening=LAZY_EDGE_COARSENING)
+                lazy_coarsening=LAZY_EDGE_COARSENING, via_points=self.via_points)
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 raise PlanningError(f'the timeout of {timeout:.3f} s passed before RRTConnect '

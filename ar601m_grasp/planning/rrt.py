@@ -142,13 +142,18 @@ class JointSpacePlanner:
             The answer is a path every edge of which passed the full test, as with c = 1; most
             of a plan's states were the edges of the trees and shortcuts that were valid, which
             the first pass tests at 1/c of the cost.
+        via_points: configurations (K, n) [rad] within the limits, tried in order before the
+            search (with a batch test): the path start, via point, goal whose two straight
+            edges pass the full test is taken (then shortcut) if there is one. A start on one
+            side of an obstacle and goals on the other (the arm beside the table, goals above
+            it) share such a way round, which costs two edges' states instead of the trees'.
     """
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray,
                  is_valid: Callable[[Sequence[float]], bool], *, resolution: float,
                  planner_range: float,
                  motion_valid: Callable[[np.ndarray], bool] | None = None,
-                 lazy_coarsening: int = 1) -> None:
+                 lazy_coarsening: int = 1, via_points: np.ndarray | None = None) -> None:
         self.lower = check_finite('lower', lower, shape=(-1,))
         self.upper = check_finite('upper', upper, shape=self.lower.shape)
         if np.any(self.upper <= self.lower):
@@ -160,6 +165,13 @@ class JointSpacePlanner:
             raise InvalidInputError(f'lazy_coarsening must be an integer >= 1, got '
                                     f'{lazy_coarsening}')
         self.n = len(self.lower)
+        self.via_points = np.empty((0, self.n)) if via_points is None else check_finite(
+            'via_points', via_points, shape=(-1, self.n))
+        outside = np.flatnonzero(np.any((self.via_points < self.lower)
+                                        | (self.via_points > self.upper), axis=1))
+        if len(outside):
+            raise InvalidInputError(f'via points {outside.tolist()} lie outside the joint '
+                                    f'limits [{self.lower.tolist()}, {self.upper.tolist()}]')
         self.lazy_coarsening = int(lazy_coarsening) if motion_valid is not None else 1
         self.planner_range = planner_range
         self._space = ob.RealVectorStateSpace(self.n)
@@ -184,7 +196,8 @@ class JointSpacePlanner:
              seed: int | None = None) -> JointPath:
         """A collision-free path from ``start`` (n,) to the nearest reachable row of ``goals``
         (K, n) [rad], shortcut for ``simplify_time`` [s]; with a batch test, the straight edge
-        to the first goal it reaches free, if there is one (no search then).
+        to the first goal it reaches free, if there is one (no search then), else the first
+        free way through a via point (``_via``; shortcut, no search either).
 
         With ``seed``, the search and the shortcutting sample from ``seed_ompl(seed)``: the
         same call gives the same path as long as neither runs out of time. Without, they
@@ -205,10 +218,16 @@ class JointSpacePlanner:
             waypoints = np.stack([start, goals[direct]])
             return JointPath(waypoints=waypoints, goal_index=direct, planning_time=0.0,
                              simplify_time=0.0)
+        began = time.perf_counter()
+        via = self._via(start, goals)
+        if via is not None:
+            stage = time.perf_counter()
+            path = self._shortcut_checked(via, stage + simplify_time, shortcut_passes, seed)
+            return self._joint_path(path, start, goals, planning_time=stage - began,
+                                    simplify_time=time.perf_counter() - stage)
         if self._validator is None or self.lazy_coarsening == 1:
             return self._search(start, goals, timeout=timeout, simplify_time=simplify_time,
                                 shortcut_passes=shortcut_passes, seed=seed)[0]
-        began = time.perf_counter()
         self._validator.coarsening = self.lazy_coarsening
         try:
             lazy, raw = self._search(start, goals, timeout=timeout, simplify_time=simplify_time,
@@ -293,13 +312,20 @@ class JointSpacePlanner:
             path.append(self._state(q))
         return path
 
-    def _path_valid(self, waypoints: np.ndarray) -> bool:
+    def _path_valid(self, waypoints: np.ndarray,
+                    known: frozenset[tuple[bytes, bytes]] = frozenset()) -> bool:
         """True if every edge of ``waypoints`` (N, n) passes the batch test at the states
-        OMPL's motion validator tests on it (one batch for the whole path)."""
+        OMPL's motion validator tests on it (one batch for the whole path); the edges in
+        ``known`` (``_edge_keys``: passed that test already) are not tested again."""
         assert self._motion_valid is not None
-        edges = [edge_states(a, b, max(1, int(self._space.validSegmentCount(
-            self._state(a), self._state(b))))) for a, b in zip(waypoints[:-1], waypoints[1:])]
+        edges = [self._edge(a, b) for a, b in zip(waypoints[:-1], waypoints[1:])
+                 if (a.tobytes(), b.tobytes()) not in known]
         return not edges or self._motion_valid(np.vstack(edges))
+
+    def _edge(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The states OMPL's motion validator tests on the edge from ``a`` to ``b`` (n,)."""
+        count = max(1, int(self._space.validSegmentCount(self._state(a), self._state(b))))
+        return edge_states(a, b, count)
 
     def _direct(self, start: np.ndarray, goals: np.ndarray) -> int | None:
         """The first of ``goals`` whose straight edge from ``start`` is free (the states
@@ -307,12 +333,56 @@ class JointSpacePlanner:
         and the shortcutting would only find that edge at more cost."""
         if self._motion_valid is None:
             return None
-        first = self._state(start)
         for index, goal in enumerate(goals):
-            count = max(1, int(self._space.validSegmentCount(first, self._state(goal))))
-            if self._motion_valid(edge_states(start, goal, count)):
+            if self._motion_valid(self._edge(start, goal)):
                 return index
         return None
+
+    def _via(self, start: np.ndarray, goals: np.ndarray) -> np.ndarray | None:
+        """start, via point, goal (3, n): the first of ``via_points`` (in order) with a free
+        edge to one of ``goals`` (in order) and from ``start``, both at the states OMPL's
+        motion validator tests; None if there is none (or no batch test). A via point's
+        edges to the goals are tested first: they are where the via points differ, and a
+        blocked edge fails after a few states (the bisection order)."""
+        if self._motion_valid is None:
+            return None
+        for via in self.via_points:
+            reached: bool | None = None  # whether the edge from the start is free
+            for goal in goals:
+                if not self._motion_valid(self._edge(via, goal)):
+                    continue
+                if reached is None:
+                    reached = self._motion_valid(self._edge(start, via))
+                if not reached:
+                    break
+                return np.stack([start, via, goal])
+        return None
+
+    def _shortcut_checked(self, raw: np.ndarray, deadline: float, max_passes: int,
+                          seed: int | None) -> og.PathGeometric:
+        """``raw`` (N, n), a path whose edges passed the full test, shortcut: at the lazy
+        coarsening, then the result's new edges tested at the full resolution; should that
+        fail, shortcut again at the full resolution (as ``plan`` does a tree's path)."""
+        path = self._geometric(raw)
+        if seed is not None:
+            seed_ompl(seed)
+        if self._validator is None or self.lazy_coarsening == 1:
+            self._shortcut(path, deadline, max_passes)
+            return path
+        began = time.perf_counter()
+        self._validator.coarsening = self.lazy_coarsening
+        try:
+            self._shortcut(path, deadline, max_passes)
+        finally:
+            self._validator.coarsening = 1
+        known = frozenset((a.tobytes(), b.tobytes()) for a, b in zip(raw[:-1], raw[1:]))
+        if self._path_valid(self._waypoints(path), known):
+            return path
+        path = self._geometric(raw)
+        if seed is not None:
+            seed_ompl(seed)
+        self._shortcut(path, deadline + (time.perf_counter() - began), max_passes)
+        return path
 
     def _shortcut(self, path: og.PathGeometric, deadline: float, max_passes: int) -> None:
         """Shortcut ``path`` in place until no pass helps, ``max_passes`` passes ran, or
