@@ -54,20 +54,21 @@ MAX_DENSIFY = 4
 LAZY_EDGE_COARSENING = 2
 # Via points of the transit (rrt.JointSpacePlanner, via_points), tried in this order before
 # RRTConnect: the AR-601M's arm starts hanging beside the table and its goals lie above it, and
-# shortcut RRTConnect paths between the two pass near a few configurations (the arm raised and
-# turned out over the table edge). Learned on bench/planning.py's tuning problems (seeds 1-2,
-# 200 problems; `bench/planning.py --learn-via-points 3 --seed 1,2`): each is the configuration
-# whose edges from the start and to the goals are free for the most problems the ones before it
-# leave (greedy cover, then a random local search, 0.1 rad inside the limits). They cost two
-# edges where they fit; where none does, the search runs as before. See docs/speed.md, fourth
-# pass.
+# the shortcut RRTConnect paths between the two pass near a few configurations (the arm raised
+# and turned out over the table's near edge). Learned on bench/planning.py's tuning problems
+# (`bench/planning.py --learn-via-points 4,3 --seed 1,2 --problems 100`, 200 problems, none of
+# the reported seed 0's): the first four each let the most problems left reach their goal by
+# two free edges with a transit no slower than 1.03 times RRTConnect's (164 of 200), the last
+# three by free edges alone (187 of 200). On seed 0's 100 problems 89 transits go through one;
+# the others are searched as before. See docs/speed.md, fourth pass.
 VIA_POINTS = (
-    (-0.574, 0.774, -1.003, 1.034, -0.968, -0.752, -0.337),
-    (-0.192, 1.22, -0.511, 0.572, 0.939, -0.574, 0.299),
-    (-0.636, 0.983, -0.947, 1.033, 0.169, -0.226, 0.218),
-    (-0.639, 1.367, -1.579, 0.871, -1.32, 0.773, -0.787),
-    (-0.667, 1.837, -1.561, 1.256, -1.074, -1.022, -0.254),
-    (-0.799, 0.038, -0.457, 1.831, 0.618, -0.997, 0.799),
+    (-0.685, 0.936, -1.023, 0.991, -0.795, 0.51, -0.475),
+    (-0.572, 1.379, -1.344, 1.234, -1.016, -0.749, -0.116),
+    (-0.433, 1.083, -0.763, 0.371, -0.697, 0.593, -0.485),
+    (-0.598, 0.639, -0.924, 0.799, -0.141, -0.143, -0.574),
+    (-0.664, 1.059, -1.49, 1.053, -0.666, 0.461, -0.524),
+    (-0.675, 1.01, -1.15, 0.348, 0.941, 0.407, 0.158),
+    (-0.642, 1.361, -1.182, 1.01, -1.202, -0.569, 0.101),
 )
 # Planners kept per hand shape (each has its own scene, ~5 ms to build) by their users.
 MAX_HAND_SHAPES = 8

@@ -147,7 +147,7 @@ class BatchChecker:
     def __init__(self, shared: _SharedPool, margins: np.ndarray, active: np.ndarray,
                  counter: _CheckCounter) -> None:
         """``margins``: the paddings as a symmetric matrix over the pool's geometries [m]
-        (``_margin_matrix``); ``active`` (bool) per collision pair."""
+        (``_margins_of``); ``active`` (bool) per collision pair."""
         self._margins = margins
         self._active = np.array(active, dtype=bool)
         self._shared = shared
@@ -243,13 +243,20 @@ class PlanningScene:
         allowed = set(self.allowed_pairs)
         self.pairs = [p for p in self._candidate_pairs(bodies)
                       if (p.first, p.second) not in allowed]
-        for pair in self.pairs:
-            self.geometry_model.addCollisionPair(pin.CollisionPair(
-                self.body_names.index(pair.first), self.body_names.index(pair.second)))
+        # Indices by a dict and modes by each pair's (shared) frozenset: a scene per plan, and
+        # tuple.index and enum hashing per pair were half of its ~0.4 ms.
+        index = {name: k for k, name in enumerate(self.body_names)}
+        first = [index[pair.first] for pair in self.pairs]
+        second = [index[pair.second] for pair in self.pairs]
+        for a, b in zip(first, second):
+            self.geometry_model.addCollisionPair(pin.CollisionPair(a, b))
         self._pair_paddings = np.array([pair.padding for pair in self.pairs])
-        self._margins = _margin_matrix(self.geometry_model, self._pair_paddings)
-        self._pair_modes = {mode: np.array([mode in pair.modes for pair in self.pairs],
-                                           dtype=bool) for mode in CollisionMode}
+        self._margins = _margins_of(len(bodies), first, second, self._pair_paddings)
+        flags = {modes: [mode in modes for mode in CollisionMode]
+                 for modes in {pair.modes for pair in self.pairs}}
+        table = np.array([flags[pair.modes] for pair in self.pairs],
+                         dtype=bool).reshape(-1, len(CollisionMode))
+        self._pair_modes = {mode: table[:, k].copy() for k, mode in enumerate(CollisionMode)}
         # Made on first use (a scene per plan uses one or two of the three modes here).
         self._geometry_data: dict[CollisionMode, pin.GeometryData] = {}
         self._batch_checkers: dict[tuple[CollisionMode, float], BatchChecker] = {}
@@ -517,16 +524,14 @@ def _pair_memo(urdf: str, mtime_ns: int, size: int, arm_joints: tuple[str, ...],
     return {}
 
 
-def _margin_matrix(geometry_model: pin.GeometryModel, paddings: np.ndarray) -> np.ndarray:
-    """The symmetric matrix over the geometries (G, G) [m] whose entry of each collision
-    pair is its padding (``paddings``, one per pair, in order): the form
-    ``GeometryData.setSecurityMargins`` takes."""
-    pairs = geometry_model.collisionPairs
-    first = np.array([pair.first for pair in pairs], dtype=int)
-    second = np.array([pair.second for pair in pairs], dtype=int)
-    matrix = np.zeros((len(geometry_model.geometryObjects),) * 2)
-    matrix[first, second] = paddings
-    matrix[second, first] = paddings
+def _margins_of(count: int, first: Sequence[int], second: Sequence[int],
+                paddings: np.ndarray) -> np.ndarray:
+    """The symmetric matrix over ``count`` geometries (G, G) [m] whose entry of each
+    collision pair (geometry indices ``first``, ``second`` (P,)) is its padding
+    (``paddings`` (P,)): the form ``GeometryData.setSecurityMargins`` takes."""
+    matrix = np.zeros((count, count))
+    matrix[np.asarray(first, dtype=int), np.asarray(second, dtype=int)] = paddings
+    matrix[np.asarray(second, dtype=int), np.asarray(first, dtype=int)] = paddings
     return matrix
 
 
