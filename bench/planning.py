@@ -257,13 +257,19 @@ def plan(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool):
 
 
 def plan_one(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool) -> dict:
-    """One plan's figures: success, wall and CPU (thread) time [s], stages [s], checks."""
+    """One plan's figures: success, wall and CPU (thread) time [s], stages [s], checks, and
+    the motion's durations [s] (the whole trajectory, the transit; NaN on failure)."""
     cpu = time.thread_time()
     result = plan(planner, problem, timeout, seeded)
+    cpu = time.thread_time() - cpu
+    motion = transit = float('nan')
+    if result.success and result.trajectory is not None:
+        motion = result.trajectory.duration
+        transit = float(result.trajectory.times[result.segments[0].last_sample])
     return {'success': result.success, 'wall': result.planning_time,
-            'cpu': time.thread_time() - cpu, 'checks': result.collision_checks,
+            'cpu': cpu, 'checks': result.collision_checks,
             'stages': {name: result.timings[name] for name in STAGES},
-            'message': result.message}
+            'motion': motion, 'transit': transit, 'message': result.message}
 
 
 def save_problems(problems: list[Problem], path: Path) -> None:
@@ -335,6 +341,10 @@ def summary(runs: list[dict]) -> dict[str, float]:
     for name in STAGES:
         figures[f'stage {name} median'] = float(
             np.median([r['stages'][name] for r in ok]) * 1e3) if ok else float('nan')
+    # The motions planned (a faster plan of a slower motion is no gain): in seconds.
+    for name in ('motion', 'transit'):
+        figures[f'{name} duration mean'] = float(np.mean([r[name] for r in ok])) \
+            if ok and name in ok[0] else float('nan')
     return figures
 
 
@@ -348,11 +358,14 @@ def print_comparison(baseline: Path, results: dict[str, list[dict]], problems: l
     print('| metric | baseline | this | this / baseline |')
     print('|---|---:|---:|---:|')
     for key in base:
-        unit = '' if key in ('success', 'checks median') else ' ms'
+        unit = '' if key in ('success', 'checks median') else (
+            ' s' if 'duration' in key else ' ms')
         b, t = base[key], this[key]
         ratio = f'{t / b:.2f}' if b > 0 else '-'
         if key == 'success':
             print(f'| success | {b:.0f}/{count} | {t:.0f}/{count} | |')
+        elif unit == ' s':
+            print(f'| {key} | {b:.3f}{unit} | {t:.3f}{unit} | {ratio} |')
         else:
             print(f'| {key} | {b:.1f}{unit} | {t:.1f}{unit} | {ratio} |')
     lost = [k for k, (b, t) in enumerate(zip(results['baseline'], results['this']))
@@ -489,6 +502,9 @@ def main() -> None:
     for name, value in stages.items():
         print(f'| stage {name}, median | {value:.1f} ms | |')
     print(f'| collision checks per plan, median | {np.median(checks):.0f} | |')
+    if ok:
+        print(f'| motion duration, mean (whole trajectory) | '
+              f'{np.mean([r.trajectory.duration for r in ok if r.trajectory]):.3f} s | |')
     print(f'| collision checks per second, checker alone | {rate:,.0f} ({cost_us:.1f} us '
           'per state) | |')
     print(f'| collision checks per second, while planning | '
