@@ -118,9 +118,11 @@ def spline_values(spline: PPoly, s: np.ndarray, nu: int = 0) -> np.ndarray:
     """``spline(s, nu)`` for the path positions ``s`` (K,) [rad]: the values (K, n) of the
     nu-th derivative, by scipy's own evaluation without ``PPoly.__call__``'s input handling
     (that was three quarters of a call here, ~13 calls a segment; the test compares both:
-    ``_evaluate`` is scipy's private method, so a scipy that changed it fails that test)."""
+    ``_evaluate`` is scipy's private method, so a scipy that changed it fails that test). The
+    width comes from the private coefficient array as well: the public ``c`` converts it
+    through scipy's array API layer on every access, ~40 % of this call."""
     s = np.ascontiguousarray(s, dtype=np.float64)
-    out = np.empty((len(s), spline.c.shape[2]))
+    out = np.empty((len(s), spline._c.shape[2]))
     spline._evaluate(s, nu, spline.extrapolate, out)
     return out
 
