@@ -198,7 +198,8 @@ def learn_via_points(problems: list[Problem], counts: tuple[int, int], seed: int
     """Via points for the transit (see the module docstring): ``counts[0]`` that keep the
     transit within VIA_DURATION_RATIO of RRTConnect's, then ``counts[1]`` by free edges."""
     model = RobotModel()
-    planner = ArmPlanner(model, SceneConfig(), PlannerConfig(), via_points=np.empty((0, 7)))
+    planner = ArmPlanner(model, SceneConfig(), PlannerConfig(),
+                         via_points=np.empty((0, model.n_arm)))
     resolution = planner.config.collision_resolution
     goals, durations, waypoints, checkers = [], [], [], []
     for problem in problems:
