@@ -316,7 +316,8 @@ class JointSpacePlanner:
                     known: frozenset[tuple[bytes, bytes]] = frozenset()) -> bool:
         """True if every edge of ``waypoints`` (N, n) passes the batch test at the states
         OMPL's motion validator tests on it (one batch for the whole path); the edges in
-        ``known`` (``_edge_keys``: passed that test already) are not tested again."""
+        ``known``, as the bytes of their ends (``a.tobytes(), b.tobytes()``), passed that
+        test already and are not tested again."""
         assert self._motion_valid is not None
         edges = [self._edge(a, b) for a, b in zip(waypoints[:-1], waypoints[1:])
                  if (a.tobytes(), b.tobytes()) not in known]
