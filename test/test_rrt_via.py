@@ -105,8 +105,10 @@ def test_via_points_outside_the_limits_or_misshaped_are_refused(robot_model):
         _planner(np.array([OVER, [0.0, 1.5]]))
     with pytest.raises(ValueError, match=r'via_points must have shape \(-1, 2\)'):
         _planner(np.zeros((2, 3)))
-    with pytest.raises(ValueError, match='lie outside the joint limits of'):
+    with pytest.raises(ValueError, match=r'via points \[0\] lie outside the joint limits'):
         ArmPlanner(robot_model, via_points=np.full((1, robot_model.n_arm), 9.0))
+    with pytest.raises(ValueError, match=r'via_points must have shape \(-1, 7\)'):
+        ArmPlanner(robot_model, via_points=np.zeros(5))
 
 
 def test_the_shipped_via_points_lie_inside_the_limits_and_are_used(robot_model):

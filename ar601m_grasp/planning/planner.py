@@ -32,7 +32,7 @@ from ar601m_grasp.errors import InvalidInputError, PlanningError, UnreachableErr
 from ar601m_grasp.planning.cartesian import cartesian_path, lift_path
 from ar601m_grasp.planning.config import PlannerConfig, SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject
-from ar601m_grasp.planning.rrt import JointSpacePlanner
+from ar601m_grasp.planning.rrt import JointSpacePlanner, checked_via_points
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.planning.timing import (
     SmoothPath,
@@ -151,16 +151,7 @@ class ArmPlanner:
         self.ik = IkSolver(model, config=ik_config)
         if via_points is None:  # the AR-601M's, for an arm of its joint count
             via_points = np.array([q for q in VIA_POINTS if len(q) == model.n_arm])
-        via_points = check_finite('via_points', via_points)
-        self.via_points = check_finite(
-            'via_points', via_points.reshape(0, model.n_arm) if via_points.size == 0
-            else via_points, shape=(-1, model.n_arm))
-        outside = np.flatnonzero(np.any((self.via_points < model.arm_lower)
-                                        | (self.via_points > model.arm_upper), axis=1))
-        if len(outside):
-            raise InvalidInputError(f'via points {outside.tolist()} lie outside the joint '
-                                    f'limits of {list(model.arm_joint_names)}: '
-                                    f'[{model.arm_lower.tolist()}, {model.arm_upper.tolist()}]')
+        self.via_points = checked_via_points(via_points, model.arm_lower, model.arm_upper)
         self.palm_normal = palm_normal(model, self.scene.config.palm_hull_fingers)
         self.pinch_palm = pinch_point(model)
         self.timer = TrajectoryTimer(

@@ -110,6 +110,19 @@ def _bisection_order(count: int) -> np.ndarray:
     return np.array(order, dtype=np.float64)
 
 
+def checked_via_points(via_points, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``via_points`` as an array (K, n) [rad]: finite, a column per joint of the limits
+    ``lower``, ``upper`` (n,) and within them (nothing given: (0, n))."""
+    points = check_finite('via_points', via_points)
+    points = check_finite('via_points', points.reshape(0, len(lower)) if points.size == 0
+                          else points, shape=(-1, len(lower)))
+    outside = np.flatnonzero(np.any((points < lower) | (points > upper), axis=1))
+    if len(outside):
+        raise InvalidInputError(f'via points {outside.tolist()} lie outside the joint limits '
+                                f'[{lower.tolist()}, {upper.tolist()}]')
+    return points
+
+
 @dataclass(frozen=True)
 class JointPath:
     """An RRTConnect result: waypoints (N, n) [rad] from the start to one of the goals.
@@ -165,13 +178,8 @@ class JointSpacePlanner:
             raise InvalidInputError(f'lazy_coarsening must be an integer >= 1, got '
                                     f'{lazy_coarsening}')
         self.n = len(self.lower)
-        self.via_points = np.empty((0, self.n)) if via_points is None else check_finite(
-            'via_points', via_points, shape=(-1, self.n))
-        outside = np.flatnonzero(np.any((self.via_points < self.lower)
-                                        | (self.via_points > self.upper), axis=1))
-        if len(outside):
-            raise InvalidInputError(f'via points {outside.tolist()} lie outside the joint '
-                                    f'limits [{self.lower.tolist()}, {self.upper.tolist()}]')
+        self.via_points = checked_via_points(() if via_points is None else via_points,
+                                             self.lower, self.upper)
         self.lazy_coarsening = int(lazy_coarsening) if motion_valid is not None else 1
         self.planner_range = planner_range
         self._space = ob.RealVectorStateSpace(self.n)

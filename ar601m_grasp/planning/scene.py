@@ -245,9 +245,9 @@ class PlanningScene:
                       if (p.first, p.second) not in allowed]
         # Indices by a dict and modes by each pair's (shared) frozenset: a scene per plan, and
         # tuple.index and enum hashing per pair were half of its ~0.4 ms.
-        index = {name: k for k, name in enumerate(self.body_names)}
-        first = [index[pair.first] for pair in self.pairs]
-        second = [index[pair.second] for pair in self.pairs]
+        position = {name: k for k, name in enumerate(self.body_names)}
+        first = [position[pair.first] for pair in self.pairs]
+        second = [position[pair.second] for pair in self.pairs]
         for a, b in zip(first, second):
             self.geometry_model.addCollisionPair(pin.CollisionPair(a, b))
         self._pair_paddings = np.array([pair.padding for pair in self.pairs])
