@@ -29,7 +29,9 @@ seed 0) and prints them: each plan is made without via points; then K1 via point
 under which the most problems left have both straight edges (from the start, to the goal) free
 and a transit no slower than ``VIA_DURATION_RATIO`` times RRTConnect's (greedy cover: the best of
 the plans' waypoints, then ``VIA_SEARCH_STEPS`` random steps kept where they cover more); then
-K2 more by free edges alone, for the problems still left.
+K2 more by free edges alone, for the problems still left (fewer where one would cover none).
+The plans it learns from are made under time budgets, so a busy machine can change a few of
+them and with them the later picks: two runs at load 16-27 gave the same first via point.
 """
 
 from __future__ import annotations
@@ -242,6 +244,8 @@ def learn_via_points(problems: list[Problem], counts: tuple[int, int], seed: int
             trial_gain = int(covers(trial, ~covered, timed).sum())
             if trial_gain > gain:
                 best, gain = trial, trial_gain
+        if gain == 0:
+            break  # none covers any problem left
         covered |= covers(best, ~covered, timed)
         chosen.append(np.round(best, 3))
         print(f'via point {np.round(best, 3).tolist()}: {gain} more problems '
