@@ -22,6 +22,16 @@ commit before a change): the problems are drawn once (with this checkout's code)
 worker processes, one importing ``ar601m_grasp`` from ROOT and one from this checkout, plan
 them alternately, problem by problem, so that both see the same machine load; one table
 gives both columns and their ratio.
+
+``--learn-via-points K1,K2 --seed 1,2`` learns the planner's transit via points
+(``planner.VIA_POINTS``) on the problems of the seeds given (tuning seeds, not the reported
+seed 0) and prints them: each plan is made without via points; then K1 via points, each the one
+under which the most problems left have both straight edges (from the start, to the goal) free
+and a transit no slower than ``VIA_DURATION_RATIO`` times RRTConnect's (greedy cover: the best of
+the plans' waypoints, then ``VIA_SEARCH_STEPS`` random steps kept where they cover more); then
+K2 more by free edges alone, for the problems still left (fewer where one would cover none).
+The plans it learns from are made under time budgets, so a busy machine can change a few of
+them and with them the later picks: two runs at load 16-27 gave the same first via point.
 """
 
 from __future__ import annotations
@@ -54,6 +64,8 @@ from ar601m_grasp.planning import (  # noqa: E402
     SceneConfig,
     SceneObject,
 )
+from ar601m_grasp.planning.rrt import edge_states  # noqa: E402
+from ar601m_grasp.planning.timing import SmoothPath  # noqa: E402
 from ar601m_grasp.robot.ik import IkConfig, IkSolver  # noqa: E402
 from ar601m_grasp.robot.model import RobotModel  # noqa: E402
 
@@ -68,6 +80,11 @@ REACH_IK = IkConfig(time_budget=0.01)  # the reachability test's IK: more time t
 TARGET_MEDIAN_MS = 10.0  # issue 17 (p95: TARGET_P95_MS)
 TARGET_P95_MS = 25.0
 CHECKER_SAMPLES = 5000
+# --learn-via-points: see the module docstring.
+VIA_DURATION_RATIO = 1.03
+VIA_MARGIN = 0.1  # [rad] via points kept this far inside the joint limits
+VIA_SEARCH_STEPS = 150
+VIA_STEP_RAD = (0.3, 0.1)  # random step size, in the first and the second half of the search
 
 
 @dataclass(frozen=True)
@@ -178,6 +195,65 @@ def checker_rate(planner: ArmPlanner, seed: int) -> tuple[float, float]:
 STAGES = ('ik', 'rrt', 'simplify', 'cartesian', 'smoothing')
 
 
+def learn_via_points(problems: list[Problem], counts: tuple[int, int], seed: int = 0
+                     ) -> list[np.ndarray]:
+    """Via points for the transit (see the module docstring): ``counts[0]`` that keep the
+    transit within VIA_DURATION_RATIO of RRTConnect's, then ``counts[1]`` by free edges."""
+    model = RobotModel()
+    planner = ArmPlanner(model, SceneConfig(), PlannerConfig(),
+                         via_points=np.empty((0, model.n_arm)))
+    resolution = planner.config.collision_resolution
+    goals, durations, waypoints, checkers = [], [], [], []
+    for problem in problems:
+        result = plan(planner, problem, 1.0, True)
+        if not result.success:
+            continue
+        transit = result.segments[0]
+        goals.append(transit.waypoints[-1])
+        durations.append(float(result.trajectory.times[transit.last_sample]))
+        waypoints += list(transit.waypoints[1:-1])
+        checkers.append(planner.scene.with_object(problem.target_object).batch_checker(
+            CollisionMode.TRANSIT))
+    start = problems[0].start
+    low, high = model.arm_lower + VIA_MARGIN, model.arm_upper - VIA_MARGIN
+    candidates = [q for q in waypoints if np.all(q >= low) and np.all(q <= high)]
+
+    def free(checker, a: np.ndarray, b: np.ndarray) -> bool:
+        count = max(1, int(np.ceil(np.linalg.norm(b - a) / resolution)))
+        return checker.all_free(edge_states(a, b, count))
+
+    def covers(via: np.ndarray, left: np.ndarray, timed: bool) -> np.ndarray:
+        out = np.zeros(len(goals), dtype=bool)
+        if np.any(via < low) or np.any(via > high):
+            return out
+        for j in np.flatnonzero(left):
+            if free(checkers[j], via, goals[j]) and free(checkers[j], start, via):
+                out[j] = not timed or planner.timer.time(SmoothPath(np.stack(
+                    [start, via, goals[j]]))).duration <= VIA_DURATION_RATIO * durations[j]
+        return out
+
+    rng = np.random.default_rng(seed)
+    covered = np.zeros(len(goals), dtype=bool)
+    chosen = []
+    for timed in [True] * counts[0] + [False] * counts[1]:
+        gains = [int(covers(q, ~covered, timed).sum()) for q in candidates]
+        best, gain = candidates[int(np.argmax(gains))], max(gains)
+        for step in range(VIA_SEARCH_STEPS):
+            sigma = VIA_STEP_RAD[0] if step < VIA_SEARCH_STEPS // 2 else VIA_STEP_RAD[1]
+            trial = best + rng.normal(0.0, sigma, model.n_arm)
+            trial_gain = int(covers(trial, ~covered, timed).sum())
+            if trial_gain > gain:
+                best, gain = trial, trial_gain
+        if gain == 0:
+            break  # none covers any problem left
+        covered |= covers(best, ~covered, timed)
+        chosen.append(np.round(best, 3))
+        print(f'via point {np.round(best, 3).tolist()}: {gain} more problems '
+              f'({"timed" if timed else "free edges"}), {int(covered.sum())} of {len(goals)}',
+              flush=True)
+    return chosen
+
+
 def plan(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool):
     """``problem`` planned (with the grasp's IK solution as a seed if ``seeded``)."""
     return planner.plan_to_pose(problem.start, problem.T_target, lift_height=LIFT,
@@ -186,13 +262,19 @@ def plan(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool):
 
 
 def plan_one(planner: ArmPlanner, problem: Problem, timeout: float, seeded: bool) -> dict:
-    """One plan's figures: success, wall and CPU (thread) time [s], stages [s], checks."""
+    """One plan's figures: success, wall and CPU (thread) time [s], stages [s], checks, and
+    the motion's durations [s] (the whole trajectory, the transit; NaN on failure)."""
     cpu = time.thread_time()
     result = plan(planner, problem, timeout, seeded)
+    cpu = time.thread_time() - cpu
+    motion = transit = float('nan')
+    if result.success and result.trajectory is not None:
+        motion = result.trajectory.duration
+        transit = float(result.trajectory.times[result.segments[0].last_sample])
     return {'success': result.success, 'wall': result.planning_time,
-            'cpu': time.thread_time() - cpu, 'checks': result.collision_checks,
+            'cpu': cpu, 'checks': result.collision_checks,
             'stages': {name: result.timings[name] for name in STAGES},
-            'message': result.message}
+            'motion': motion, 'transit': transit, 'message': result.message}
 
 
 def save_problems(problems: list[Problem], path: Path) -> None:
@@ -264,6 +346,10 @@ def summary(runs: list[dict]) -> dict[str, float]:
     for name in STAGES:
         figures[f'stage {name} median'] = float(
             np.median([r['stages'][name] for r in ok]) * 1e3) if ok else float('nan')
+    # The motions planned (a faster plan of a slower motion is no gain): in seconds.
+    for name in ('motion', 'transit'):
+        figures[f'{name} duration mean'] = float(np.mean([r[name] for r in ok])) \
+            if ok and name in ok[0] else float('nan')
     return figures
 
 
@@ -277,11 +363,14 @@ def print_comparison(baseline: Path, results: dict[str, list[dict]], problems: l
     print('| metric | baseline | this | this / baseline |')
     print('|---|---:|---:|---:|')
     for key in base:
-        unit = '' if key in ('success', 'checks median') else ' ms'
+        unit = '' if key in ('success', 'checks median') else (
+            ' s' if 'duration' in key else ' ms')
         b, t = base[key], this[key]
         ratio = f'{t / b:.2f}' if b > 0 else '-'
         if key == 'success':
             print(f'| success | {b:.0f}/{count} | {t:.0f}/{count} | |')
+        elif unit == ' s':
+            print(f'| {key} | {b:.3f}{unit} | {t:.3f}{unit} | {ratio} |')
         else:
             print(f'| {key} | {b:.1f}{unit} | {t:.1f}{unit} | {ratio} |')
     lost = [k for k, (b, t) in enumerate(zip(results['baseline'], results['this']))
@@ -342,7 +431,8 @@ def profile(planner: ArmPlanner, problems: list[Problem], timeout: float, seeded
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--problems', type=int, default=100)
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--seed', type=str, default='0',
+                        help='problem seed; with --learn-via-points, several: 1,2')
     parser.add_argument('--timeout', type=float, default=1.0, help='per plan [s]')
     parser.add_argument('--baseline', type=Path, default=None, metavar='ROOT',
                         help='another checkout to compare with, alternately')
@@ -352,9 +442,23 @@ def main() -> None:
                         help="cProfile the plans (CPU clock) and print the parts' shares")
     parser.add_argument('--code', type=Path, default=None, metavar='ROOT',
                         help='with --profile: the checkout whose code is profiled')
+    parser.add_argument('--learn-via-points', type=str, default=None, metavar='K1,K2',
+                        help='learn K1 timed and K2 free-edge via points (module docstring)')
     parser.add_argument('--worker', nargs=2, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     seeded = not args.no_seeds
+    seeds = [int(seed) for seed in args.seed.split(',')]
+    if args.learn_via_points is not None:
+        first, second = (int(k) for k in args.learn_via_points.split(','))
+        drafter = ArmPlanner(RobotModel(), SceneConfig(), PlannerConfig())
+        problems = [p for seed in seeds for p in make_problems(drafter, args.problems, seed)[0]]
+        via_points = learn_via_points(problems, (first, second))
+        print('VIA_POINTS = (\n' + ''.join(f'    {tuple(q.tolist())},\n' for q in via_points)
+              + ')')
+        return
+    if len(seeds) != 1:
+        parser.error('--seed takes one seed unless --learn-via-points is given')
+    args.seed = seeds[0]
     if args.worker is not None:
         worker(Path(args.worker[1]), args.timeout, seeded)
         return
@@ -403,6 +507,9 @@ def main() -> None:
     for name, value in stages.items():
         print(f'| stage {name}, median | {value:.1f} ms | |')
     print(f'| collision checks per plan, median | {np.median(checks):.0f} | |')
+    if ok:
+        print(f'| motion duration, mean (whole trajectory) | '
+              f'{np.mean([r.trajectory.duration for r in ok if r.trajectory]):.3f} s | |')
     print(f'| collision checks per second, checker alone | {rate:,.0f} ({cost_us:.1f} us '
           'per state) | |')
     print(f'| collision checks per second, while planning | '

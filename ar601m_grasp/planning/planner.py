@@ -32,7 +32,7 @@ from ar601m_grasp.errors import InvalidInputError, PlanningError, UnreachableErr
 from ar601m_grasp.planning.cartesian import cartesian_path, lift_path
 from ar601m_grasp.planning.config import PlannerConfig, SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject
-from ar601m_grasp.planning.rrt import JointSpacePlanner
+from ar601m_grasp.planning.rrt import JointSpacePlanner, checked_via_points
 from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.planning.timing import (
     SmoothPath,
@@ -52,6 +52,24 @@ MAX_DENSIFY = 4
 # first, then the path found at the resolution itself (rrt.JointSpacePlanner, lazy_coarsening):
 # chosen on bench/planning.py's problems (seed 0), see docs/speed.md, third pass.
 LAZY_EDGE_COARSENING = 2
+# Via points of the transit (rrt.JointSpacePlanner, via_points), tried in this order before
+# RRTConnect: the AR-601M's arm starts hanging beside the table and its goals lie above it, and
+# the shortcut RRTConnect paths between the two pass near a few configurations (the arm raised
+# and turned out over the table's near edge). Learned on bench/planning.py's tuning problems
+# (`bench/planning.py --learn-via-points 4,3 --seed 1,2 --problems 100`, 200 problems, none of
+# the reported seed 0's): the first four each let the most problems left reach their goal by
+# two free edges with a transit no slower than 1.03 times RRTConnect's (164 of 200), the last
+# three by free edges alone (187 of 200). On seed 0's 100 problems 89 transits go through one;
+# the others are searched as before. See docs/speed.md, fourth pass.
+VIA_POINTS = (
+    (-0.685, 0.936, -1.023, 0.991, -0.795, 0.51, -0.475),
+    (-0.572, 1.379, -1.344, 1.234, -1.016, -0.749, -0.116),
+    (-0.433, 1.083, -0.763, 0.371, -0.697, 0.593, -0.485),
+    (-0.598, 0.639, -0.924, 0.799, -0.141, -0.143, -0.574),
+    (-0.664, 1.059, -1.49, 1.053, -0.666, 0.461, -0.524),
+    (-0.675, 1.01, -1.15, 0.348, 0.941, 0.407, 0.158),
+    (-0.642, 1.361, -1.182, 1.01, -1.202, -0.569, 0.101),
+)
 # Planners kept per hand shape (each has its own scene, ~5 ms to build) by their users.
 MAX_HAND_SHAPES = 8
 
@@ -113,12 +131,16 @@ class ArmPlanner:
         ik_config: the IK solver's tolerances and budget.
         finger_active: the hand's active finger angles while the arm moves (5,) [rad]
             (its scene's hand hulls); default: the open hand.
+        via_points: the transit's via points (K, n_arm) [rad] within the joint limits, tried
+            in order before RRTConnect (see VIA_POINTS, the default for a 7-joint arm; an
+            empty array: none, RRTConnect for every transit).
     """
 
     def __init__(self, model: RobotModel, scene_config: SceneConfig | None = None,
                  planner_config: PlannerConfig | None = None, *,
                  ik_config: IkConfig | None = None,
-                 finger_active: np.ndarray | None = None) -> None:
+                 finger_active: np.ndarray | None = None,
+                 via_points: np.ndarray | None = None) -> None:
         self.model = model
         self.config = planner_config or PlannerConfig()
         if len(self.config.acceleration_limits) != model.n_arm:
@@ -127,6 +149,9 @@ class ArmPlanner:
                 f'{list(model.arm_joint_names)}), got {len(self.config.acceleration_limits)}')
         self.scene = PlanningScene(model, scene_config, finger_active=finger_active)
         self.ik = IkSolver(model, config=ik_config)
+        if via_points is None:  # the AR-601M's, for an arm of its joint count
+            via_points = np.array([q for q in VIA_POINTS if len(q) == model.n_arm])
+        self.via_points = checked_via_points(via_points, model.arm_lower, model.arm_upper)
         self.palm_normal = palm_normal(model, self.scene.config.palm_hull_fingers)
         self.pinch_palm = pinch_point(model)
         self.timer = TrajectoryTimer(
@@ -202,7 +227,7 @@ class ArmPlanner:
                 resolution=self.config.collision_resolution,
                 planner_range=self.config.planner_range,
                 motion_valid=scene.batch_checker(CollisionMode.TRANSIT).all_free,
-                lazy_coarsening=LAZY_EDGE_COARSENING)
+                lazy_coarsening=LAZY_EDGE_COARSENING, via_points=self.via_points)
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 raise PlanningError(f'the timeout of {timeout:.3f} s passed before RRTConnect '
