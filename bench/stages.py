@@ -127,13 +127,17 @@ def _digest(answer) -> str:
     return digest.hexdigest()[:10]
 
 
-def replay_targets(path: str, repeats: int) -> None:
-    """Time the hand target on the inputs saved in ``path`` (see the module docstring)."""
+def replay_targets(path: str, repeats: int, *, profile_top: int = 0) -> None:
+    """Time the hand target on the inputs saved in ``path`` (see the module docstring);
+    ``profile_top`` > 0: then one more repeat, untimed, under cProfile (CPU clock), printed per
+    object, that many functions by own time and by cumulative time."""
     with open(path, 'rb') as stream:
         records = pickle.load(stream)
+    profiles: dict[str, cProfile.Profile] = {}
     cpu: list[list[float]] = [[] for _ in records]
     answers: list[tuple[str, int, int]] = [('', 0, 0)] * len(records)
-    for _ in range(repeats):
+    for repeat in range(repeats + (profile_top > 0)):
+        profiled = repeat == repeats
         solvers = LocalSolvers()
         # Built once per process, not per call (pipeline.target.prepare_hand_target, spelt
         # out so that older checkouts without it run too).
@@ -142,13 +146,21 @@ def replay_targets(path: str, repeats: int) -> None:
         arm_reach(solvers.hand)
         for index, record in enumerate(records):
             with DescentCounter() as descents:
+                profiler = (profiles.setdefault(record['object'],
+                                                cProfile.Profile(time.thread_time))
+                            if profiled else None)
                 began = time.thread_time()
                 try:
-                    answer = solvers.hand_target(record['handle'], record['q_arm'])
+                    answer = (solvers.hand_target(record['handle'], record['q_arm'])
+                              if profiler is None else
+                              profiler.runcall(solvers.hand_target, record['handle'],
+                                               record['q_arm']))
                     outcome = _digest(answer)
                     reachable = sum(c.reachable for c in answer.candidates)
                 except GraspError as exc:
                     outcome, reachable = f'failed ({type(exc).__name__})', 0
+                if profiled:
+                    continue
                 cpu[index].append(time.thread_time() - began)
             answers[index] = (outcome, reachable, descents.count)
     print(f'## The hand target on {len(records)} saved inputs ({path}), median of {repeats}\n')
@@ -162,6 +174,16 @@ def replay_targets(path: str, repeats: int) -> None:
     print('\n| object | calls | CPU median [ms] |\n|---|---:|---:|')
     for name, times in by_object.items():
         print(f'| {name} | {len(times)} | {np.median(times) * 1e3:.1f} |')
+    for name, profile in profiles.items():
+        calls = len(by_object[name])
+        for order in ('tottime', 'cumulative'):
+            stream = io.StringIO()
+            pstats.Stats(profile, stream=stream).sort_stats(order).print_stats(profile_top)
+            print(f'\n### {name}: functions by {order} CPU time [s] over {calls} calls '
+                  '(the last repeat; cProfile inflates small calls)\n\n```')
+            print('\n'.join(line[:150] for line in stream.getvalue().splitlines()
+                            if line.strip()))
+            print('```')
 
 
 def main() -> None:
@@ -179,13 +201,17 @@ def main() -> None:
     parser.add_argument('--replay-targets', metavar='FILE',
                         help='time the hand target alone on the inputs in FILE (no trials)')
     parser.add_argument('--repeats', type=int, default=3, help='with --replay-targets')
+    parser.add_argument('--profile-top', type=int, default=0, metavar='N',
+                        help='with --replay-targets: a cProfile per object, N functions')
     parser.add_argument('--checkout', default=_CHECKOUT,
                         help='the checkout whose package runs [this one]')
     args = parser.parse_args()
     if args.replay_targets:
         if args.repeats < 1:
             parser.error(f'--repeats must be >= 1, got {args.repeats}')
-        replay_targets(args.replay_targets, args.repeats)
+        if args.profile_top < 0:
+            parser.error(f'--profile-top must be >= 0, got {args.profile_top}')
+        replay_targets(args.replay_targets, args.repeats, profile_top=args.profile_top)
         return
     sets = {'paper': OBJECT_NAMES, 'novel': NOVEL_OBJECT_NAMES}
     objects = sets.get(args.objects) or tuple(args.objects.split(','))

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ar601m_grasp.errors import InvalidInputError, UnreachableError
+from ar601m_grasp.grasp import candidates as candidates_module
 from ar601m_grasp.grasp.candidates import (
     axial_shifts,
     axial_shifts_many,
@@ -450,19 +451,50 @@ def test_box_depths_only_for_kept_directions_keep_the_candidates(hand):
     np.testing.assert_array_equal(gated.grasp_point, every.grasp_point[keep])
 
 
+def _sweep_every_point(hand, surface, shape, R, v, positions, ok, pregrasp_distance):
+    """The thumb-sweep test with every point of every placement queried (no screening)."""
+    capsules = hand.fingers[0].capsules(np.array([shape[0]]))[0]
+    fractions = np.linspace(0.0, 1.0, candidates_module._SWEEP_POINTS_PER_CAPSULE)
+    points = (capsules[:, :1, :] * (1.0 - fractions)[None, :, None]
+              + capsules[:, 1:, :] * fractions[None, :, None]).reshape(-1, 3)
+    radii = np.repeat(hand.fingers[0].capsule_radius,
+                      candidates_module._SWEEP_POINTS_PER_CAPSULE)
+    k, j = np.nonzero(ok)
+    back = np.linspace(candidates_module._SWEEP_FREE_END, pregrasp_distance,
+                       candidates_module._SWEEP_STEPS)
+    placed = np.einsum('nij,pj->npi', R[k], points)[:, None, :, :] \
+        + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
+    distance = surface.query(placed.reshape(-1, 3)).distance.reshape(placed.shape[:3])
+    return np.any(distance < radii + candidates_module._FINGER_CLEARANCE, axis=(1, 2))
+
+
 def test_the_thumb_sweeps_query_only_points_within_reach_and_keep_the_candidates(
         hand, monkeypatch):
-    # The round handle's thumb-sweep test queries only points that can come within reach of
-    # its surface: the candidates must be those of querying every point.
-    for handle in (SHELF_BOTTLE, replace(SHELF_BOTTLE, radius=0.02, extent=0.08)):
+    # The thumb-sweep test screens whole thumb placements, then (a round handle) points,
+    # that cannot come within reach of the surface: the candidates must be those of querying
+    # every point, for round handles and boxes.
+    box = replace(JUICE_BOX, center=np.array([0.32, -0.28, TABLE_Z + 0.06]))
+    hits = []
+    for handle in (SHELF_BOTTLE, replace(SHELF_BOTTLE, radius=0.02, extent=0.08), box):
         surface = surface_from_handle(handle, taper_threshold=FINGERS.taper_threshold)
         pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
-        fast, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
+        config = replace(TARGET, table_height=TABLE_Z) if handle is box else TARGET
+        fast, _ = candidate_orientations(hand, surface, pinch, config=config,
                                          finger_config=FINGERS)
+        inner = candidates_module._thumb_sweeps_through
+
+        def compared(*args, inner=inner):
+            # Each call's verdicts against every point's, and how many poses it drops.
+            found = inner(*args)
+            np.testing.assert_array_equal(found, _sweep_every_point(*args))
+            hits.append(int(np.count_nonzero(found)))
+            return found
         with monkeypatch.context() as patch:
-            patch.setattr('ar601m_grasp.grasp.candidates.ConeSurface', type(None))
-            every, _ = candidate_orientations(hand, surface, pinch, config=TARGET,
+            patch.setattr(candidates_module, '_thumb_sweeps_through', compared)
+            every, _ = candidate_orientations(hand, surface, pinch, config=config,
                                               finger_config=FINGERS)
         assert len(fast) > 0
         np.testing.assert_array_equal(fast.T_base_palm, every.T_base_palm)
         np.testing.assert_array_equal(fast.prior, every.prior)
+    # The sweeps dropped poses (the comparison tested hits, not only misses).
+    assert sum(hits) > 0

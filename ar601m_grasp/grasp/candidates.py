@@ -72,6 +72,10 @@ _MIN_BOX_GRASP_DEPTH = 0.015
 _SWEEP_FREE_END = 0.005
 _SWEEP_STEPS = 12
 _SWEEP_POINTS_PER_CAPSULE = 4
+# The sweep's screen of whole thumb placements keeps this much more than its bound [m]: the
+# bound is exact, this only absorbs rounding, so no placement a point query would find is
+# dropped.
+_SWEEP_SCREEN_MARGIN = 1e-6
 # The rim family's B heights below an upright object's top [m]: the thumb and index tips
 # (radius ~8.5 mm) wholly on the object, and the fingers below them on its body. Measured on
 # tuning raw draws: with B 5 mm below (the region's SIDE_GRASP_RIM_CLEARANCE, the tips half on
@@ -797,29 +801,51 @@ def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndar
     radii = np.repeat(hand.fingers[0].capsule_radius, _SWEEP_POINTS_PER_CAPSULE)
     k, j = np.nonzero(ok)
     back = np.linspace(_SWEEP_FREE_END, pregrasp_distance, _SWEEP_STEPS)     # (T,)
-    # (n, T, P, 3): the thumb's points with the palm backed off by each of back along v.
-    placed = np.einsum('nij,pj->npi', R[k], points)[:, None, :, :] \
-        + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
     reach = radii + _FINGER_CLEARANCE                                           # (P,)
-    points = placed.reshape(-1, 3)
-    distance = np.full(len(points), np.inf)
-    # A round handle's query (closest points and normals) is the costly part (~40,000 points
-    # for a bottle): only points that can come within reach are queried. A point beyond the
-    # handle's ends has no distance (inf), and one farther from the axis than the largest
-    # radius plus the reach is at least that far from the surface.
+    # The thumb's palm positions at each step back along v (n, T, 3). Whole placements of
+    # the thumb are screened first: its points lie within ``spread`` of their centroid, so
+    # where the centroid is farther than that plus the largest reach from the handle's
+    # surface (or beyond its ends), no point can come within reach, and the points of that
+    # placement are not made nor queried. Bottle: ~4 in 5 placements dropped so.
+    offsets = positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :]
+    centre = points.mean(axis=0)
+    spread = float(np.sqrt(np.max(np.sum((points - centre) ** 2, axis=1))))
+    centres = np.einsum('nij,j->ni', R[k], centre)[:, None, :] + offsets       # (n, T, 3)
+    bound = spread + float(reach.max()) + _SWEEP_SCREEN_MARGIN
     if isinstance(surface, ConeSurface):
-        rel = points - surface.center
-        along = rel @ surface.axis
-        radial = rel - along[:, None] * surface.axis
         largest = surface.radius + abs(surface.slope) * 0.5 * surface.extent
-        limit = np.tile(reach, placed.shape[0] * placed.shape[1]) + largest + _ZERO_NORM
-        maybe = np.flatnonzero((np.abs(along) <= 0.5 * surface.extent)
-                               & (np.einsum('ni,ni->n', radial, radial) < limit ** 2))
+        rel = centres - surface.center
+        along = rel @ surface.axis
+        radial = rel - along[..., None] * surface.axis
+        near = (np.abs(along) <= 0.5 * surface.extent + spread + _SWEEP_SCREEN_MARGIN) \
+            & (np.einsum('nti,nti->nt', radial, radial) < (largest + bound) ** 2)
     else:
-        maybe = np.arange(len(points))
-    if len(maybe):
-        distance[maybe] = surface.query(points[maybe]).distance
-    return np.any(distance.reshape(placed.shape[:3]) < reach, axis=(1, 2))
+        beyond = np.abs((centres - surface.center) @ surface.R_base_box) - surface.half
+        near = np.max(beyond, axis=-1) < bound
+    hits = np.zeros(near.shape, dtype=bool)                                 # (n, T)
+    rows, steps = np.nonzero(near)
+    if len(rows):
+        # (m, P, 3): the thumb's points at the m placements kept.
+        placed = np.einsum('nij,pj->npi', R[k][rows], points) + offsets[rows, steps][:, None, :]
+        flat = placed.reshape(-1, 3)
+        distance = np.full(len(flat), np.inf)
+        # A round handle's query (closest points and normals) is the costly part: only
+        # points that can come within reach are queried. A point beyond the handle's ends has
+        # no distance (inf), and one farther from the axis than the largest radius plus the
+        # reach is at least that far from the surface.
+        if isinstance(surface, ConeSurface):
+            rel = flat - surface.center
+            along = rel @ surface.axis
+            radial = rel - along[:, None] * surface.axis
+            limit = np.tile(reach, len(rows)) + largest + _ZERO_NORM
+            maybe = np.flatnonzero((np.abs(along) <= 0.5 * surface.extent)
+                                   & (np.einsum('ni,ni->n', radial, radial) < limit ** 2))
+        else:
+            maybe = np.arange(len(flat))
+        if len(maybe):
+            distance[maybe] = surface.query(flat[maybe]).distance
+        hits[rows, steps] = np.any(distance.reshape(placed.shape[:2]) < reach, axis=1)
+    return np.any(hits, axis=1)
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:

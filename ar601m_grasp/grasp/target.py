@@ -283,20 +283,33 @@ class IkMemo:
         self.swivel_tests = 0
         self._results: dict[tuple[bytes, bytes], IkResult] = {}
         self._impossible: dict[tuple[bytes, bytes], bool] = {}
+        self._pose_possible: dict[bytes, bool] = {}
 
     def impossible(self, swivel: SwivelReach, T_target: np.ndarray, T_pregrasp: np.ndarray,
                    *, known_only: bool = False) -> bool:
         """True if the swivel test rejects the target or the pre-grasp (4, 4), remembered
-        by the pair; ``known_only``: False unless that pair's verdict is remembered."""
+        by the pair; ``known_only``: False unless that pair's verdict is remembered.
+
+        Each pose's own verdict is remembered too: the shorter pre-grasp's try (and the last
+        resort's) pairs the same palm targets with other pre-grasps, and on the ladle (bench
+        seeds 1-3) their targets' tests were a third of the swivel time of a call."""
         key = (np.ascontiguousarray(T_target, dtype=np.float64).tobytes(),
                np.ascontiguousarray(T_pregrasp, dtype=np.float64).tobytes())
         verdict = self._impossible.get(key)
         if verdict is None:
             if known_only:
                 return False
+            verdict = self._impossible[key] = not (self._possible(swivel, key[0], T_target)
+                                                   and self._possible(swivel, key[1],
+                                                                      T_pregrasp))
+        return verdict
+
+    def _possible(self, swivel: SwivelReach, key: bytes, T: np.ndarray) -> bool:
+        """``swivel.possible(T)``, remembered by the pose (its bytes, ``key``)."""
+        verdict = self._pose_possible.get(key)
+        if verdict is None:
             self.swivel_tests += 1
-            verdict = self._impossible[key] = not (swivel.possible(T_target)
-                                                   and swivel.possible(T_pregrasp))
+            verdict = self._pose_possible[key] = swivel.possible(T)
         return verdict
 
     def descend(self, T_target: np.ndarray, seed: np.ndarray) -> IkResult:
