@@ -498,3 +498,78 @@ def test_the_thumb_sweeps_query_only_points_within_reach_and_keep_the_candidates
         np.testing.assert_array_equal(fast.prior, every.prior)
     # The sweeps dropped poses (the comparison tested hits, not only misses).
     assert sum(hits) > 0
+
+
+def _depths_every_sphere(hand, box, R, v, along, hull_points, hull_radii, config):
+    """A box's depth offsets with every sphere's exits computed (no sparse gather)."""
+    spheres = np.einsum('kij,mj->kmi', R, hull_points - np.asarray(hand.B_palm))
+    spheres = (spheres[:, None, :, :] + along[:, :, None, :]) @ box.R_base_box
+    motion = (-v @ box.R_base_box)[:, None, None, :]
+    clearance = np.full(len(hull_radii), candidates_module._FINGER_CLEARANCE)
+    clearance[:len(hand.rigid_hull_radii)] = config.table_clearance
+    grown = box.half + (hull_radii + clearance)[:, None]
+    inside = np.all(np.abs(spheres) < grown, axis=-1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        exits = (np.sign(motion) * grown - spheres) / motion
+    exits = np.where(np.abs(motion) > 1e-9, exits, np.inf)
+    return np.max(np.where(inside, np.min(exits, axis=-1), 0.0), axis=-1)
+
+
+def test_a_boxs_depths_from_the_spheres_inside_only_are_those_of_every_sphere(
+        hand, monkeypatch):
+    # _box_depth_offsets computes the exits of the spheres inside the box only: the depths,
+    # and so the candidates, must be those of computing every sphere's, bit for bit.
+    compared_calls = []
+    for center, rotation in (((0.32, -0.28, TABLE_Z + 0.06), np.eye(3)),
+                             ((0.30, -0.22, TABLE_Z + 0.06),
+                              np.array([[0.8, -0.6, 0.0], [0.6, 0.8, 0.0], [0.0, 0.0, 1.0]]))):
+        box = replace(JUICE_BOX, center=np.array(center), box_rotation=rotation)
+        surface = surface_from_handle(box, taper_threshold=FINGERS.taper_threshold)
+        pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+        config = replace(TARGET, table_height=TABLE_Z)
+        inner = candidates_module._box_depth_offsets
+
+        def compared(*args, inner=inner):
+            depth = inner(*args)
+            np.testing.assert_array_equal(depth, _depths_every_sphere(*args))
+            compared_calls.append(int(np.count_nonzero(depth > 0.0)))
+            return depth
+        with monkeypatch.context() as patch:
+            patch.setattr(candidates_module, '_box_depth_offsets', compared)
+            found, _ = candidate_orientations(hand, surface, pinch, config=config,
+                                              finger_config=FINGERS)
+        assert len(found) > 0
+    # Some depths were moved back (the comparison tested the inside spheres, not only zeros).
+    assert compared_calls and sum(compared_calls) > 0
+
+
+def test_the_rotations_about_a_round_handle_are_those_of_one_matrix_at_a_time(hand):
+    # _revolution_rotations builds its rotations as arrays: the same matrices, bit for bit,
+    # and signs as building them one at a time (the candidates' order and priors rest on
+    # them).
+    rng = np.random.default_rng(5)
+    pinch = solve_pinch(hand, 0.03, config=FINGERS)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        outward = np.array([*rng.normal(size=2), 0.0])
+        outward /= np.linalg.norm(outward)
+        axis_palm = tilted_axis_palm(hand, pinch, float(rng.uniform()))
+        step = float(rng.uniform(0.1, 0.6))
+        made = candidates_module._revolution_rotations(hand, axis, axis_palm, outward, step)
+        e1 = outward - axis * float(outward @ axis)
+        e1 /= np.linalg.norm(e1)
+        e2 = candidates_module._cross(axis, e1)
+        n = hand.approach_palm
+        R_palm_grasp = np.column_stack([candidates_module._cross(axis_palm, n), axis_palm, n])
+        count = max(int(np.floor(2.0 * np.pi / step + 1e-9)), 1)
+        angles = np.arange(count) * (2.0 * np.pi / count)
+        expected = []
+        for v in np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2:
+            for sign in (1, -1):
+                R_base_grasp = np.column_stack([candidates_module._cross(sign * axis, v),
+                                                sign * axis, v])
+                expected.append((R_base_grasp @ R_palm_grasp.T, sign))
+        assert [sign for _, sign in made] == [sign for _, sign in expected]
+        np.testing.assert_array_equal(np.array([R for R, _ in made]),
+                                      np.array([R for R, _ in expected]))

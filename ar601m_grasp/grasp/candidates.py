@@ -619,12 +619,13 @@ def _revolution_rotations(hand: HandKinematics, axis: np.ndarray, axis_palm: np.
     count = max(int(np.floor(2.0 * np.pi / step + 1e-9)), 1)
     angles = np.arange(count) * (2.0 * np.pi / count)
     approaches = np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2     # (count, 3)
-    result = []
-    for v in approaches:
-        for sign in (1, -1):
-            R_base_grasp = np.column_stack([_cross(sign * axis, v), sign * axis, v])
-            result.append((R_base_grasp @ R_palm_grasp.T, sign))
-    return result
+    # Per approach both signs, as arrays (the same arithmetic as one matrix at a time: a
+    # lying handle's five tries built ~60 of them each, 4-6 ms a ladle target).
+    signs = np.tile([1, -1], count)                                              # (2 count,)
+    v = np.repeat(approaches, 2, axis=0)
+    grasp_axes = signs[:, None] * axis
+    R_base_grasp = np.stack([_cross_rows(grasp_axes, v), grasp_axes, v], axis=-1)
+    return list(zip(R_base_grasp @ R_palm_grasp.T, signs.tolist()))
 
 
 def _box_rotations(box: BoxSurface, pinch: Pinch, axis_palm: np.ndarray, step: float
@@ -756,10 +757,16 @@ def _box_depth_offsets(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: 
     clearance[:len(hand.rigid_hull_radii)] = config.table_clearance
     grown = box.half + (hull_radii + clearance)[:, None]                   # (M, 3)
     inside = np.all(np.abs(spheres) < grown, axis=-1)                      # (K, S, M)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        exits = (np.sign(motion) * grown - spheres) / motion
-    exits = np.where(np.abs(motion) > _ZERO_NORM, exits, np.inf)
-    needed = np.where(inside, np.min(exits, axis=-1), 0.0)                 # (K, S, M)
+    # The exits only of the spheres inside (~3 % of them on the juice and vitamin boxes),
+    # each with the same arithmetic as over the whole array, so the same depths bit for bit.
+    k, s, m = np.nonzero(inside)
+    needed = np.zeros(inside.shape)                                        # (K, S, M)
+    if len(k):
+        moving = motion[k, 0, 0]                                           # (n, 3)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            exits = (np.sign(moving) * grown[m] - spheres[k, s, m]) / moving
+        exits = np.where(np.abs(moving) > _ZERO_NORM, exits, np.inf)
+        needed[k, s, m] = np.min(exits, axis=-1)
     return np.max(needed, axis=-1)
 
 
