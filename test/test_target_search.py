@@ -116,6 +116,56 @@ def test_the_swivel_test_rejects_poses_the_first_test_passes_and_ik_cannot_reach
         assert not ik.solve(T[i], rng=np.random.default_rng(int(i))).success
 
 
+def _arcs_hypot_on_every_row(threshold, grid, coefficients):
+    """SwivelReach._arcs with hypot on every grid row (no screen before it)."""
+    from ar601m_grasp.grasp.reach import _SWIVEL_SAMPLES
+
+    a, b, c = (grid @ coefficients).T
+    rho = np.hypot(b - a, c)
+    near = np.flatnonzero(a + rho >= threshold)
+    if not len(near):
+        return None
+    a, rho = a[near], np.maximum(rho[near], np.finfo(float).tiny)
+    centre = np.arctan2(c[near], b[near] - a)
+    width = np.arccos(np.clip((threshold - a) / rho, -1.0, 1.0))
+    step = 2.0 * np.pi / _SWIVEL_SAMPLES
+    first = np.ceil((centre - width) / step).astype(int)
+    count = np.floor((centre + width) / step).astype(int) - first + 1
+    if np.any(count >= _SWIVEL_SAMPLES):
+        return np.ones(_SWIVEL_SAMPLES, dtype=bool)
+    first, count = first[count > 0] % _SWIVEL_SAMPLES, count[count > 0]
+    length = 2 * _SWIVEL_SAMPLES + 1
+    cover = np.cumsum(np.bincount(first, minlength=length)
+                      - np.bincount(first + count, minlength=length))
+    return (cover[:_SWIVEL_SAMPLES] + cover[_SWIVEL_SAMPLES:2 * _SWIVEL_SAMPLES]) > 0
+
+
+def test_the_swivel_arcs_screen_keeps_the_arcs(robot_model, reach, monkeypatch):
+    # _arcs drops rows by a bound before hypot: every call's arcs must be those of hypot on
+    # every row, on reachable poses and on turned ones (some rejected).
+    from ar601m_grasp.grasp.reach import SwivelReach
+
+    rng = np.random.default_rng(13)
+    q = rng.uniform(robot_model.arm_lower, robot_model.arm_upper, size=(150, robot_model.n_arm))
+    T = _poses(robot_model, q)
+    T = np.concatenate([T, _turned_at_random(T, rng, min_angle=0.3)])
+    inner = SwivelReach._arcs
+    outcomes = []
+
+    def compared(self, grid, coefficients):
+        arcs = inner(self, grid, coefficients)
+        expected = _arcs_hypot_on_every_row(self.threshold, grid, coefficients)
+        assert (arcs is None) == (expected is None)
+        if arcs is not None:
+            np.testing.assert_array_equal(arcs, expected)
+        outcomes.append(arcs is None)
+        return arcs
+    monkeypatch.setattr(SwivelReach, '_arcs', compared)
+    for pose in T:
+        reach.swivel.possible(pose)
+    assert any(outcomes) and not all(outcomes)  # both kinds of answers compared
+
+
 def test_the_memory_descends_each_pair_once(robot_model):
     ik = IkSolver(robot_model)
     memo = IkMemo(ik)

@@ -56,6 +56,9 @@ _DISTANCE_MARGIN = 1e-3
 # frames by < 0.2 mm / _MIN_ELBOW_RADIUS = 0.01 rad.
 _ROTATION_GRID_STEP = 0.15
 _SWIVEL_SAMPLES = 64
+# The arcs' screen (``SwivelReach._arcs``) keeps rows this much below its bound: the bound is
+# exact, this only absorbs its rounding [-].
+_BOUND_SLACK = 1e-9
 _MIN_ELBOW_RADIUS = 0.02
 _ROTATION_MARGIN = 0.03
 _SHOULDER_JOINTS = (0, 1, 2)
@@ -320,11 +323,17 @@ class SwivelReach:
         a, b, c = (grid @ coefficients).T
         # a (1 - cos t) + b cos t + c sin t = a + rho cos(t - centre): at least the threshold
         # on the arc |t - centre| <= width, and nowhere where a + rho falls short of it.
-        rho = np.hypot(b - a, c)
-        near = np.flatnonzero(a + rho >= self.threshold)
+        # rho <= |b - a| + |c|: rows short of the threshold even with that bound (~94 % of
+        # them) are dropped before the costlier hypot, the same rows as hypot on all of them.
+        difference = b - a
+        rows = np.flatnonzero(a + np.abs(difference) + np.abs(c)
+                              >= self.threshold - _BOUND_SLACK)
+        rho = np.hypot(difference[rows], c[rows])
+        reaches = a[rows] + rho >= self.threshold
+        near = rows[reaches]
         if not len(near):
             return None
-        a, rho = a[near], np.maximum(rho[near], np.finfo(float).tiny)
+        a, rho = a[near], np.maximum(rho[reaches], np.finfo(float).tiny)
         centre = np.arctan2(c[near], b[near] - a)
         width = np.arccos(np.clip((self.threshold - a) / rho, -1.0, 1.0))
         # The samples t_k = k step on each arc, marked by a difference array over two turns.
