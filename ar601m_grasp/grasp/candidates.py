@@ -72,9 +72,8 @@ _MIN_BOX_GRASP_DEPTH = 0.015
 _SWEEP_FREE_END = 0.005
 _SWEEP_STEPS = 12
 _SWEEP_POINTS_PER_CAPSULE = 4
-# The sweep's screen of whole thumb placements keeps this much more than its bound [m]: the
-# bound is exact, this only absorbs rounding, so no placement a point query would find is
-# dropped.
+# The sweep's screen of the thumb's points keeps this much more than its bound [m]: the
+# bound is exact, this only absorbs rounding, so no point within reach is dropped.
 _SWEEP_SCREEN_MARGIN = 1e-6
 # The rim family's B heights below an upright object's top [m]: the thumb and index tips
 # (radius ~8.5 mm) wholly on the object, and the fingers below them on its body. Measured on
@@ -809,50 +808,42 @@ def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndar
     k, j = np.nonzero(ok)
     back = np.linspace(_SWEEP_FREE_END, pregrasp_distance, _SWEEP_STEPS)     # (T,)
     reach = radii + _FINGER_CLEARANCE                                           # (P,)
-    # The thumb's palm positions at each step back along v (n, T, 3). Whole placements of
-    # the thumb are screened first: its points lie within ``spread`` of their centroid, so
-    # where the centroid is farther than that plus the largest reach from the handle's
-    # surface (or beyond its ends), no point can come within reach, and the points of that
-    # placement are not made nor queried. Bottle: ~4 in 5 placements dropped so.
+    # The palm's positions at each step back along v (n, T, 3); a thumb point is the palm
+    # position plus R q (q: the point in the palm frame). The costly part is the surface
+    # query (closest points and normals, ~30,000 points for a bottle): it runs only on the
+    # points that can come within reach, screened with sums over the pose and the point
+    # (not the points themselves): a point beyond a round handle's ends has no distance
+    # (inf), one farther from its axis than the largest radius plus the reach, or farther
+    # beyond a box's face than the reach, is at least that far from the surface. The
+    # points kept are made as before, so their distances are the same.
+    rotations = R[k]                                                            # (n, 3, 3)
     offsets = positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :]
-    centre = points.mean(axis=0)
-    spread = float(np.sqrt(np.max(np.sum((points - centre) ** 2, axis=1))))
-    centres = np.einsum('nij,j->ni', R[k], centre)[:, None, :] + offsets       # (n, T, 3)
-    bound = spread + float(reach.max()) + _SWEEP_SCREEN_MARGIN
+    relative = offsets - surface.center                                         # (n, T, 3)
     if isinstance(surface, ConeSurface):
         largest = surface.radius + abs(surface.slope) * 0.5 * surface.extent
-        rel = centres - surface.center
-        along = rel @ surface.axis
-        radial = rel - along[..., None] * surface.axis
-        near = (np.abs(along) <= 0.5 * surface.extent + spread + _SWEEP_SCREEN_MARGIN) \
-            & (np.einsum('nti,nti->nt', radial, radial) < (largest + bound) ** 2)
+        axis = surface.axis
+        # along = (offset - centre) . axis + q . R^T axis; |rel|^2 likewise expanded.
+        along = (relative @ axis)[:, :, None] + ((rotations.transpose(0, 2, 1) @ axis)
+                                                 @ points.T)[:, None, :]       # (n, T, P)
+        in_frame = np.einsum('nji,ntj->nti', rotations, relative)              # R^T (offset - c)
+        squared = (np.einsum('nti,nti->nt', relative, relative)[:, :, None]
+                   + 2.0 * in_frame @ points.T + np.einsum('pi,pi->p', points, points))
+        limit = reach + largest + _SWEEP_SCREEN_MARGIN                          # (P,)
+        maybe = (np.abs(along) <= 0.5 * surface.extent + _SWEEP_SCREEN_MARGIN) \
+            & (squared - along ** 2 < limit ** 2)
     else:
-        beyond = np.abs((centres - surface.center) @ surface.R_base_box) - surface.half
-        near = np.max(beyond, axis=-1) < bound
-    hits = np.zeros(near.shape, dtype=bool)                                 # (n, T)
-    rows, steps = np.nonzero(near)
+        # In the box frame: (offset - centre) R_box + q (R^T R_box).
+        local = (relative @ surface.R_base_box)[:, :, None, :] \
+            + (points @ (rotations.transpose(0, 2, 1) @ surface.R_base_box))[:, None, :, :]
+        maybe = np.max(np.abs(local) - surface.half, axis=-1) \
+            < reach + _SWEEP_SCREEN_MARGIN                                      # (n, T, P)
+    rows, steps, which = np.nonzero(maybe)
+    hit = np.zeros(len(k), dtype=bool)
     if len(rows):
-        # (m, P, 3): the thumb's points at the m placements kept.
-        placed = np.einsum('nij,pj->npi', R[k][rows], points) + offsets[rows, steps][:, None, :]
-        flat = placed.reshape(-1, 3)
-        distance = np.full(len(flat), np.inf)
-        # A round handle's query (closest points and normals) is the costly part: only
-        # points that can come within reach are queried. A point beyond the handle's ends has
-        # no distance (inf), and one farther from the axis than the largest radius plus the
-        # reach is at least that far from the surface.
-        if isinstance(surface, ConeSurface):
-            rel = flat - surface.center
-            along = rel @ surface.axis
-            radial = rel - along[:, None] * surface.axis
-            limit = np.tile(reach, len(rows)) + largest + _ZERO_NORM
-            maybe = np.flatnonzero((np.abs(along) <= 0.5 * surface.extent)
-                                   & (np.einsum('ni,ni->n', radial, radial) < limit ** 2))
-        else:
-            maybe = np.arange(len(flat))
-        if len(maybe):
-            distance[maybe] = surface.query(flat[maybe]).distance
-        hits[rows, steps] = np.any(distance.reshape(placed.shape[:2]) < reach, axis=1)
-    return np.any(hits, axis=1)
+        placed = np.einsum('mij,mj->mi', rotations[rows], points[which]) + offsets[rows, steps]
+        close = surface.query(placed).distance < reach[which]
+        hit[rows[close]] = True
+    return hit
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
