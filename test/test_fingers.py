@@ -400,3 +400,22 @@ def test_an_upright_cylinder_goes_on_up_to_the_top_of_its_objects_points():
     lying = ConeSurface(center=fitted.center, axis=np.array([0.0, 1.0, 0.0]), radius=0.009,
                         slope=0.0, extent=0.2)
     assert standing_on(lying, table, (-0.1, 0.3)) is lying
+
+
+@pytest.mark.parametrize('which', ['hand', 'small_hand'])
+def test_the_pinch_scan_from_the_hands_constants_finds_the_same_angles(which, request):
+    # _pinch_tau scans from the open hand on a grid cached on the hand: for every width the
+    # same tau, bit for bit, as scanning S - width afresh.
+    from ar601m_grasp.grasp import fingers as fingers_module
+
+    hand = request.getfixturevalue(which)
+    tolerance = fingers_module._tau_tolerance(hand, FINGERS)
+    tau_min, s_min = fingers_module.closest_pinch(hand, steps=FINGERS.scan_steps,
+                                                  tolerance=tolerance)
+    widths = np.linspace(s_min + 1e-4, hand.open_width - 1e-4, 37)
+    for width in widths:
+        found = fingers_module._crossing(
+            lambda t, width=width: fingers_module.thumb_index_distance(hand, t) - width,
+            0.0, tau_min, steps=FINGERS.scan_steps, tolerance=tolerance)
+        assert found is not None
+        assert fingers_module._pinch_tau(hand, float(width), FINGERS) == found[0]

@@ -191,9 +191,29 @@ def _pinch_tau(hand: HandKinematics, width: float, config: FingerSolverConfig,
     tau_min, s_min = closest_pinch(hand, steps=config.scan_steps, tolerance=tolerance)
     if start >= tau_min or width <= s_min:
         return max(tau_min, start)
+    grid = None
+    if start == 0.0:
+        # From the open hand the scan's grid and S on it are constants of the hand (S less
+        # the width is the scan's function): computed once, not for each width (a target
+        # call solves three to a dozen pinches and preshapes, ~0.15 ms each scan).
+        xs, distances = hand.cached(
+            ('pinch scan', config.scan_steps, tolerance),
+            lambda: _pinch_scan(hand, tau_min, config.scan_steps))
+        grid = (xs, distances - width)
     found = _crossing(lambda t: thumb_index_distance(hand, t) - width, start, tau_min,
-                      steps=config.scan_steps, tolerance=tolerance)
+                      steps=config.scan_steps, tolerance=tolerance, grid=grid)
     return tau_min if found is None else found[0]
+
+
+def _pinch_scan(hand: HandKinematics, tau_min: float, steps: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The pinch scan from the open hand: tau (steps + 1,) from 0 to tau_min and S there [m]
+    (read-only: cached on the hand)."""
+    xs = np.linspace(0.0, tau_min, steps + 1)
+    distances = thumb_index_distance(hand, xs)
+    xs.setflags(write=False)
+    distances.setflags(write=False)
+    return xs, distances
 
 
 def preshape(hand: HandKinematics, diameter: float, *, clearance: float,
