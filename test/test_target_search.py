@@ -286,25 +286,3 @@ def test_a_far_lying_handle_is_reached_by_the_wrap_from_above_as_a_last_resort(s
     assert np.linalg.norm(offset - along * FAR_LADLE.axis) < 1e-9
     assert abs(along) <= 0.5 * FAR_LADLE.extent
 
-
-def test_the_seed_screen_in_one_batch_gives_the_one_by_one_verdicts(solvers):
-    # pipeline.target's pre-grasp screen of many seeds in one batch-checker call must say of
-    # each what the state checker says, in collision or not, tested or remembered.
-    from ar601m_grasp.pipeline.target import _scene_validity
-
-    shape = solvers.model.open_hand()
-    def scene_for(finger_active):
-        return solvers.planner_for(finger_active).scene
-
-    handle = SHELF_BOTTLE
-    rng = np.random.default_rng(3)
-    model = solvers.model
-    states = rng.uniform(model.arm_lower, model.arm_upper, size=(300, model.n_arm))
-    one_by_one = _scene_validity(handle, shape, scene_for)
-    expected = np.array([one_by_one.pregrasp(q.tolist()) for q in states])
-    assert 0 < np.count_nonzero(expected) < len(states)  # both verdicts occur
-    batched = _scene_validity(handle, shape, scene_for)
-    # In pieces that overlap, so that remembered verdicts and new ones are mixed.
-    np.testing.assert_array_equal(batched.pregrasp_many(states[:120]), expected[:120])
-    np.testing.assert_array_equal(batched.pregrasp_many(states[60:]), expected[60:])
-    np.testing.assert_array_equal(batched.pregrasp_many(states[::-1]), expected[::-1])

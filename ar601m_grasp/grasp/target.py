@@ -51,9 +51,6 @@ class ArmValidity:
 
     grasp: Callable[[Sequence[float]], bool]
     pregrasp: Callable[[Sequence[float]], bool]
-    # ``pregrasp`` of many configurations (M, n_arm) [rad] at once, (M,) bool (None: one by
-    # one): a candidate's seed samples are screened in one call.
-    pregrasp_many: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,12 +365,8 @@ def _check_ik(candidate: TargetCandidate, ik: IkMemo, table_seeds: np.ndarray,
         return replace(candidate, ik_checked=True)
     # A seed-table sample in collision mostly descends to a solution in collision: skip it (a
     # check costs ~20 us, a descent ~1 ms); the current configuration is always tried.
-    if validity is None:
-        seeds = list(table_seeds)
-    elif validity.pregrasp_many is not None:
-        seeds = list(table_seeds[validity.pregrasp_many(table_seeds)])
-    else:
-        seeds = [seed for seed in table_seeds if validity.pregrasp(seed.tolist())]
+    seeds = [seed for seed in table_seeds
+             if validity is None or validity.pregrasp(seed.tolist())]
     if q_current is not None:
         seeds.append(q_current)
     for index, seed in enumerate(seeds):

@@ -23,7 +23,7 @@ from ar601m_grasp.grasp.target import (
 )
 from ar601m_grasp.planning.config import CollisionTableConfig, SceneConfig
 from ar601m_grasp.planning.geometry import scene_object_from_handle, table_top
-from ar601m_grasp.planning.scene import BatchChecker, CollisionMode, PlanningScene
+from ar601m_grasp.planning.scene import CollisionMode, PlanningScene
 from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.scene import is_upright
 
@@ -122,27 +122,6 @@ def _scene_validity(handle: HandleLike, shape: np.ndarray,
             verdict = verdicts[key] = built().pregrasp(q)
         return verdict
 
-    def pregrasp_many(states: np.ndarray) -> np.ndarray:
-        # The states not tested yet go to the scene's batch checker (the same pairs and
-        # paddings as the state checker, compiled: ~4 us a state instead of ~14 us from
-        # Python), resumed after each collision it reports.
-        keys = [tuple(row) for row in np.asarray(states, dtype=float).tolist()]
-        unknown = [index for index, key in enumerate(keys) if key not in verdicts]
-        if unknown:
-            built()
-            rest, start = np.asarray(states, dtype=float)[unknown], 0
-            while start < len(rest):
-                first = batches[0].first_collision(rest[start:])
-                end = len(rest) if first is None else start + first
-                for index in unknown[start:end]:
-                    verdicts[keys[index]] = True
-                if first is not None:
-                    verdicts[keys[unknown[end]]] = False
-                start = end + 1
-        return np.array([verdicts[key] for key in keys], dtype=bool)
-
-    batches: list[BatchChecker] = []
-
     def built() -> ArmValidity:
         if not tests:
             scene = scene_for(shape)
@@ -150,11 +129,9 @@ def _scene_validity(handle: HandleLike, shape: np.ndarray,
                                                                floor=table_top(scene.config)))
             tests.append(ArmValidity(grasp=scene.state_checker(CollisionMode.APPROACH),
                                      pregrasp=scene.state_checker(CollisionMode.TRANSIT)))
-            batches.append(scene.batch_checker(CollisionMode.TRANSIT))
         return tests[0]
 
-    return ArmValidity(grasp=lambda q: built().grasp(q), pregrasp=pregrasp,
-                       pregrasp_many=pregrasp_many)
+    return ArmValidity(grasp=lambda q: built().grasp(q), pregrasp=pregrasp)
 
 
 def collision_free_seed_table(hand: HandKinematics, config: HandTargetConfig) -> SeedTable:
