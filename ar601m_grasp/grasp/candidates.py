@@ -72,6 +72,9 @@ _MIN_BOX_GRASP_DEPTH = 0.015
 _SWEEP_FREE_END = 0.005
 _SWEEP_STEPS = 12
 _SWEEP_POINTS_PER_CAPSULE = 4
+# The sweep's screen of the thumb's points keeps this much more than its bound [m]: the
+# bound is exact, this only absorbs rounding, so no point within reach is dropped.
+_SWEEP_SCREEN_MARGIN = 1e-6
 # The rim family's B heights below an upright object's top [m]: the thumb and index tips
 # (radius ~8.5 mm) wholly on the object, and the fingers below them on its body. Measured on
 # tuning raw draws: with B 5 mm below (the region's SIDE_GRASP_RIM_CLEARANCE, the tips half on
@@ -615,12 +618,13 @@ def _revolution_rotations(hand: HandKinematics, axis: np.ndarray, axis_palm: np.
     count = max(int(np.floor(2.0 * np.pi / step + 1e-9)), 1)
     angles = np.arange(count) * (2.0 * np.pi / count)
     approaches = np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2     # (count, 3)
-    result = []
-    for v in approaches:
-        for sign in (1, -1):
-            R_base_grasp = np.column_stack([_cross(sign * axis, v), sign * axis, v])
-            result.append((R_base_grasp @ R_palm_grasp.T, sign))
-    return result
+    # Per approach both signs, as arrays (the same arithmetic as one matrix at a time: a
+    # lying handle's five tries built ~60 of them each, 4-6 ms a ladle target).
+    signs = np.tile([1, -1], count)                                              # (2 count,)
+    v = np.repeat(approaches, 2, axis=0)
+    grasp_axes = signs[:, None] * axis
+    R_base_grasp = np.stack([_cross_rows(grasp_axes, v), grasp_axes, v], axis=-1)
+    return list(zip(R_base_grasp @ R_palm_grasp.T, signs.tolist()))
 
 
 def _box_rotations(box: BoxSurface, pinch: Pinch, axis_palm: np.ndarray, step: float
@@ -752,10 +756,16 @@ def _box_depth_offsets(hand: HandKinematics, box: BoxSurface, R: np.ndarray, v: 
     clearance[:len(hand.rigid_hull_radii)] = config.table_clearance
     grown = box.half + (hull_radii + clearance)[:, None]                   # (M, 3)
     inside = np.all(np.abs(spheres) < grown, axis=-1)                      # (K, S, M)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        exits = (np.sign(motion) * grown - spheres) / motion
-    exits = np.where(np.abs(motion) > _ZERO_NORM, exits, np.inf)
-    needed = np.where(inside, np.min(exits, axis=-1), 0.0)                 # (K, S, M)
+    # The exits only of the spheres inside (~3 % of them on the juice and vitamin boxes),
+    # each with the same arithmetic as over the whole array, so the same depths bit for bit.
+    k, s, m = np.nonzero(inside)
+    needed = np.zeros(inside.shape)                                        # (K, S, M)
+    if len(k):
+        moving = motion[k, 0, 0]                                           # (n, 3)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            exits = (np.sign(moving) * grown[m] - spheres[k, s, m]) / moving
+        exits = np.where(np.abs(moving) > _ZERO_NORM, exits, np.inf)
+        needed[k, s, m] = np.min(exits, axis=-1)
     return np.max(needed, axis=-1)
 
 
@@ -797,29 +807,43 @@ def _thumb_sweeps_through(hand: HandKinematics, surface: Surface, shape: np.ndar
     radii = np.repeat(hand.fingers[0].capsule_radius, _SWEEP_POINTS_PER_CAPSULE)
     k, j = np.nonzero(ok)
     back = np.linspace(_SWEEP_FREE_END, pregrasp_distance, _SWEEP_STEPS)     # (T,)
-    # (n, T, P, 3): the thumb's points with the palm backed off by each of back along v.
-    placed = np.einsum('nij,pj->npi', R[k], points)[:, None, :, :] \
-        + (positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :])[:, :, None, :]
     reach = radii + _FINGER_CLEARANCE                                           # (P,)
-    points = placed.reshape(-1, 3)
-    distance = np.full(len(points), np.inf)
-    # A round handle's query (closest points and normals) is the costly part (~40,000 points
-    # for a bottle): only points that can come within reach are queried. A point beyond the
-    # handle's ends has no distance (inf), and one farther from the axis than the largest
-    # radius plus the reach is at least that far from the surface.
+    # The palm's positions at each step back along v (n, T, 3); a thumb point is the palm
+    # position plus R q (q: the point in the palm frame). The costly part is the surface
+    # query (closest points and normals, ~30,000 points for a bottle): it runs only on the
+    # points that can come within reach, screened with sums over the pose and the point
+    # (not the points themselves): a point beyond a round handle's ends has no distance
+    # (inf), one farther from its axis than the largest radius plus the reach, or farther
+    # beyond a box's face than the reach, is at least that far from the surface. The
+    # points kept are made as before, so their distances are the same.
+    rotations = R[k]                                                            # (n, 3, 3)
+    offsets = positions[k, j][:, None, :] - back[None, :, None] * v[k][:, None, :]
+    relative = offsets - surface.center                                         # (n, T, 3)
     if isinstance(surface, ConeSurface):
-        rel = points - surface.center
-        along = rel @ surface.axis
-        radial = rel - along[:, None] * surface.axis
         largest = surface.radius + abs(surface.slope) * 0.5 * surface.extent
-        limit = np.tile(reach, placed.shape[0] * placed.shape[1]) + largest + _ZERO_NORM
-        maybe = np.flatnonzero((np.abs(along) <= 0.5 * surface.extent)
-                               & (np.einsum('ni,ni->n', radial, radial) < limit ** 2))
+        axis = surface.axis
+        # along = (offset - centre) . axis + q . R^T axis; |rel|^2 likewise expanded.
+        along = (relative @ axis)[:, :, None] + ((rotations.transpose(0, 2, 1) @ axis)
+                                                 @ points.T)[:, None, :]       # (n, T, P)
+        in_frame = np.einsum('nji,ntj->nti', rotations, relative)              # R^T (offset - c)
+        squared = (np.einsum('nti,nti->nt', relative, relative)[:, :, None]
+                   + 2.0 * in_frame @ points.T + np.einsum('pi,pi->p', points, points))
+        limit = reach + largest + _SWEEP_SCREEN_MARGIN                          # (P,)
+        maybe = (np.abs(along) <= 0.5 * surface.extent + _SWEEP_SCREEN_MARGIN) \
+            & (squared - along ** 2 < limit ** 2)
     else:
-        maybe = np.arange(len(points))
-    if len(maybe):
-        distance[maybe] = surface.query(points[maybe]).distance
-    return np.any(distance.reshape(placed.shape[:3]) < reach, axis=(1, 2))
+        # In the box frame: (offset - centre) R_box + q (R^T R_box).
+        local = (relative @ surface.R_base_box)[:, :, None, :] \
+            + (points @ (rotations.transpose(0, 2, 1) @ surface.R_base_box))[:, None, :, :]
+        maybe = np.max(np.abs(local) - surface.half, axis=-1) \
+            < reach + _SWEEP_SCREEN_MARGIN                                      # (n, T, P)
+    rows, steps, which = np.nonzero(maybe)
+    hit = np.zeros(len(k), dtype=bool)
+    if len(rows):
+        placed = np.einsum('mij,mj->mi', rotations[rows], points[which]) + offsets[rows, steps]
+        close = surface.query(placed).distance < reach[which]
+        hit[rows[close]] = True
+    return hit
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
