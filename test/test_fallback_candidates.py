@@ -15,6 +15,7 @@ from ar601m_grasp.grasp.candidates import (
     RAISED_DEPTHS,
     RIM_DEPTHS,
     RIM_MAX_ABOVE_HANDLE,
+    RIM_SHALLOW_DEPTHS,
     candidate_orientations,
     fallback_prior_offset,
 )
@@ -77,14 +78,19 @@ def test_the_rim_family_ranks_after_the_side_grasps_and_leaves_them_unchanged(ha
     assert np.max(with_rim.prior[fallback]) < np.min(without.prior) - 0.5 * \
         fallback_prior_offset(CONFIG)
     # Where B goes: on the handle's axis, at the handle's grasp points or 25/35 mm below the
-    # object's top (RIM_DEPTHS); approached from the side (rim heights only) or straight down.
+    # object's top (RIM_DEPTHS), or 15 mm (RIM_SHALLOW_DEPTHS); approached from the side (rim
+    # heights only) or straight down.
     points = with_rim.grasp_point[fallback]
     radial = points[:, :2] - SODA_CAN.center[:2]
     np.testing.assert_allclose(radial, 0.0, atol=1e-9)
     top = SODA_CAN.center[2] + SODA_CAN.object_span[1]
     heights = top - points[:, 2]
-    rim = np.isclose(heights[:, None], RIM_DEPTHS, atol=1e-9).any(axis=1)
-    assert rim.any()
+    deep = np.isclose(heights[:, None], RIM_DEPTHS, atol=1e-9).any(axis=1)
+    shallow = np.isclose(heights[:, None], RIM_SHALLOW_DEPTHS, atol=1e-9).any(axis=1)
+    rim = deep | shallow
+    assert deep.any() and shallow.any()
+    # The shallow rim grasps rank after every other rim grasp (and every side grasp).
+    assert np.max(with_rim.prior[fallback][shallow]) < np.min(with_rim.prior[fallback][~shallow])
     approach = with_rim.approach[fallback]
     down = np.isclose(approach[:, 2], -1.0)
     assert down.any() and (~down).any()

@@ -78,6 +78,13 @@ _SWEEP_POINTS_PER_CAPSULE = 4
 # the rim) the soda can of draw 200 stayed on the table while the palm rose 0.13 m; with 15
 # mm the 0.8 kg food tin of draws 203 and 204 slid out of the hand, with 25 mm both held.
 RIM_DEPTHS = (0.025, 0.035)
+# ... and, ranked after every rim grasp at RIM_DEPTHS, B this far below the top: the region's
+# side-grasp height (sim.reachability SIDE_GRASP_TOP_CLEARANCE). On the 106 mm jar (tuning raw
+# draws 202, 203, 205, 207) B 25 mm below its top put the little finger into the table at
+# every rotation (the hand's lowest point 7 mm above the table, 15 mm needed), and with B 15
+# mm below it, approached straight down, IK reached the grasp and its pre-grasp clear of the
+# robot and the table (the hand's lowest point 17 mm above the table).
+RIM_SHALLOW_DEPTHS = (0.015,)
 # The raised family's B depths inside a lying handle's surface, from its top [m]: the
 # region's top grasp heights (sim.reachability: B 15 mm below the top) and one between it
 # and the axis of the lying bottle (r 32.5 mm).
@@ -289,9 +296,12 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     hull_points, hull_radii = hand.hull(shape)
     fallback = _NO_FALLBACK
     if isinstance(surface, ConeSurface) and upright and object_span is not None:
-        fallback = rim_family(hand, surface, pinch, R, np.asarray(signs),
-                              np.asarray(tilts, float), shape, (hull_points, hull_radii),
-                              object_span, outward, config)
+        rim = [rim_family(hand, surface, pinch, R, np.asarray(signs), np.asarray(tilts, float),
+                          shape, (hull_points, hull_radii), object_span, outward, config,
+                          depths=depths, handle_points=not shallow,
+                          offset=fallback_prior_offset(config) if shallow else 0.0)
+               for depths, shallow in ((RIM_DEPTHS, False), (RIM_SHALLOW_DEPTHS, True))]
+        fallback = _joined([part for part in rim if part is not _NO_FALLBACK])
     elif isinstance(surface, ConeSurface) and not upright:
         fallback = raised_family(hand, surface, pinch, shape, (hull_points, hull_radii),
                                  outward, axial_centre, config)
@@ -414,14 +424,15 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
                signs: np.ndarray, tilts: np.ndarray, shape: np.ndarray,
                hull: tuple[np.ndarray, np.ndarray], object_span: tuple[float, float],
                outward: np.ndarray,
-               config: HandTargetConfig) -> FallbackFamily:
+               config: HandTargetConfig, *, depths: Sequence[float] = RIM_DEPTHS,
+               handle_points: bool = True, offset: float = 0.0) -> FallbackFamily:
     """Palm poses for an upright round handle that the side grasps above leave out, ranked
-    after all of them (their prior less ``fallback_prior_offset``): the side-grasp rotations R
-    (K, 3, 3) (axis signs and tilts (K,)) with B high on the object, RIM_DEPTHS below its
-    top (``object_span``), where the upper fingers hold its rim and the lower ones
-    the handle, approached from the side (as the side grasps); and with B at those heights
-    and at the handle's own grasp points, approached straight down (the pre-grasp above the
-    grasp).
+    after all of them (their prior less ``fallback_prior_offset``, and less ``offset``): the
+    side-grasp rotations R (K, 3, 3) (axis signs and tilts (K,)) with B high on the object,
+    ``depths`` [m] below its top (``object_span``), where the upper fingers hold its rim and
+    the lower ones the handle, approached from the side (as the side grasps); and with B at
+    those heights and (``handle_points``) at the handle's own grasp points, approached
+    straight down (the pre-grasp above the grasp).
 
     Why: on the short cans and tins (115-118 mm tall, detected handles 30-58 mm long about
     their middle) a side grasp with B on the handle puts the little finger into the table,
@@ -438,14 +449,16 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
     top = float(object_span[1]) if up > 0.0 else -float(object_span[0])
     half = 0.5 * surface.extent
     standard = axial_shifts(surface.extent, config)
-    rim_shifts = [up * (top - c) for c in RIM_DEPTHS
+    rim_shifts = [up * (top - c) for c in depths
                   if top - half <= RIM_MAX_ABOVE_HANDLE and top - c > half - config.axial_margin]
+    if not rim_shifts and not handle_points:
+        return _NO_FALLBACK
     n = R @ hand.approach_palm                                                 # (K, 3)
     down = np.broadcast_to(-_UP, n.shape)
     # (approach, shifts) pairs: from the side at the rim (midway between the tips, as the side
     # grasps: along the palm normal the thumb crosses the object), straight down everywhere.
     groups = [(_between_the_tips(hand, shape, R, n, axis), np.asarray(rim_shifts)),
-              (down, np.concatenate([standard, rim_shifts]))]
+              (down, np.concatenate([standard if handle_points else [], rim_shifts]))]
     B = hand_point(hand, pinch, config)
     tilt_penalty = config.weight_untilted * (1.0 - tilts)
     # The thumb's sweep is checked against the object up to its top, not the handle alone
@@ -461,8 +474,8 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
                                                        1.0)
         parts.append(_family_part(hand, whole, shape, hull, R, n, v, B, points,
                                   np.broadcast_to(shifts, points.shape[:2]),
-                                  tilt_penalty[:, None] + shift_prior[None, :], signs, tilts,
-                                  outward, config, sweep=True))
+                                  tilt_penalty[:, None] + shift_prior[None, :] + offset,
+                                  signs, tilts, outward, config, sweep=True))
     return _joined(parts)
 
 
