@@ -305,6 +305,8 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     elif isinstance(surface, ConeSurface) and not upright:
         fallback = raised_family(hand, surface, pinch, shape, (hull_points, hull_radii),
                                  outward, axial_centre, config)
+    if fallback is not _NO_FALLBACK and len(object_parts):
+        fallback = _clear_of_parts(hand, shape, fallback, object_parts)
     # An upright handle (taken from the side) is approached so that the thumb cannot push it
     # away: each rotation twice, moving along the palm normal and midway between the tips
     # (where the two differ), and the thumb sweep check drops those whose thumb crosses the
@@ -542,6 +544,23 @@ def _family_part(hand: HandKinematics, surface: Surface, shape: np.ndarray,
     arrays = (R[k], positions[k, j], v[k], signs[k], tilts[k], points[k, j], shifts[k, j],
               prior[k, j])
     return FallbackFamily(arrays=arrays, generated=int(ok.size))
+
+
+def _clear_of_parts(hand: HandKinematics, shape: np.ndarray, family: FallbackFamily,
+                    parts: Sequence[ObjectPartLike]) -> FallbackFamily:
+    """The family without its poses whose hand, open or closing, comes near one of the object's
+    ``parts`` (``_fingers_reach_parts``, as for the other candidates).
+
+    The rim grasps of the wire-handle tin (tuning raw draw 200) came down over its top with
+    the fingers through the wire's box (seen as the object's part beyond the body's handle):
+    the tin was knocked 0.19 m away before the fingers closed."""
+    R, positions = family.arrays[0], family.arrays[1]
+    if not len(R):
+        return family
+    ok = np.ones((len(R), 1), dtype=bool)
+    keep = ~_fingers_reach_parts(hand, shape, R, positions[:, None, :], ok, parts)
+    return FallbackFamily(arrays=tuple(a[keep] for a in family.arrays),
+                          generated=family.generated)
 
 
 def _joined(parts: list[FallbackFamily]) -> FallbackFamily:
