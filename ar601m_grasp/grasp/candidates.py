@@ -263,8 +263,9 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
     handle's centre; see balance_shift); object_span: (lo, hi) [m] the object's points along
     the axis from the handle's centre (Handle.object_span): an upright round handle then also
-    gets the rim family (``rim_family``), and a thick lying one the raised family
-    (``raised_family``), each ranked after every other candidate;
+    gets the rim family (``rim_family``: B RIM_DEPTHS below the top, then RIM_SHALLOW_DEPTHS,
+    ranked after those), and a thick lying one the raised family (``raised_family``), each
+    ranked after every other candidate and checked against ``object_parts`` as they are;
     pregrasp_above: a lying round handle's leaning palms are also approached straight down,
     their pre-grasp above the target (see LEANING_APPROACH_DOWN_MIN); object_parts: boxes
     around what lies beyond a round handle's ends (perception's Handle.object_parts):
