@@ -81,6 +81,13 @@ _SWEEP_SCREEN_MARGIN = 1e-6
 # the rim) the soda can of draw 200 stayed on the table while the palm rose 0.13 m; with 15
 # mm the 0.8 kg food tin of draws 203 and 204 slid out of the hand, with 25 mm both held.
 RIM_DEPTHS = (0.025, 0.035)
+# ... and, ranked after every rim grasp at RIM_DEPTHS, B this far below the top: the region's
+# side-grasp height (sim.reachability SIDE_GRASP_TOP_CLEARANCE). On the 106 mm jar (tuning raw
+# draws 202, 203, 205, 207) B 25 mm below its top put the little finger into the table at
+# every rotation (the hand's lowest point 7 mm above the table, 15 mm needed), and with B 15
+# mm below it, approached straight down, IK reached the grasp and its pre-grasp clear of the
+# robot and the table (the hand's lowest point 17 mm above the table).
+RIM_SHALLOW_DEPTHS = (0.015,)
 # The raised family's B depths inside a lying handle's surface, from its top [m]: the
 # region's top grasp heights (sim.reachability: B 15 mm below the top) and one between it
 # and the axis of the lying bottle (r 32.5 mm).
@@ -259,8 +266,9 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     config.preshape_clearance); axial_centre: the shift [m] the axial prior prefers (0: the
     handle's centre; see balance_shift); object_span: (lo, hi) [m] the object's points along
     the axis from the handle's centre (Handle.object_span): an upright round handle then also
-    gets the rim family (``rim_family``), and a thick lying one the raised family
-    (``raised_family``), each ranked after every other candidate;
+    gets the rim family (``rim_family``: B RIM_DEPTHS below the top, then RIM_SHALLOW_DEPTHS,
+    ranked after those), and a thick lying one the raised family (``raised_family``), each
+    ranked after every other candidate and checked against ``object_parts`` as they are;
     pregrasp_above: a lying round handle's leaning palms are also approached straight down,
     their pre-grasp above the target (see LEANING_APPROACH_DOWN_MIN); object_parts: boxes
     around what lies beyond a round handle's ends (perception's Handle.object_parts):
@@ -292,12 +300,17 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     hull_points, hull_radii = hand.hull(shape)
     fallback = _NO_FALLBACK
     if isinstance(surface, ConeSurface) and upright and object_span is not None:
-        fallback = rim_family(hand, surface, pinch, R, np.asarray(signs),
-                              np.asarray(tilts, float), shape, (hull_points, hull_radii),
-                              object_span, outward, config)
+        rim = [rim_family(hand, surface, pinch, R, np.asarray(signs), np.asarray(tilts, float),
+                          shape, (hull_points, hull_radii), object_span, outward, config,
+                          depths=depths, handle_points=not shallow,
+                          offset=fallback_prior_offset(config) if shallow else 0.0)
+               for depths, shallow in ((RIM_DEPTHS, False), (RIM_SHALLOW_DEPTHS, True))]
+        fallback = _joined([part for part in rim if part is not _NO_FALLBACK])
     elif isinstance(surface, ConeSurface) and not upright:
         fallback = raised_family(hand, surface, pinch, shape, (hull_points, hull_radii),
                                  outward, axial_centre, config)
+    if fallback is not _NO_FALLBACK and len(object_parts):
+        fallback = _clear_of_parts(hand, shape, fallback, object_parts)
     # An upright handle (taken from the side) is approached so that the thumb cannot push it
     # away: each rotation twice, moving along the palm normal and midway between the tips
     # (where the two differ), and the thumb sweep check drops those whose thumb crosses the
@@ -417,14 +430,15 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
                signs: np.ndarray, tilts: np.ndarray, shape: np.ndarray,
                hull: tuple[np.ndarray, np.ndarray], object_span: tuple[float, float],
                outward: np.ndarray,
-               config: HandTargetConfig) -> FallbackFamily:
+               config: HandTargetConfig, *, depths: Sequence[float] = RIM_DEPTHS,
+               handle_points: bool = True, offset: float = 0.0) -> FallbackFamily:
     """Palm poses for an upright round handle that the side grasps above leave out, ranked
-    after all of them (their prior less ``fallback_prior_offset``): the side-grasp rotations R
-    (K, 3, 3) (axis signs and tilts (K,)) with B high on the object, RIM_DEPTHS below its
-    top (``object_span``), where the upper fingers hold its rim and the lower ones
-    the handle, approached from the side (as the side grasps); and with B at those heights
-    and at the handle's own grasp points, approached straight down (the pre-grasp above the
-    grasp).
+    after all of them (their prior less ``fallback_prior_offset``, and less ``offset``): the
+    side-grasp rotations R (K, 3, 3) (axis signs and tilts (K,)) with B high on the object,
+    ``depths`` [m] below its top (``object_span``), where the upper fingers hold its rim and
+    the lower ones the handle, approached from the side (as the side grasps); and with B at
+    those heights and (``handle_points``) at the handle's own grasp points, approached
+    straight down (the pre-grasp above the grasp).
 
     Why: on the short cans and tins (115-118 mm tall, detected handles 30-58 mm long about
     their middle) a side grasp with B on the handle puts the little finger into the table,
@@ -441,14 +455,16 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
     top = float(object_span[1]) if up > 0.0 else -float(object_span[0])
     half = 0.5 * surface.extent
     standard = axial_shifts(surface.extent, config)
-    rim_shifts = [up * (top - c) for c in RIM_DEPTHS
+    rim_shifts = [up * (top - c) for c in depths
                   if top - half <= RIM_MAX_ABOVE_HANDLE and top - c > half - config.axial_margin]
+    if not rim_shifts and not handle_points:
+        return _NO_FALLBACK
     n = R @ hand.approach_palm                                                 # (K, 3)
     down = np.broadcast_to(-_UP, n.shape)
     # (approach, shifts) pairs: from the side at the rim (midway between the tips, as the side
     # grasps: along the palm normal the thumb crosses the object), straight down everywhere.
     groups = [(_between_the_tips(hand, shape, R, n, axis), np.asarray(rim_shifts)),
-              (down, np.concatenate([standard, rim_shifts]))]
+              (down, np.concatenate([standard if handle_points else [], rim_shifts]))]
     B = hand_point(hand, pinch, config)
     tilt_penalty = config.weight_untilted * (1.0 - tilts)
     # The thumb's sweep is checked against the object up to its top, not the handle alone
@@ -464,8 +480,8 @@ def rim_family(hand: HandKinematics, surface: ConeSurface, pinch: Pinch, R: np.n
                                                        1.0)
         parts.append(_family_part(hand, whole, shape, hull, R, n, v, B, points,
                                   np.broadcast_to(shifts, points.shape[:2]),
-                                  tilt_penalty[:, None] + shift_prior[None, :], signs, tilts,
-                                  outward, config, sweep=True))
+                                  tilt_penalty[:, None] + shift_prior[None, :] + offset,
+                                  signs, tilts, outward, config, sweep=True))
     return _joined(parts)
 
 
@@ -532,6 +548,23 @@ def _family_part(hand: HandKinematics, surface: Surface, shape: np.ndarray,
     arrays = (R[k], positions[k, j], v[k], signs[k], tilts[k], points[k, j], shifts[k, j],
               prior[k, j])
     return FallbackFamily(arrays=arrays, generated=int(ok.size))
+
+
+def _clear_of_parts(hand: HandKinematics, shape: np.ndarray, family: FallbackFamily,
+                    parts: Sequence[ObjectPartLike]) -> FallbackFamily:
+    """The family without its poses whose hand, open or closing, comes near one of the object's
+    ``parts`` (``_fingers_reach_parts``, as for the other candidates).
+
+    The rim grasps of the wire-handle tin (tuning raw draw 200) came down over its top with
+    the fingers through the wire's box (seen as the object's part beyond the body's handle):
+    the tin was knocked 0.19 m away before the fingers closed."""
+    R, positions = family.arrays[0], family.arrays[1]
+    if not len(R):
+        return family
+    ok = np.ones((len(R), 1), dtype=bool)
+    keep = ~_fingers_reach_parts(hand, shape, R, positions[:, None, :], ok, parts)
+    return FallbackFamily(arrays=tuple(a[keep] for a in family.arrays),
+                          generated=family.generated)
 
 
 def _joined(parts: list[FallbackFamily]) -> FallbackFamily:
