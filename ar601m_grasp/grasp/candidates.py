@@ -97,6 +97,22 @@ LEANING_APPROACH_DOWN_MIN = 1e-3
 PART_CHECK_CLOSURES = (0.0, 0.5, 1.0)
 
 
+# A box's weight is estimated as that of its visible volume full of water: a carton of liquid,
+# the heaviest a box of its size usually is (the large carton: 1.04 kg for 1.05 l; the paper's
+# juice box 0.22 kg for 0.26 l) [kg/m^3].
+BOX_FILL_DENSITY = 1000.0
+STANDARD_GRAVITY = 9.81  # [m/s^2], as the simulator's (sim.config)
+# A pinch whose line passes farther from a box's centre than this torque [N m] over the box's
+# weight is ranked down, by WEIGHT_BOX_TORQUE per N m beyond [1/(N m)]. Measured on the large
+# carton (tuning raw draws 200-209, 10.3 N full): pinch lines 8 mm from its centre (~0.1 N m)
+# held (slip 18-19 mm); 24-36 mm off horizontally, 60-80 mm above the centre (0.7-0.9 N m)
+# turned 18-27 deg about the line and slipped 28-41 mm; 17 mm off and 82 mm up (0.9 N m) the
+# tips slid off the top edge. 0.15 N m is above what any pinch on the paper's boxes asks (the
+# vitamin box, 2.3 N, B 5 mm under its top: 55 mm, 0.13 N m), so their ranking is unchanged.
+PINCH_TWIST_HOLD_NM = 0.15
+WEIGHT_BOX_TORQUE = 4.0
+
+
 class ObjectPartLike(Protocol):
     """A box around part of an object (perception's ObjectPart): centre (3,) [m], rotation
     (3, 3) R_base_part, full sides (3,) [m]."""
@@ -352,6 +368,9 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
              - tilt_penalty)[:, None] \
         - config.weight_axial * np.abs(shifts - axial_centre) / halves[:, None]
+    if box is not None:
+        prior = prior - box_torque_penalty(box_gravity_torque(hand, box, pinch, R,
+                                                              grasp_points, config))
     k, j = np.nonzero(ok)
     generated = int(np.count_nonzero(np.isfinite(shifts)))
     arrays: tuple[np.ndarray, ...] = (R[k], positions[k, j], v[k], np.asarray(signs)[k],
@@ -370,6 +389,32 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
                         tilt=tilt_k[order], grasp_point=point_k[order],
                         axial_shift=shift_k[order], prior=prior_k[order],
                         pregrasp_distance=config.pregrasp_distance), generated
+
+
+def box_gravity_torque(hand: HandKinematics, box: BoxSurface, pinch: Pinch, R: np.ndarray,
+                       grasp_points: np.ndarray, config: HandTargetConfig) -> np.ndarray:
+    """(K, S) [N m] the largest gravity torque a box can exert about the thumb-index line of
+    palm rotations R (K, 3, 3) putting the hand point on grasp_points (K, S, 3) [m] (NaN stays
+    NaN): the box's weight (its visible volume full of water, BOX_FILL_DENSITY) times the
+    distance of its centre from the line at S = d (the lever once the box swings about it).
+
+    Why: a heavy box pinched off its centre turns about the pinch line (the large carton, 1.04
+    kg, 18-27 deg with the fingertips still, so the robot's fingers did not see it), or,
+    pinched near its top, slides out past the edge; one pinched through its centre hangs."""
+    mid_palm = 0.5 * (pinch.thumb_tip + pinch.index_tip) - hand_point(hand, pinch, config)
+    offset = box.center - (grasp_points + (R @ mid_palm)[:, None, :])        # (K, S, 3)
+    line = R @ pinch.line_palm                                             # (K, 3)
+    along = np.einsum('ksi,ki->ks', offset, line)
+    lever = np.linalg.norm(offset - along[..., None] * line[:, None, :], axis=-1)
+    weight = BOX_FILL_DENSITY * STANDARD_GRAVITY * float(np.prod(2.0 * np.asarray(box.half)))
+    return weight * lever
+
+
+def box_torque_penalty(torque: np.ndarray) -> np.ndarray:
+    """The prior's penalty [-] of an estimated gravity torque about the pinch line [N m]
+    (``box_gravity_torque``): WEIGHT_BOX_TORQUE per N m beyond PINCH_TWIST_HOLD_NM."""
+    with np.errstate(invalid='ignore'):
+        return WEIGHT_BOX_TORQUE * np.maximum(np.asarray(torque) - PINCH_TWIST_HOLD_NM, 0.0)
 
 
 def _allowed(hand: HandKinematics, surface: Surface, shape: np.ndarray,
