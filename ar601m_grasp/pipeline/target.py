@@ -36,6 +36,13 @@ from ar601m_grasp.scene import is_upright
 # swung down in the hold (lifted 0.084 and 0.096 m for the palm's 0.13); with tilts down to
 # 0.25, 4 of 4 lifted >= 0.133 m and held, slip 7-15 mm.
 LYING_FALLBACK_TILTS = (1.0, 0.75, 0.5, 0.25)
+# The last resort's table check keeps the hand's bounding spheres this far above the table
+# [m]: the planner's table padding (planning SceneConfig.padding, 0.01 m) plus 1 mm, not the
+# usual 5 mm more (pipeline.config.TARGET_TABLE_CLEARANCE_M). Measured on tuning raw draw 208
+# (the ladle's handle centre at x 0.50 m): the only palms the arm reaches there lean 30 deg
+# over the handle towards the body, as the region's own grasp, and their spheres come 11.8-14.6
+# mm above the table; the spheres bound the hand's capsules, and the planner checks those.
+LYING_FALLBACK_TABLE_CLEARANCE_M = 0.011
 
 
 def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndarray, *,
@@ -54,8 +61,9 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     was reached, and with 0.05 m both trials lifted and held the can.
 
     ``lying_last_resort``: a lying round handle for which no config (nor shorter pre-grasp)
-    finds a pose is tried again with each, tilts down to 0.25 (LYING_FALLBACK_TILTS) and its
-    leaning palms also approached straight down (``pregrasp_above``).
+    finds a pose is tried again with each, tilts down to 0.25 (LYING_FALLBACK_TILTS), its
+    leaning palms also approached straight down (``pregrasp_above``) and the hand allowed
+    nearer the table (LYING_FALLBACK_TABLE_CLEARANCE_M).
 
     Raises:
         UnreachableError: no config finds a pose (the message gives each one's reason).
@@ -78,7 +86,9 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     tries = [(config, False) for config in [*configs, *shorter]]
     lying = handle.kind == 'cylinder' and not is_upright(np.asarray(handle.axis))
     if lying_last_resort and lying:
-        tries += [(replace(config, lying_tilt_fractions=LYING_FALLBACK_TILTS), True)
+        tries += [(replace(config, lying_tilt_fractions=LYING_FALLBACK_TILTS,
+                           table_clearance=min(config.table_clearance,
+                                               LYING_FALLBACK_TABLE_CLEARANCE_M)), True)
                   for config in [*configs, *shorter]]
     for config, above in tries:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
