@@ -62,8 +62,9 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
 
     ``lying_last_resort``: a lying round handle for which no config (nor shorter pre-grasp)
     finds a pose is tried again with each, tilts down to 0.25 (LYING_FALLBACK_TILTS), its
-    leaning palms also approached straight down (``pregrasp_above``) and the hand allowed
-    nearer the table (LYING_FALLBACK_TABLE_CLEARANCE_M).
+    leaning palms also approached straight down (``pregrasp_above``); where that finds nothing
+    either, the same with the hand allowed nearer the table
+    (LYING_FALLBACK_TABLE_CLEARANCE_M).
 
     Raises:
         UnreachableError: no config finds a pose (the message gives each one's reason).
@@ -86,10 +87,14 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
     tries = [(config, False) for config in [*configs, *shorter]]
     lying = handle.kind == 'cylinder' and not is_upright(np.asarray(handle.axis))
     if lying_last_resort and lying:
-        tries += [(replace(config, lying_tilt_fractions=LYING_FALLBACK_TILTS,
-                           table_clearance=min(config.table_clearance,
-                                               LYING_FALLBACK_TABLE_CLEARANCE_M)), True)
-                  for config in [*configs, *shorter]]
+        last = [replace(config, lying_tilt_fractions=LYING_FALLBACK_TILTS)
+                for config in [*configs, *shorter]]
+        # The hand nearer the table only where the last resort found nothing: allowed in the
+        # last resort itself, it was taken at draws that had a pose without it and held the
+        # ladle less well (graspable poses 0-9: 9 of 10 lifted before, 4 of 10 with).
+        tries += [(config, True) for config in last] + [
+            (replace(config, table_clearance=LYING_FALLBACK_TABLE_CLEARANCE_M), True)
+            for config in last if LYING_FALLBACK_TABLE_CLEARANCE_M < config.table_clearance]
     for config, above in tries:
         shape = preshape(hand, surface.pinch_diameter, clearance=config.preshape_clearance,
                          config=finger_config)
@@ -108,7 +113,8 @@ def checked_hand_target(hand: HandKinematics, handle: HandleLike, q_arm: np.ndar
                                        ik=memo.ik, ik_memo=memo, pregrasp_above=above)
         except UnreachableError as exc:
             last_resort = (f', tilts down to {min(LYING_FALLBACK_TILTS)}, also from straight '
-                           'above') if above else ''
+                           f'above, the hand {config.table_clearance} m above the table'
+                           ) if above else ''
             failures.append(f'(preshape clearance {config.preshape_clearance} m, pre-grasp '
                             f'{config.pregrasp_distance} m back{last_resort}) {exc}')
     raise UnreachableError('; '.join(failures))
