@@ -102,6 +102,7 @@ class _GroundTruthWatch:
     def __init__(self, world: SimWorld, criterion: LiftCriterion) -> None:
         self.world, self.criterion = world, criterion
         self.pushed = 0.0
+        self.attempt_start: np.ndarray | None = None  # the object's pose when perceived (4, 4)
         self.in_hand: bool | None = None
         self.palm_before_lift = math.nan
         self.palm_rise = math.nan
@@ -116,8 +117,15 @@ class _GroundTruthWatch:
             self.stop()
             self.__init__(world, self.criterion)  # type: ignore[misc]
             self._seen(stage)
+        if stage == 'perceive' and self.attempt_start is None and world.object_body is not None:
+            # The push is the approach's own: from where this attempt saw the object, not from
+            # where the scene placed it (a first attempt that dropped the saucepan left it 0.24
+            # m away, and the second attempt's slip was blamed on a push of 0.24 m).
+            self.attempt_start = world.object_pose()
         if stage == 'close' and not self._seen(stage):
-            rest, now = world.T_base_object_rest, world.object_pose()
+            rest = world.T_base_object_rest if self.attempt_start is None else \
+                self.attempt_start
+            now = world.object_pose()
             self.pushed = 0.0 if rest is None else float(np.linalg.norm(now[:3, 3]
                                                                         - rest[:3, 3]))
         elif stage == 'lift' and not self._seen(stage):

@@ -32,6 +32,7 @@ _FIT_MIN_POINTS = 12
 # (well above the Kinect's noise at the table, a few mm), at least this many of them.
 _PART_WIDER_BY = 0.01
 _PART_MIN_POINTS = 20
+_ZERO_LENGTH = 1e-9
 _REGATHER_ROUNDS = 2
 _PREFILTER_REACH = 1.0  # the fit's points: within this x (radius + band) of the shells' surface
 TAPER_MIN_LENGTH = 1.0  # [radii] of shell centres' span for a taper to be fitted
@@ -356,6 +357,13 @@ def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius:
     below the axis, and such a cylinder would fill the space above the handle where the palm
     goes. Box axes: the handle's axis, the horizontal across it and the third, so
     a lying handle's parts are boxes flat on the table.
+
+    What stands out beside the handle, within its ends, is boxed too, one box a side (axes:
+    the handle's axis, the direction from it to those points, the third): a mug's loop
+    beside its body. Without it the planner took the loop for free space, and the open
+    hand's little finger, coming down on the rim, landed on the loop's upper bar with 52-68 N
+    (tuning raw draws 207, 209: the arm blocked, 'path tolerance violated'). A side's box
+    that would reach the handle's surface (points all round it, a flange) is not made.
     """
     offsets = points - center
     along = offsets @ axis
@@ -375,6 +383,27 @@ def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius:
         parts.append(ObjectPart(frozen_array(center + rotation @ ((low + high) / 2)),
                                 frozen_array(rotation), frozen_array(np.maximum(high - low,
                                                                                 1e-3))))
+    beside = (np.abs(along) <= half) & (across > radius + taper * along + _PART_WIDER_BY)
+    if np.count_nonzero(beside) < _PART_MIN_POINTS:
+        return tuple(parts)
+    radial = offsets[beside] - along[beside, None] * axis
+    direction = np.sum(radial / across[beside, None], axis=0)
+    if np.linalg.norm(direction) < _ZERO_LENGTH:
+        return tuple(parts)
+    direction /= np.linalg.norm(direction)
+    for side in (-1.0, 1.0):
+        out = side * direction
+        mine = radial @ out > 0.0
+        if np.count_nonzero(mine) < _PART_MIN_POINTS:
+            continue
+        frame = np.column_stack([axis, out, cross(axis, out)])
+        local = offsets[beside][mine] @ frame
+        low, high = np.percentile(local, _SPAN_PERCENTILES, axis=0)
+        if low[1] < radius + _PART_WIDER_BY / 2:  # it would reach into the handle
+            continue
+        parts.append(ObjectPart(frozen_array(center + frame @ ((low + high) / 2)),
+                                frozen_array(frame), frozen_array(np.maximum(high - low,
+                                                                             1e-3))))
     return tuple(parts)
 
 

@@ -6,7 +6,9 @@ configuration while the arm moves (open by default), so the scene's kinematics i
 are merged into convex hulls fixed to the last arm joint: the palm with the fingers
 of ``SceneConfig.palm_hull_fingers`` in one hull, each other finger (the thumb) in its own, so
 the space between thumb and palm, where the handle goes, stays free. The palm's own box is
-kept as well, for the final approach, where only it may not touch the object.
+kept as well, for the final approach, where only it may not touch the object; so are the
+fingers' own links, which on the final approach may touch the handle but not the object's
+other parts (``SceneObject.parts``: a ladle's bowl, a mug's loop).
 
 Collision pairs (each checked by coal with a positive security margin, the padding):
   - robot vs table: ``padding``;
@@ -23,7 +25,8 @@ every state (none in the shipped URDF; ``allowed_pairs`` lists them).
 Modes (one GeometryData each, sharing the GeometryModel):
   - TRANSIT: every pair; the hull-object pairs use ``object_padding``.
   - APPROACH: the straight final approach: the finger hulls may touch the object (not
-    checked); the palm box against the object with ``contact_padding``; the rest as TRANSIT.
+    checked); the palm box against the object, and each finger link against the object's
+    parts beyond its handle, with ``contact_padding``; the rest as TRANSIT.
   - LIFT: the object is in the hand and moves with it: object pairs not checked.
 """
 
@@ -64,6 +67,7 @@ class _Role(enum.Enum):
     ARM = 'arm'            # links moved by the arm joints, up to the wrist
     HAND = 'hand'          # convex hulls of the palm and fingers
     PALM = 'palm'          # the palm's own shapes (final approach only)
+    FINGER = 'finger'      # the fingers' own links (final approach, the object's parts only)
     OBJECT = 'object'      # the target object
 
 
@@ -404,8 +408,8 @@ class PlanningScene:
             points = outer_points(geometry.geometry) @ placement.rotation.T + \
                 placement.translation
             hull_points.setdefault(group, []).append(points)
-            if finger is None:
-                bodies.append(_Body(geometry.name, _Role.PALM, geometry))
+            bodies.append(_Body(geometry.name, _Role.PALM if finger is None else _Role.FINGER,
+                                geometry))
         for group, points in hull_points.items():
             hull = pin.GeometryObject(group, hand_joint, pin.SE3.Identity(),
                                       convex_hull(np.vstack(points)))
@@ -453,6 +457,13 @@ class PlanningScene:
         roles = {a.role, b.role}
         if ja == jb or parents[ja] == jb or parents[jb] == ja:
             return None  # the same body, or adjacent bodies
+        if _Role.FINGER in roles:
+            # A finger is inside its hull for everything but the approach's parts check.
+            part = b if a.role is _Role.FINGER else a
+            if part.role is _Role.OBJECT and part.name != OBJECT_NAME:
+                return CollisionPair(a.name, b.name, config.contact_padding,
+                                     frozenset({CollisionMode.APPROACH}))
+            return None
         if _Role.OBJECT in roles:
             other = b.role if a.role is _Role.OBJECT else a.role
             if other is _Role.PALM:
