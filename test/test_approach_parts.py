@@ -118,3 +118,32 @@ def test_a_push_is_measured_from_where_the_attempt_saw_the_object():
     world.pose[1, 3] = 0.003
     watch.on_stage('close', '', 0.5)
     assert watch.pushed == pytest.approx(0.003)
+
+
+class _PressedHand:
+    """What the execution's message reads of a world: the robot's contacts with the object."""
+
+    robot, object_body = 0, 1
+    hand_links = frozenset({7, 8})
+
+    def __init__(self, contacts: list[tuple[int, int, float]]) -> None:
+        self._contacts = contacts
+
+    def contacts(self, body_a: int, body_b: int) -> list[tuple[int, int, float]]:
+        assert (body_a, body_b) == (self.robot, self.object_body)
+        return self._contacts
+
+    def link_name(self, link: int) -> str:
+        return {7: 'r_pinky_distal_link', 8: 'r_thumb_distal_link', 3: 'r_forearm_link'}[link]
+
+
+def test_a_blocked_motion_says_which_hand_link_presses_on_the_object():
+    from ar601m_grasp.sim.execution import _hand_pressing
+
+    pressed = _PressedHand([(8, -1, 3.0), (7, -1, 52.0), (3, -1, 80.0)])
+    assert _hand_pressing(pressed) == (', while r_pinky_distal_link presses on the object '
+                                       'with 52.0 N')
+    assert _hand_pressing(_PressedHand([(3, -1, 80.0)])) == ''  # an arm link: a collision
+    nothing = _PressedHand([])
+    nothing.object_body = None
+    assert _hand_pressing(nothing) == ''

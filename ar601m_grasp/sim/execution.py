@@ -307,7 +307,7 @@ class TrajectoryFollower:
                 if violation:
                     return self._finish(world, False, 'blocked',
                                         f'path tolerance violated: {name} {violation} at '
-                                        f't = {self.elapsed:.2f} s')
+                                        f't = {self.elapsed:.2f} s{_hand_pressing(world)}')
             return False
         outside = [(name, violation) for name, tolerance, e, v
                    in zip(self.names, self._goal, error, velocity_error)
@@ -320,7 +320,7 @@ class TrajectoryFollower:
             name, violation = outside[0]
             return self._finish(world, False, 'goal',
                                 f'goal tolerance violated: {name} {violation} {goal_time} s '
-                                f'after the last point (goal_time)')
+                                f'after the last point (goal_time){_hand_pressing(world)}')
         return False
 
     # --- internals ------------------------------------------------------------------------
@@ -436,6 +436,22 @@ def _check_speeds(names: Sequence[str], times: np.ndarray, positions: np.ndarray
 def _hand_touches_object(world: SimWorld) -> bool:
     body = world.require_object()
     return any(link in world.hand_links for link, _, _ in world.contacts(world.robot, body))
+
+
+def _hand_pressing(world: SimWorld) -> str:
+    """', while <hand link> presses on the object with F N' for the hand's hardest contact
+    with the object, or '' (none): the hand may touch the object, so such a contact is no
+    collision, but an arm that lags its path while the hand presses is held by the object
+    (a mug's loop under the little finger, 52-68 N, left the wrist 0.15 rad behind)."""
+    if world.object_body is None:
+        return ''
+    pressing = [(force, link) for link, _, force in world.contacts(world.robot,
+                                                                    world.object_body)
+                if link in world.hand_links]
+    if not pressing:
+        return ''
+    force, link = max(pressing)
+    return f', while {world.link_name(link)} presses on the object with {force:.1f} N'
 
 
 def _collision(world: SimWorld, force_limit: float) -> str:
