@@ -147,3 +147,36 @@ def test_a_blocked_motion_says_which_hand_link_presses_on_the_object():
     nothing = _PressedHand([])
     nothing.object_body = None
     assert _hand_pressing(nothing) == ''
+
+
+def test_a_part_beside_a_handle_keeps_the_poses_whose_closing_fingers_reach_it(robot_model):
+    """Fingers closing on a part beside the handle hook it (the mug's loop held mug draw 206
+    by the middle finger); only a part beyond its ends (the ladle's bowl) drops poses."""
+    from test_hand_target import FINGERS, LADLE, TABLE_Z, TARGET
+
+    from ar601m_grasp.grasp.candidates import candidate_orientations
+    from ar601m_grasp.grasp.fingers import preshape, solve_pinch
+    from ar601m_grasp.grasp.hand import HandKinematics
+    from ar601m_grasp.grasp.surfaces import surface_from_handle
+    from ar601m_grasp.perception.handles import ObjectPart
+
+    hand = HandKinematics.from_model(robot_model)
+    surface = surface_from_handle(LADLE, taper_threshold=FINGERS.taper_threshold)
+    pinch = solve_pinch(hand, surface.pinch_diameter, config=FINGERS)
+    shape = preshape(hand, surface.pinch_diameter, clearance=TARGET.preshape_clearance,
+                     config=FINGERS)
+    kwargs = dict(config=TARGET, finger_config=FINGERS, approach_shape=shape)
+    free, _ = candidate_orientations(hand, surface, pinch, **kwargs)
+    size = np.array([0.06, 0.05, 0.033])
+
+    def part_at(y: float) -> ObjectPart:
+        return ObjectPart(center=np.array([0.40 + 0.045, y, TABLE_Z + 0.0165]),
+                          rotation=np.eye(3), size=size)
+
+    # The same box beside the handle's middle (x + 45 mm), and beyond its -y end.
+    beside, _ = candidate_orientations(hand, surface, pinch, object_parts=(part_at(-0.25),),
+                                       **kwargs)
+    beyond, _ = candidate_orientations(hand, surface, pinch,
+                                       object_parts=(part_at(-0.25 - 0.10 - 0.03),), **kwargs)
+    assert len(beside) == len(free)
+    assert len(beyond) < len(free)

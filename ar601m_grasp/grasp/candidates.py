@@ -347,8 +347,12 @@ def candidate_orientations(hand: HandKinematics, surface: Surface, pinch: Pinch,
     positions = grasp_points - (R @ hand_point(hand, pinch, config))[:, None, :]
     ok = _allowed(hand, surface, shape, (hull_points, hull_radii), R, v, v, positions,
                   outward, config, sweep=upright)
-    if box is None and len(object_parts):
-        ok[ok] = ~_fingers_reach_parts(hand, shape, R, positions, ok, object_parts)
+    # Only the parts beyond the handle's ends: fingers closing on a part beside it (a mug's
+    # loop) hook it, and the planner keeps the approaching fingers off it (planning.scene).
+    beyond = [part for part in object_parts if isinstance(surface, ConeSurface) and abs(
+        float((np.asarray(part.center) - A) @ axis)) > 0.5 * float(surface.extent)]
+    if beyond:
+        ok[ok] = ~_fingers_reach_parts(hand, shape, R, positions, ok, beyond)
     prior = (config.weight_above * (-v @ _UP) + config.weight_outward * (v @ outward)
              - tilt_penalty)[:, None] \
         - config.weight_axial * np.abs(shifts - axial_centre) / halves[:, None]
