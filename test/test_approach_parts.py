@@ -180,3 +180,26 @@ def test_a_part_beside_a_handle_keeps_the_poses_whose_closing_fingers_reach_it(r
                                        object_parts=(part_at(-0.25 - 0.10 - 0.03),), **kwargs)
     assert len(beside) == len(free)
     assert len(beyond) < len(free)
+
+
+def test_a_hand_the_object_fell_out_of_opens_before_it_comes_down(robot_model):
+    """When the hold's fingers reach their command (the object left the hand, it lies below),
+    the retreat opens the hand first, then reverses the lift and the approach: the closed
+    hand came down on the fallen mug (draw 208: 87 N on its rim, the retreat blocked)."""
+    from fakes import FakeRobot, bottle_cloud
+
+    from ar601m_grasp.pipeline import GraspSequence, LocalSolvers, PipelineConfig
+
+    # Motions: preshape, approach, close, lift, hold; after the hold the fingers are free.
+    robot = FakeRobot(robot_model, bottle_cloud(), drop_after=4)
+    sequence = GraspSequence(robot_model, LocalSolvers(robot_model),
+                             PipelineConfig(max_attempts=2))
+    outcome = sequence.run(robot)
+    assert [(a.number, a.stage) for a in outcome.attempts][:1] == [(1, 'hold')]
+    assert 'left the hand' in outcome.attempts[0].reason
+    _, approach, close, lift, _, opened, lowered, backed = robot.motions[:8]
+    assert opened.joint_names == robot_model.finger_active_names
+    assert opened.positions[-1].max() < close.positions[-1].max()
+    np.testing.assert_allclose(lowered.positions[0], lift.positions[-1])
+    np.testing.assert_allclose(lowered.positions[-1], lift.positions[0])
+    np.testing.assert_allclose(backed.positions[-1], approach.positions[0])

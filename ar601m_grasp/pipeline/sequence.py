@@ -530,7 +530,8 @@ class _Run:
         is set down where it stood), then the hand opened to its approach shape and the
         approach reversed. Opening first let go of a lifted box 0.13 m above the table; it
         fell over and the next attempt found no palm pose for it (vitamin box seeds 202 and
-        207 of the raw draws)."""
+        207 of the raw draws). Where the robot's sense says the object already left the
+        hand, the hand opens first: the closed hand would come down on it."""
         c, hand = self.chosen, self.model.finger_active_names
         plan, target = c['plan'], c['target']
         with self.stage('retreat', f'{failed_stage} failed: opening the hand, backing out') \
@@ -547,12 +548,21 @@ class _Run:
                 if miss:
                     missed.append(miss)
 
-            if failed_stage == 'hold' and plan.lift is not None:
-                back(plan.lift)
             # Opening moves the fingers as far as closing did: in close_time, not in the
             # preshape's (0.5 s from closed asked 3 rad/s of the fingers and was refused).
-            self._move('retreat', Trajectory.hold(hand, target.preshape_active,
-                                                  self.config.close_time))
+            opening = Trajectory.hold(hand, target.preshape_active, self.config.close_time)
+            hold = c.get('hold')
+            # An object that left the hand fell back below it: the lift reversed with the hand
+            # closed drove the fist onto it (mug draw 208: the thumb on its rim with 87 N, the
+            # wrist 0.15 rad behind: the retreat blocked and ended the grasp). Open first.
+            dropped = failed_stage == 'hold' and hold is not None and \
+                not self._touching(hold.short_after_hold)
+            if dropped:
+                self._move('retreat', opening)
+            if failed_stage == 'hold' and plan.lift is not None:
+                back(plan.lift)
+            if not dropped:
+                self._move('retreat', opening)
             back(plan.approach)
             note['message'] = 'backed out to the start; perceiving again' + (
                 f' (ended near its goal: {"; ".join(missed)})' if missed else '')
