@@ -77,6 +77,8 @@ def test_on_the_approach_a_finger_may_touch_the_handle_but_not_a_part(open_hand_
     # As the handle itself: the fingers may touch it on the final approach.
     as_handle = scene.with_object(nub)
     assert as_handle.is_valid(q, CollisionMode.APPROACH)
+    # Without parts the finger links are not in the scene at all (no pair would use them).
+    assert not any('pinky_distal' in name for name in as_handle.body_names)
     # As a part beyond the handle (the handle far away): the finger may not.
     as_part = scene.with_object(far.with_parts([nub]))
     assert not as_part.is_valid(q, CollisionMode.APPROACH)

@@ -206,7 +206,11 @@ class PlanningScene:
         stat = os.stat(model.path)
         self._pair_memo = _pair_memo(str(model.path), stat.st_mtime_ns, stat.st_size,
                                      model.arm_joint_names, self.config)
-        self._robot_bodies = self._bodies(urdf_geometry)
+        every = self._bodies(urdf_geometry)
+        # The finger links join a scene only with an object of several parts (their only
+        # pairs): a scene without parts keeps the broad phase it had.
+        self._robot_bodies = [b for b in every if b.role is not _Role.FINGER]
+        self._finger_bodies = [b for b in every if b.role is _Role.FINGER]
         # Robot-robot pairs in collision in the reference pose cannot ever be separated.
         robot_pairs = self._candidate_pairs(self._robot_bodies)
         self.allowed_pairs = tuple((p.first, p.second) for p, hit in zip(
@@ -231,6 +235,8 @@ class PlanningScene:
         """The geometry model, the pairs and the per-mode data, from the robot's bodies, the
         table and the object."""
         bodies = list(self._robot_bodies)
+        if self.target_object is not None and self.target_object.parts:
+            bodies += self._finger_bodies
         if self.config.table.enabled:
             shape, placement = table_shape(self.config.table)
             bodies.append(_Body(TABLE_NAME, _Role.STATIC,
