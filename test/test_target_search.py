@@ -118,26 +118,14 @@ def test_the_swivel_test_rejects_poses_the_first_test_passes_and_ik_cannot_reach
 
 def _arcs_hypot_on_every_row(threshold, grid, coefficients):
     """SwivelReach._arcs with hypot on every grid row (no screen before it)."""
-    from ar601m_grasp.grasp.reach import _SWIVEL_SAMPLES
+    from ar601m_grasp.grasp.reach import _arc_samples
 
     a, b, c = (grid @ coefficients).T
     rho = np.hypot(b - a, c)
     near = np.flatnonzero(a + rho >= threshold)
     if not len(near):
         return None
-    a, rho = a[near], np.maximum(rho[near], np.finfo(float).tiny)
-    centre = np.arctan2(c[near], b[near] - a)
-    width = np.arccos(np.clip((threshold - a) / rho, -1.0, 1.0))
-    step = 2.0 * np.pi / _SWIVEL_SAMPLES
-    first = np.ceil((centre - width) / step).astype(int)
-    count = np.floor((centre + width) / step).astype(int) - first + 1
-    if np.any(count >= _SWIVEL_SAMPLES):
-        return np.ones(_SWIVEL_SAMPLES, dtype=bool)
-    first, count = first[count > 0] % _SWIVEL_SAMPLES, count[count > 0]
-    length = 2 * _SWIVEL_SAMPLES + 1
-    cover = np.cumsum(np.bincount(first, minlength=length)
-                      - np.bincount(first + count, minlength=length))
-    return (cover[:_SWIVEL_SAMPLES] + cover[_SWIVEL_SAMPLES:2 * _SWIVEL_SAMPLES]) > 0
+    return _arc_samples(a[near], b[near], c[near], rho[near], threshold)
 
 
 def test_the_swivel_arcs_screen_keeps_the_arcs(robot_model, reach, monkeypatch):

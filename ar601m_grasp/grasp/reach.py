@@ -333,20 +333,27 @@ class SwivelReach:
         near = rows[reaches]
         if not len(near):
             return None
-        a, rho = a[near], np.maximum(rho[reaches], np.finfo(float).tiny)
-        centre = np.arctan2(c[near], b[near] - a)
-        width = np.arccos(np.clip((self.threshold - a) / rho, -1.0, 1.0))
-        # The samples t_k = k step on each arc, marked by a difference array over two turns.
-        step = 2.0 * np.pi / _SWIVEL_SAMPLES
-        first = np.ceil((centre - width) / step).astype(int)
-        count = np.floor((centre + width) / step).astype(int) - first + 1
-        if np.any(count >= _SWIVEL_SAMPLES):
-            return np.ones(_SWIVEL_SAMPLES, dtype=bool)
-        first, count = first[count > 0] % _SWIVEL_SAMPLES, count[count > 0]
-        length = 2 * _SWIVEL_SAMPLES + 1
-        cover = np.cumsum(np.bincount(first, minlength=length)
-                          - np.bincount(first + count, minlength=length))
-        return (cover[:_SWIVEL_SAMPLES] + cover[_SWIVEL_SAMPLES:2 * _SWIVEL_SAMPLES]) > 0
+        return _arc_samples(a[near], b[near], c[near], rho[reaches], self.threshold)
+
+
+def _arc_samples(a: np.ndarray, b: np.ndarray, c: np.ndarray, rho: np.ndarray,
+                 threshold: float) -> np.ndarray:
+    """(_SWIVEL_SAMPLES,) bool: the circle's samples on which a + rho cos(t - centre) reaches
+    ``threshold`` for some row (the rows given are those whose a + rho reaches it)."""
+    rho = np.maximum(rho, np.finfo(float).tiny)
+    centre = np.arctan2(c, b - a)
+    width = np.arccos(np.clip((threshold - a) / rho, -1.0, 1.0))
+    # The samples t_k = k step on each arc, marked by a difference array over two turns.
+    step = 2.0 * np.pi / _SWIVEL_SAMPLES
+    first = np.ceil((centre - width) / step).astype(int)
+    count = np.floor((centre + width) / step).astype(int) - first + 1
+    if np.any(count >= _SWIVEL_SAMPLES):
+        return np.ones(_SWIVEL_SAMPLES, dtype=bool)
+    first, count = first[count > 0] % _SWIVEL_SAMPLES, count[count > 0]
+    length = 2 * _SWIVEL_SAMPLES + 1
+    cover = np.cumsum(np.bincount(first, minlength=length)
+                      - np.bincount(first + count, minlength=length))
+    return (cover[:_SWIVEL_SAMPLES] + cover[_SWIVEL_SAMPLES:2 * _SWIVEL_SAMPLES]) > 0
 
 
 def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
