@@ -1,6 +1,11 @@
 """The package's exception hierarchy: every failure names what was wrong and what is valid."""
 
 
+# |R^T R - I|, |det R - 1| and the last row's deviation from 0 0 0 1 accepted in a rigid
+# transform computed in float64.
+RIGID_TOLERANCE = 1e-6
+
+
 class GraspError(Exception):
     """Base class of every error this package raises on purpose."""
 
@@ -71,3 +76,20 @@ def check_finite(name: str, value, *, shape: tuple[int, ...] | None = None,
         raise InvalidInputError(f'{name} must lie within [-{max_abs:g}, {max_abs:g}], got '
                                 f'{array}')
     return array
+
+
+def check_rigid(name: str, value):
+    """``value`` as a float64 (4, 4) rigid transform (orthonormal rotation, det +1, last row
+    0 0 0 1, each within RIGID_TOLERANCE); InvalidInputError saying what is wrong otherwise.
+    The array is ``value`` itself when that is already a float64 array (copy it to keep it)."""
+    import numpy as np
+
+    T = check_finite(name, value, shape=(4, 4))
+    R = T[:3, :3]
+    error = max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0),
+                float(np.abs(T[3] - (0.0, 0.0, 0.0, 1.0)).max()))
+    if error > RIGID_TOLERANCE:
+        raise InvalidInputError(f'{name} must be a rigid transform (orthonormal rotation, det '
+                                f'+1, last row 0 0 0 1; off by {error:.3g} > '
+                                f'{RIGID_TOLERANCE:g}), got {np.round(T, 4).tolist()}')
+    return T

@@ -22,13 +22,12 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ar601m_grasp.arrays import frozen_array as _frozen
-from ar601m_grasp.errors import InvalidInputError, check_finite
+from ar601m_grasp.errors import InvalidInputError, check_finite, check_rigid
 from ar601m_grasp.grasp.config import FingerSolverConfig
 from ar601m_grasp.grasp.force_closure import Contact, GraspQuality, evaluate_grasp
 from ar601m_grasp.grasp.hand import FingerChain, HandKinematics
 from ar601m_grasp.grasp.surfaces import BoxSurface, HandleLike, Surface, surface_from_handle
 
-_RIGID_ATOL = 1e-6
 _END_FACE_COSINE = 0.5  # a box contact normal this close to the box's axis is on an end
 _MIN_SLOPE = 1e-6  # m/rad: a finger touching this slowly is taken to press no further
 MM = 1e3  # metres to millimetres, for messages
@@ -248,7 +247,7 @@ def solve_fingers(hand: HandKinematics, handle: HandleLike | Surface, T_base_pal
     """
     surface = handle if isinstance(handle, Surface) else surface_from_handle(
         handle, taper_threshold=config.taper_threshold)
-    T = _rigid('T_base_palm', T_base_palm)
+    T = check_rigid('T_base_palm', T_base_palm)
     mu = config.friction if friction is None else float(check_finite('friction', friction))
     if mu < 0.0:
         raise InvalidInputError(f'friction must be >= 0, got {mu}')
@@ -444,17 +443,6 @@ def _tau_tolerance(hand: HandKinematics, config: FingerSolverConfig) -> float:
     span = max(hand.fingers[0].upper - hand.fingers[0].lower,
                hand.fingers[1].upper - hand.fingers[1].lower)
     return config.angle_tolerance / span
-
-
-def _rigid(name: str, T: np.ndarray) -> np.ndarray:
-    T = check_finite(name, T, shape=(4, 4))
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=_RIGID_ATOL) or np.linalg.det(R) < 0.0 \
-            or not np.allclose(T[3], (0.0, 0.0, 0.0, 1.0)):
-        raise InvalidInputError(f'{name} must be a rigid transform (orthonormal rotation, '
-                                f'det +1, last row 0 0 0 1), got {T.tolist()}')
-    return T
-
 
 
 def _cone_tangent(normal: np.ndarray, surface: Surface) -> np.ndarray:

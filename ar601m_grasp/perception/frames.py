@@ -26,7 +26,7 @@ from typing import Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ar601m_grasp.errors import InvalidInputError, PerceptionError, check_finite
+from ar601m_grasp.errors import InvalidInputError, PerceptionError, check_rigid
 from ar601m_grasp.perception.cloud import as_cloud_array
 from ar601m_grasp.perception.config import HandleDetectorConfig
 from ar601m_grasp.perception.detector import detect_handles
@@ -41,7 +41,6 @@ QUATERNION_NORM_TOLERANCE = 0.01
 MAX_CAMERA_DISTANCE_M = 100.0  # a camera farther from base_link than this is a unit mistake
 # A depth camera's points lie within a few metres; a median this far means other units.
 _MILLIMETRE_HINT_M = 50.0
-_ROTATION_TOLERANCE = 1e-6  # |R^T R - I|, |det R - 1| of a rotation computed in float64
 # The levelled table must be nearly the whole plane fit's choice: any tilt is allowed.
 _ANY_TILT_DEG = 90.0
 _LOOKING_DOWN_SINE = 0.1  # below this the view direction's projection on the table is noise
@@ -104,17 +103,6 @@ def transform_points(points: np.ndarray, T: np.ndarray) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     # einsum, not matmul: a tall (N, 3) product goes to threaded BLAS, which stalls here.
     return np.einsum('...j,ij->...i', points, T[:3, :3]) + T[:3, 3]
-
-
-def check_rigid(name: str, T) -> np.ndarray:
-    """T as a float (4, 4) rigid transform, or InvalidInputError saying what is wrong."""
-    T = check_finite(name, T, shape=(4, 4))
-    R = T[:3, :3]
-    error = max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0))
-    if error > _ROTATION_TOLERANCE or np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 0:
-        raise InvalidInputError(f'{name} must be a rigid transform (a rotation, last row 0 0 '
-                                f'0 1), got {np.round(T, 4).tolist()}')
-    return T
 
 
 def invert(T: np.ndarray) -> np.ndarray:

@@ -28,7 +28,13 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ar601m_grasp.errors import InvalidInputError, PlanningError, UnreachableError, check_finite
+from ar601m_grasp.errors import (
+    InvalidInputError,
+    PlanningError,
+    UnreachableError,
+    check_finite,
+    check_rigid,
+)
 from ar601m_grasp.planning.cartesian import cartesian_path, lift_path
 from ar601m_grasp.planning.config import PlannerConfig, SceneConfig
 from ar601m_grasp.planning.geometry import SceneObject
@@ -44,7 +50,6 @@ from ar601m_grasp.robot.ik import IkConfig, IkSolver
 from ar601m_grasp.robot.model import RobotModel
 from ar601m_grasp.robot.trajectory import Trajectory
 
-ROTATION_TOLERANCE = 1e-6
 # A smoothed segment in collision is densified (a midpoint in every piece) at most this many
 # times, 16 times the waypoints: the spline then hugs the collision-checked polyline.
 MAX_DENSIFY = 4
@@ -454,11 +459,6 @@ def _valid(scene: PlanningScene, q: np.ndarray, mode: CollisionMode) -> bool:
 
 
 def _check_pose(name: str, T: np.ndarray) -> np.ndarray:
-    T = check_finite(name, T, shape=(4, 4))
-    R = T[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE or np.linalg.det(R) < 0.0 or \
-            np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > ROTATION_TOLERANCE:
-        raise InvalidInputError(f'{name} must be a rigid transform (orthonormal rotation with '
-                                'det +1, last row [0, 0, 0, 1])')
-    return T.copy()
+    """A copy of T, checked rigid (the caller's array may change after the call)."""
+    return check_rigid(name, T).copy()
 

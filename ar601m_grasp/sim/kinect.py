@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ar601m_grasp.config_fields import param as _param
-from ar601m_grasp.errors import InvalidInputError, SimulationError, check_finite
+from ar601m_grasp.errors import InvalidInputError, SimulationError, check_finite, check_rigid
 from ar601m_grasp.perception.sensor import (
     KINECT_HEIGHT_PX,
     KINECT_HFOV_DEG,
@@ -48,8 +48,8 @@ KINECT_DISPARITY_STEP_PX = 1.0 / 8.0
 KINECT_BASELINE_M = 0.075
 KINECT_DISPARITY_FOCAL_PX = 580.0
 
-# Tolerance on T_world_optical's rotation being orthonormal.
-_ROTATION_TOLERANCE = 1e-6
+# The shortest cross product of the view direction and up that still gives look_at a frame.
+_PARALLEL_TOLERANCE = 1e-6
 # The optical frame (z forward, y down) seen from OpenGL's camera frame (z back, y up).
 _T_OPTICAL_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -173,7 +173,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
         raise InvalidInputError('look_at: eye and target coincide')
     z_axis = forward / np.linalg.norm(forward)
     right = np.cross(z_axis, up)
-    if np.linalg.norm(right) < _ROTATION_TOLERANCE:
+    if np.linalg.norm(right) < _PARALLEL_TOLERANCE:
         raise InvalidInputError(f'look_at: the view direction {z_axis} is parallel to up {up}')
     x_axis = right / np.linalg.norm(right)
     transform = np.eye(4)
@@ -186,7 +186,7 @@ def render_depth(client_id: int, T_world_optical, config: KinectConfig) -> np.nd
     """Noise-free depth image (H, W) float32 [m] seen from the optical frame; NaN = no return."""
     import pybullet
 
-    T_world_optical = _check_pose(T_world_optical)
+    T_world_optical = check_rigid('T_world_optical', T_world_optical)
     if not pybullet.isConnected(physicsClientId=client_id):
         raise SimulationError(f'PyBullet client {client_id} is not connected')
     view = np.linalg.inv(T_world_optical @ _T_OPTICAL_GL)
@@ -292,17 +292,6 @@ class SimulatedKinect:
                                         'the noise is on (KinectConfig.noise=True)')
             depth = add_noise(depth, self._config, rng)
         return depth, depth_to_cloud(depth, self._intrinsics)
-
-
-def _check_pose(T_world_optical) -> np.ndarray:
-    transform = check_finite('T_world_optical', T_world_optical, shape=(4, 4))
-    rotation = transform[:3, :3]
-    orthonormal = np.allclose(rotation.T @ rotation, np.eye(3), atol=_ROTATION_TOLERANCE)
-    if not orthonormal or np.linalg.det(rotation) <= 0.0 or not np.allclose(
-            transform[3], (0.0, 0.0, 0.0, 1.0)):
-        raise InvalidInputError('T_world_optical must be a rigid transform (orthonormal '
-                                f'rotation, det +1, last row 0 0 0 1), got\n{transform}')
-    return transform
 
 
 def _clip_range(depth: np.ndarray, config: KinectConfig) -> np.ndarray:
