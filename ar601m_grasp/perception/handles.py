@@ -33,6 +33,7 @@ _FIT_MIN_POINTS = 12
 _PART_WIDER_BY = 0.01
 _PART_MIN_POINTS = 20
 _ZERO_LENGTH = 1e-9
+_PART_MIN_SIZE = 1e-3  # [m]: a part's box is at least this thick along each of its axes
 _REGATHER_ROUNDS = 2
 _PREFILTER_REACH = 1.0  # the fit's points: within this x (radius + band) of the shells' surface
 TAPER_MIN_LENGTH = 1.0  # [radii] of shell centres' span for a taper to be fitted
@@ -373,20 +374,19 @@ def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius:
         up = cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
     up /= np.linalg.norm(up)
     rotation = np.column_stack([axis, cross(up, axis), up])
+    wider = across > radius + taper * along + _PART_WIDER_BY
     parts = []
     for side in (-1.0, 1.0):
-        wide = (side * along > half) & (across > radius + taper * along + _PART_WIDER_BY)
+        wide = (side * along > half) & wider
         if np.count_nonzero(wide) < _PART_MIN_POINTS:
             continue
-        local = offsets[wide] @ rotation
-        low, high = np.percentile(local, _SPAN_PERCENTILES, axis=0)
-        parts.append(ObjectPart(frozen_array(center + rotation @ ((low + high) / 2)),
-                                frozen_array(rotation), frozen_array(np.maximum(high - low,
-                                                                                1e-3))))
-    beside = (np.abs(along) <= half) & (across > radius + taper * along + _PART_WIDER_BY)
+        low, high = np.percentile(offsets[wide] @ rotation, _SPAN_PERCENTILES, axis=0)
+        parts.append(_spanned_part(center, rotation, low, high))
+    beside = (np.abs(along) <= half) & wider
     if np.count_nonzero(beside) < _PART_MIN_POINTS:
         return tuple(parts)
-    radial = offsets[beside] - along[beside, None] * axis
+    offsets_beside = offsets[beside]
+    radial = offsets_beside - along[beside, None] * axis
     direction = np.sum(radial / across[beside, None], axis=0)
     if np.linalg.norm(direction) < _ZERO_LENGTH:
         return tuple(parts)
@@ -397,14 +397,19 @@ def wide_parts(points: np.ndarray, center: np.ndarray, axis: np.ndarray, radius:
         if np.count_nonzero(mine) < _PART_MIN_POINTS:
             continue
         frame = np.column_stack([axis, out, cross(axis, out)])
-        local = offsets[beside][mine] @ frame
-        low, high = np.percentile(local, _SPAN_PERCENTILES, axis=0)
+        low, high = np.percentile(offsets_beside[mine] @ frame, _SPAN_PERCENTILES, axis=0)
         if low[1] < radius + _PART_WIDER_BY / 2:  # it would reach into the handle
             continue
-        parts.append(ObjectPart(frozen_array(center + frame @ ((low + high) / 2)),
-                                frozen_array(frame), frozen_array(np.maximum(high - low,
-                                                                             1e-3))))
+        parts.append(_spanned_part(center, frame, low, high))
     return tuple(parts)
+
+
+def _spanned_part(center: np.ndarray, frame: np.ndarray, low: np.ndarray,
+                  high: np.ndarray) -> ObjectPart:
+    """The box spanning ``low``..``high`` (3,) [m] along the columns of ``frame`` (3, 3),
+    measured from ``center``."""
+    return ObjectPart(frozen_array(center + frame @ ((low + high) / 2)), frozen_array(frame),
+                      frozen_array(np.maximum(high - low, _PART_MIN_SIZE)))
 
 
 def suppress_duplicates(handles: list[Handle], *, distance: float, orientation: float,
