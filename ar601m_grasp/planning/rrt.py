@@ -251,10 +251,7 @@ class JointSpacePlanner:
         # the tree's path, if it passes the full test, is shortcut again at the resolution.
         if self._path_valid(raw):
             stage = time.perf_counter()
-            path = self._geometric(raw)
-            if seed is not None:
-                seed_ompl(seed)
-            self._shortcut(path, stage + simplify_time, shortcut_passes)
+            path = self._shortcut_from(raw, stage + simplify_time, shortcut_passes, seed)
             simplify_seconds = time.perf_counter() - stage
             return self._joint_path(path, start, goals, planning_time=stage - began,
                                     simplify_time=simplify_seconds)
@@ -372,25 +369,28 @@ class JointSpacePlanner:
         """``raw`` (N, n), a path whose edges passed the full test, shortcut: at the lazy
         coarsening, then the result's new edges tested at the full resolution; should that
         fail, shortcut again at the full resolution (as ``plan`` does a tree's path)."""
-        path = self._geometric(raw)
-        if seed is not None:
-            seed_ompl(seed)
         if self._validator is None or self.lazy_coarsening == 1:
-            self._shortcut(path, deadline, max_passes)
-            return path
+            return self._shortcut_from(raw, deadline, max_passes, seed)
         began = time.perf_counter()
         self._validator.coarsening = self.lazy_coarsening
         try:
-            self._shortcut(path, deadline, max_passes)
+            path = self._shortcut_from(raw, deadline, max_passes, seed)
         finally:
             self._validator.coarsening = 1
         known = frozenset((a.tobytes(), b.tobytes()) for a, b in zip(raw[:-1], raw[1:]))
         if self._path_valid(self._waypoints(path), known):
             return path
+        return self._shortcut_from(raw, deadline + (time.perf_counter() - began), max_passes,
+                                   seed)
+
+    def _shortcut_from(self, raw: np.ndarray, deadline: float, max_passes: int,
+                       seed: int | None) -> og.PathGeometric:
+        """``raw`` (N, n) as an OMPL path, shortcut (``_shortcut``) with the motion
+        validator as it is set, its sampling from ``seed_ompl(seed)`` when seeded."""
         path = self._geometric(raw)
         if seed is not None:
             seed_ompl(seed)
-        self._shortcut(path, deadline + (time.perf_counter() - began), max_passes)
+        self._shortcut(path, deadline, max_passes)
         return path
 
     def _shortcut(self, path: og.PathGeometric, deadline: float, max_passes: int) -> None:
